@@ -1,0 +1,168 @@
+"""Wire codec: pydantic JSON (UTF-8), validated on decode, for every key.
+
+One format for every topic: pydantic's Rust JSON path does encode+decode of a JointState in
+about 5 µs with full validation (bench/codec.py), well inside the 20 µs aim, so no binary
+format is needed and the JSON Schemas in `schemas/json/` are the whole contract.
+
+Decoding is strict (no type coercion: ``"1"`` is not a number, ``true`` is not 1). Every
+rejection raises a `schemas.errors.SchemaError` subclass naming the field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+
+from schemas.base import Message
+from schemas.errors import (
+    DecodeError,
+    InvalidFieldError,
+    PayloadTooLargeError,
+    SchemaError,
+    UnknownVersionError,
+    WrongTypeError,
+)
+from schemas.keys import resolve
+from schemas.registry import type_name
+
+MAX_PAYLOAD_BYTES = 64 * 1024
+"""Largest payload encoded or decoded [bytes]; larger frames are rejected unread."""
+
+M = TypeVar("M", bound=Message)
+
+_REASON_BY_PYDANTIC_TYPE = {
+    "finite_number": "non_finite",
+    "too_short": "wrong_length",
+    "too_long": "wrong_length",
+    "non_unit_quaternion": "non_unit_quaternion",
+    "missing": "missing_field",
+    "extra_forbidden": "unexpected_field",
+}
+
+_HEADER_FIELDS = ("schema_version", "type")
+
+
+def encode(msg: Message) -> bytes:
+    """Serialise a validated message to UTF-8 JSON bytes."""
+    if not isinstance(msg, Message):
+        raise TypeError(f"encode() takes a schemas Message, got {type(msg).__name__}")
+    payload = msg.__pydantic_serializer__.to_json(msg)
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise PayloadTooLargeError(
+            f"encoded size {len(payload)} B exceeds {MAX_PAYLOAD_BYTES} B",
+            message_type=msg.type,
+        )
+    return payload
+
+
+def decode(key: str, payload: bytes | bytearray | memoryview) -> Message:
+    """Decode a payload received on `key`; the key decides which message type is accepted."""
+    resolved = resolve(key)
+    msg = decode_as(resolved.spec.message, payload, key=key)
+    if resolved.service is not None and getattr(msg, "service", resolved.service) != (
+        resolved.service
+    ):
+        raise InvalidFieldError(
+            f"service {getattr(msg, 'service', '')!r} differs from the key's {resolved.service!r}",
+            field="service",
+            key=key,
+            message_type=type_name(resolved.spec.message),
+        )
+    return msg
+
+
+def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str = "") -> M:
+    """Decode a payload that must be a `cls` message (`key` only enriches errors)."""
+    expected = type_name(cls)
+    if not isinstance(payload, bytes | bytearray | memoryview):
+        raise DecodeError(
+            f"payload must be bytes, got {type(payload).__name__}",
+            key=key,
+            message_type=expected,
+            reason="not_bytes",
+        )
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise PayloadTooLargeError(
+            f"payload of {len(payload)} B exceeds {MAX_PAYLOAD_BYTES} B",
+            key=key,
+            message_type=expected,
+        )
+    data = payload.tobytes() if isinstance(payload, memoryview) else payload
+    try:
+        msg = cls.__pydantic_validator__.validate_json(data, strict=True)
+    except ValidationError as exc:
+        raise _translate(exc.errors(include_url=False), key, expected) from None
+    except (ValueError, RecursionError) as exc:  # defensive: parser limits
+        raise DecodeError(f"unreadable payload: {exc}", key=key, message_type=expected) from None
+    missing = [f for f in _HEADER_FIELDS if f not in msg.model_fields_set]
+    if missing:
+        error = UnknownVersionError if missing[0] == "schema_version" else InvalidFieldError
+        raise error(
+            "field required on the wire",
+            field=missing[0],
+            key=key,
+            message_type=expected,
+            reason="missing_field",
+        )
+    return msg  # type: ignore[no-any-return]
+
+
+def _field_path(loc: Sequence[int | str]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else part
+    return out
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _translate(errors: Sequence[Any], key: str, expected: str) -> SchemaError:
+    """Map pydantic errors to one SchemaError: version, then type, then the first field."""
+    for err in errors:
+        if err["type"] == "json_invalid":
+            return DecodeError(
+                f"invalid JSON: {err.get('ctx', {}).get('error', err['msg'])}",
+                key=key,
+                message_type=expected,
+            )
+        if not err["loc"]:
+            return DecodeError(
+                f"payload must be a JSON object: {err['msg']}",
+                key=key,
+                message_type=expected,
+                reason="not_an_object",
+            )
+    for err in errors:
+        if tuple(err["loc"]) == ("schema_version",):
+            return UnknownVersionError(
+                f"{err['msg']} (got {_short(err.get('input'))})",
+                field="schema_version",
+                key=key,
+                message_type=expected,
+            )
+    for err in errors:
+        if tuple(err["loc"]) == ("type",):
+            return WrongTypeError(
+                f"this key carries {expected!r} messages, got type {_short(err.get('input'))}",
+                field="type",
+                key=key,
+                message_type=expected,
+            )
+    first = errors[0]
+    extra = f"; and {len(errors) - 1} more" if len(errors) > 1 else ""
+    shown = "" if first["type"] == "missing" else f" (got {_short(first.get('input'))})"
+    return InvalidFieldError(
+        f"{first['msg']}{shown}{extra}",
+        field=_field_path(first["loc"]),
+        key=key,
+        message_type=expected,
+        reason=_REASON_BY_PYDANTIC_TYPE.get(first["type"], "invalid_value"),
+    )

@@ -1,0 +1,79 @@
+"""Messages of the 1 kHz robot loop: joint state, wrist wrench, TCP state, torque command."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import Message, Pose, SeqNo, Vec3, Vec6
+
+RobotStatus = Literal["ok", "safe_hold", "protective_stop", "fault"]
+
+
+class JointState(Message):
+    """Joint state of the 6-DoF arm, published by the simulator or a real robot driver."""
+
+    type: Literal["joint_state"] = "joint_state"
+    q: Vec6 = Field(description="Joint positions [rad], joints 1..6.")
+    dq: Vec6 = Field(description="Joint velocities [rad/s].")
+    tau_measured: Vec6 = Field(description="Measured (applied) joint torques [Nm].")
+    status: RobotStatus = Field(
+        description=(
+            "Robot status: ok (following torque commands), safe_hold (gravity compensation "
+            "+ joint damping after a watchdog trip), protective_stop, fault."
+        )
+    )
+    sim_step: SeqNo = Field(
+        description=(
+            "The robot's own step counter (1 kHz ticks). The watchdog counts these steps "
+            "since the last fresh command."
+        )
+    )
+
+
+class Wrench(Message):
+    """Wrist force/torque: the wrench the environment exerts on the tool.
+
+    At the F/T sensor's origin, in the sensor frame, bias- and tool-weight-compensated.
+    """
+
+    type: Literal["wrench"] = "wrench"
+    force: Vec3 = Field(
+        description="Force f [N] exerted by the environment on the tool, F/T sensor frame."
+    )
+    torque: Vec3 = Field(
+        description="Moment n [Nm] about the F/T sensor origin, F/T sensor frame."
+    )
+    state_seq: SeqNo = Field(description="JointState.seq of the sample this wrench belongs to.")
+
+
+class TcpState(Message):
+    """TCP pose and body twist, computed by the controller from the shared robot model."""
+
+    type: Literal["tcp_state"] = "tcp_state"
+    pose: Pose = Field(description="TCP pose in the robot base frame (T_base_tcp).")
+    twist: Vec6 = Field(
+        description=(
+            "Body twist (v [m/s], ω [rad/s]) of the TCP, expressed in the TCP frame "
+            "(Pinocchio LOCAL)."
+        )
+    )
+    answers_state_seq: SeqNo = Field(description="JointState.seq this was computed from.")
+
+
+class TorqueCommand(Message):
+    """Joint torque command from the controller to the robot.
+
+    The full torque to apply, gravity included: a driver whose robot adds gravity itself
+    (libfranka does) subtracts its own model's gravity.
+    """
+
+    type: Literal["torque_command"] = "torque_command"
+    tau: Vec6 = Field(description="Joint torques to apply [Nm], gravity included.")
+    answers_state_seq: SeqNo = Field(
+        description=(
+            "JointState.seq this command answers; the robot judges freshness by it "
+            "(paced lock-step: it steps when the answer to its previous state arrives)."
+        )
+    )

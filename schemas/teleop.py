@@ -1,0 +1,68 @@
+"""Messages between the operator bridge and the rest: operator command, haptic feedback."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import Message, Pose, SeqNo, WireModel
+
+
+class Buttons(WireModel):
+    """Operator device buttons, as levels (true = pressed / on) at the device sample."""
+
+    enable: bool = Field(
+        description="Dead-man / enable switch; false means the robot must not follow the pose."
+    )
+    clutch: bool = Field(
+        description=(
+            "Clutch held: the device moves without moving the robot; on release the bridge "
+            "re-anchors at the TCP pose at clutch-in."
+        )
+    )
+    identify: bool = Field(
+        description=(
+            "Identification on: rising edge starts recording a demonstration, falling edge "
+            "stops it and asks for the constraint estimate."
+        )
+    )
+    constrained: bool = Field(
+        description="Constrained mode requested (commands are reshaped onto the constraint)."
+    )
+
+
+class OperatorCommand(Message):
+    """Absolute desired TCP pose from the operator, 50 Hz, from the operator bridge."""
+
+    type: Literal["operator_command"] = "operator_command"
+    pose: Pose = Field(description="Desired TCP pose in the robot base frame (absolute).")
+    buttons: Buttons
+    stale: bool = Field(
+        description=(
+            "True when the bridge's device input is older than its freshness limit; a stale "
+            "command never produces motion."
+        )
+    )
+    device_seq: SeqNo = Field(
+        description="Sequence number of the device sample (from the TCP client) this carries."
+    )
+
+
+HapticReason = Literal[
+    "wrench_warning",
+    "protective_stop",
+    "fault",
+    "identification_started",
+    "identification_done",
+    "other",
+]
+
+
+class HapticFeedback(Message):
+    """A vibration request for the operator device (forwarded by the bridge to the client)."""
+
+    type: Literal["haptic_feedback"] = "haptic_feedback"
+    strength: float = Field(ge=0.0, le=1.0, description="Vibration strength, 0..1 (1 = maximum).")
+    duration_s: float = Field(ge=0.0, le=10.0, description="Vibration duration [s].")
+    reason: HapticReason = Field(description="Why the operator is being alerted.")
