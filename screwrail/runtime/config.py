@@ -1,0 +1,85 @@
+"""Runtime configuration shared by every node: flags with environment-variable defaults.
+
+Environment (the names docker-compose.yml sets):
+    ZENOH_CONNECT   router endpoint(s) a node connects to, comma-separated
+                    (default tcp/127.0.0.1:7447)
+    ZENOH_LISTEN    where `screwrail run router` listens (default tcp/127.0.0.1:7447)
+    ZENOH_CONFIG    optional json5 Zenoh config file (access control, TLS)
+    ROBOT_ID        robot id in every key (default indy7)
+    SCREWRAIL_CLOCK lockstep | realtime (default lockstep)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from dataclasses import dataclass
+from typing import Literal
+
+from screwrail.bus import DEFAULT_ENDPOINT, ZenohBus, ZenohSettings, split_endpoints
+
+ClockMode = Literal["lockstep", "realtime"]
+CLOCK_MODES: tuple[str, ...] = ("lockstep", "realtime")
+DEFAULT_ROBOT = "indy7"
+
+
+def env(name: str, default: str) -> str:
+    """`os.environ[name]`, or `default` when unset or empty (compose passes empty strings)."""
+    value = os.environ.get(name, "")
+    return value if value else default
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """What every node needs to join the bus."""
+
+    service: str
+    robot: str = DEFAULT_ROBOT
+    connect: tuple[str, ...] = (DEFAULT_ENDPOINT,)
+    zenoh_config: str | None = None
+    clock: ClockMode = "lockstep"
+    stats_period_s: float = 1.0
+
+    def open_bus(self) -> ZenohBus:
+        """A Zenoh client session to the configured router."""
+        return ZenohBus(
+            ZenohSettings(mode="client", connect=self.connect, config_file=self.zenoh_config)
+        )
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags every node takes (defaults from the environment)."""
+    parser.add_argument(
+        "--connect",
+        default=env("ZENOH_CONNECT", DEFAULT_ENDPOINT),
+        help="Zenoh router endpoint(s), comma-separated (env ZENOH_CONNECT)",
+    )
+    parser.add_argument(
+        "--zenoh-config",
+        default=env("ZENOH_CONFIG", "") or None,
+        help="json5 Zenoh config file loaded first (env ZENOH_CONFIG)",
+    )
+    parser.add_argument(
+        "--robot", default=env("ROBOT_ID", DEFAULT_ROBOT), help="robot id (env ROBOT_ID)"
+    )
+    parser.add_argument(
+        "--clock",
+        choices=CLOCK_MODES,
+        default=env("SCREWRAIL_CLOCK", "lockstep"),
+        help="lockstep (paced, default) or realtime (env SCREWRAIL_CLOCK)",
+    )
+    parser.add_argument(
+        "--stats-period", type=float, default=1.0, help="NodeStats period [s] (default 1)"
+    )
+
+
+def node_config(service: str, args: argparse.Namespace) -> NodeConfig:
+    """NodeConfig from parsed common flags."""
+    return NodeConfig(
+        service=service,
+        robot=args.robot,
+        connect=split_endpoints(args.connect),
+        zenoh_config=args.zenoh_config,
+        clock=args.clock,
+        stats_period_s=args.stats_period,
+    )

@@ -1,0 +1,12 @@
+"""`screwrail up`: placeholder, replaced below."""
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    pass
+
+
+def run(args: argparse.Namespace) -> int:
+    return 2

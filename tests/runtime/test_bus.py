@@ -1,0 +1,137 @@
+"""The bus: in-memory semantics, key expressions, rejection counting, real Zenoh on loopback."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import pytest
+
+from schemas import JointState, Message, TorqueCommand, UnknownKeyError, encode, key_for
+from screwrail.bus import InMemoryBus, ZenohBus, key_matches
+
+ROBOT = "r1"
+JS_KEY = key_for(JointState, ROBOT)
+TAU_KEY = key_for(TorqueCommand, ROBOT)
+
+
+def joint_state(seq: int, q0: float = 0.1) -> JointState:
+    return JointState(
+        seq=seq,
+        stamp=seq * 1e-3,
+        q=(q0, -0.2, 0.3, 1.0 / 3.0, 1e-17, 2.5),
+        dq=(0.0,) * 6,
+        tau_measured=(0.0,) * 6,
+        status="ok",
+        sim_step=seq,
+    )
+
+
+@pytest.mark.parametrize(
+    ("expr", "key", "want"),
+    [
+        ("a/b/c", "a/b/c", True),
+        ("a/*/c", "a/b/c", True),
+        ("a/*", "a/b/c", False),
+        ("a/**", "a/b/c", True),
+        ("a/**", "a", True),
+        ("a/**/c", "a/c", True),
+        ("a/**/c", "a/x/y/c", True),
+        ("a/**/c", "a/x/y/d", False),
+        ("screwrail/*/stats/*", "screwrail/r1/stats/controller", True),
+    ],
+)
+def test_key_matches(expr: str, key: str, want: bool) -> None:
+    assert key_matches(expr, key) is want
+
+
+def test_in_memory_round_trip_is_exact_and_filtered_by_key() -> None:
+    got: list[tuple[str, Message]] = []
+    with InMemoryBus() as bus:
+        bus.subscribe(f"screwrail/{ROBOT}/state/*", lambda k, m: got.append((k, m)))
+        sent = joint_state(3)
+        bus.publish(JS_KEY, sent)
+        bus.publish(TAU_KEY, TorqueCommand(seq=0, stamp=0.0, tau=(1.0,) * 6, answers_state_seq=3))
+    assert got == [(JS_KEY, sent)]  # float fields bit-identical after the JSON round trip
+
+
+def test_rejections_are_counted_by_reason_and_never_delivered() -> None:
+    got: list[Message] = []
+    bus = InMemoryBus()
+    bus.subscribe(JS_KEY, lambda k, m: got.append(m))
+    good = json.loads(encode(joint_state(0)))
+    bus.publish_raw(JS_KEY, b"\x00\xffgarbage")
+    bus.publish_raw(JS_KEY, json.dumps({**good, "schema_version": 99}).encode())
+    bus.publish_raw(JS_KEY, json.dumps({**good, "type": "torque_command"}).encode())
+    bus.publish_raw(JS_KEY, encode(joint_state(0)).replace(b"0.1,", b"NaN,", 1))
+    bus.publish_raw(JS_KEY, encode(TorqueCommand(seq=0, stamp=0, tau=(0.0,) * 6,
+                                                 answers_state_seq=0)))
+    bus.publish_raw(JS_KEY, b"x" * 70000)
+    assert got == []
+    rej = bus.stats.rejected()
+    assert rej["invalid_json"] == 1
+    assert rej["non_finite"] == 1
+    assert rej["unknown_version"] == 1
+    assert rej["wrong_type"] == 2
+    assert rej["too_large"] == 1
+    assert bus.stats.get("received") == 6
+
+
+def test_callback_error_is_counted_and_later_messages_still_arrive() -> None:
+    got: list[int] = []
+
+    def cb(key: str, msg: Message) -> None:
+        if msg.seq == 0:
+            raise RuntimeError("boom")
+        got.append(msg.seq)
+
+    bus = InMemoryBus()
+    bus.subscribe(JS_KEY, cb)
+    bus.publish(JS_KEY, joint_state(0))
+    bus.publish(JS_KEY, joint_state(1))
+    assert got == [1]
+    assert bus.stats.get("callback_errors") == 1
+
+
+def test_publish_on_unknown_key_raises() -> None:
+    with pytest.raises(UnknownKeyError):
+        InMemoryBus().publish("screwrail/r1/nope", joint_state(0))
+
+
+def test_subscription_close_stops_delivery() -> None:
+    got: list[Message] = []
+    bus = InMemoryBus()
+    sub = bus.subscribe(JS_KEY, lambda k, m: got.append(m))
+    bus.publish(JS_KEY, joint_state(0))
+    sub.close()
+    bus.publish(JS_KEY, joint_state(1))
+    assert [m.seq for m in got] == [0]
+
+
+def test_zenoh_bus_over_a_real_router(router: str) -> None:
+    received: list[Message] = []
+    done = threading.Event()
+    n = 200
+
+    def cb(key: str, msg: Message) -> None:
+        received.append(msg)
+        if len(received) == n:
+            done.set()
+
+    with ZenohBus.connect(router) as sub_bus, ZenohBus.connect(router) as pub_bus:
+        sub_bus.subscribe(f"screwrail/{ROBOT}/**", cb)
+        # wait (bounded) until the subscription has propagated through the router
+        deadline = time.monotonic() + 10
+        while not received and time.monotonic() < deadline:
+            pub_bus.publish(JS_KEY, joint_state(0))
+            time.sleep(0.05)
+        assert received, "no sample through the router within 10 s"
+        received.clear()
+        pub_bus.publish_raw(JS_KEY, b"not json")
+        sent = [joint_state(i, q0=0.1 + i * 1e-9) for i in range(n)]
+        for m in sent:
+            pub_bus.publish(JS_KEY, m)
+        assert done.wait(20), f"received {len(received)} of {n}"
+        assert received == sent  # ordered, lossless, bit-identical
+        assert sub_bus.stats.get("rejected.invalid_json") == 1
