@@ -1,7 +1,7 @@
 """Codec benchmark: encode+decode time of 1 kHz-sized and large messages, with a baseline.
 
 Run: ``.venv/bin/python bench/codec.py [--iterations N]``. Prints one JSON object:
-per case p50/p99/mean [µs] over N timed round trips, and the same for a baseline
+per case p50/p99/max [µs] over N timed calls, and the same for a baseline
 (`json.dumps` + `json.loads` of the same dict, no validation) measured in the same run.
 """
 
@@ -11,15 +11,19 @@ import argparse
 import json
 import math
 import platform
-import statistics
 import sys
-import time
-from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pydantic
 
-import schemas as s
+# Import the packages from the repository root, as bench/se3.py does.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))
+
+import schemas as s  # noqa: E402
+from bench.timing import time_call  # noqa: E402
 
 
 def _joint_state() -> s.JointState:
@@ -40,34 +44,21 @@ def _constraint() -> s.ConstraintEstimate:
     )
 
 
-def _time(fn: Callable[[], Any], iterations: int) -> dict[str, float]:
-    for _ in range(min(2000, iterations)):
-        fn()
-    samples = []
-    clock = time.perf_counter_ns
-    for _ in range(iterations):
-        t0 = clock()
-        fn()
-        samples.append(clock() - t0)
-    samples.sort()
-    return {
-        "p50_us": round(samples[len(samples) // 2] / 1e3, 3),
-        "p99_us": round(samples[int(len(samples) * 0.99)] / 1e3, 3),
-        "mean_us": round(statistics.fmean(samples) / 1e3, 3),
-    }
-
-
 def _case(msg: s.Message, iterations: int) -> dict[str, Any]:
     key = s.key_for(type(msg), "indy7")
     payload = s.encode(msg)
     as_dict = json.loads(payload)
-    assert s.decode(key, payload) == msg
+    if s.decode(key, payload) != msg:
+        raise RuntimeError(f"{type(msg).__name__} does not round-trip")
+    warmup = min(2000, iterations)
     return {
         "payload_bytes": len(payload),
-        "encode_decode": _time(lambda: s.decode(key, s.encode(msg)), iterations),
-        "encode": _time(lambda: s.encode(msg), iterations),
-        "decode": _time(lambda: s.decode(key, payload), iterations),
-        "baseline_json_dumps_loads": _time(lambda: json.loads(json.dumps(as_dict)), iterations),
+        "encode_decode": time_call(lambda: s.decode(key, s.encode(msg)), iterations, warmup),
+        "encode": time_call(lambda: s.encode(msg), iterations, warmup),
+        "decode": time_call(lambda: s.decode(key, payload), iterations, warmup),
+        "baseline_json_dumps_loads": time_call(
+            lambda: json.loads(json.dumps(as_dict)), iterations, warmup
+        ),
     }
 
 

@@ -24,7 +24,7 @@ from schemas.errors import (
     UnknownVersionError,
     WrongTypeError,
 )
-from schemas.keys import resolve
+from schemas.keys import ResolvedKey, resolve
 from schemas.registry import type_name
 
 MAX_PAYLOAD_BYTES = 64 * 1024
@@ -58,23 +58,49 @@ def encode(msg: Message) -> bytes:
 
 
 def decode(key: str, payload: bytes | bytearray | memoryview) -> Message:
-    """Decode a payload received on `key`; the key decides which message type is accepted."""
+    """Decode a payload received on `key`; the key decides which message type is accepted.
+
+    With Zenoh: ``decode(str(sample.key_expr), sample.payload.to_bytes())``.
+    """
     resolved = resolve(key)
-    msg = decode_as(resolved.spec.message, payload, key=key)
-    if resolved.service is not None and getattr(msg, "service", resolved.service) != (
-        resolved.service
-    ):
-        raise InvalidFieldError(
-            f"service {getattr(msg, 'service', '')!r} differs from the key's {resolved.service!r}",
-            field="service",
-            key=key,
-            message_type=type_name(resolved.spec.message),
-        )
-    return msg
+    return _checked(resolved, _validate(resolved.spec.message, payload, key))
 
 
 def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str = "") -> M:
-    """Decode a payload that must be a `cls` message (`key` only enriches errors)."""
+    """Decode a payload that must be a `cls` message: the typed variant of `decode`.
+
+    When `key` is given it must be a key carrying `cls` (else `WrongTypeError`).
+    """
+    if not key:
+        return _validate(cls, payload, "")
+    resolved = resolve(key)
+    if resolved.spec.message is not cls:
+        raise WrongTypeError(
+            f"decode_as({cls.__name__}) on a key carrying {resolved.spec.message.__name__}",
+            key=key,
+            message_type=type_name(resolved.spec.message),
+            reason="wrong_key",
+        )
+    msg = _validate(cls, payload, key)
+    _checked(resolved, msg)
+    return msg
+
+
+def _checked(resolved: ResolvedKey, msg: Message) -> Message:
+    """Key-level rules: a per-service key's message names the same service."""
+    if resolved.service is not None:
+        got = getattr(msg, "service", None)
+        if got != resolved.service:
+            raise InvalidFieldError(
+                f"service {got!r} differs from the key's {resolved.service!r}",
+                field="service",
+                key=resolved.key,
+                message_type=type_name(resolved.spec.message),
+            )
+    return msg
+
+
+def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -> M:
     expected = type_name(cls)
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise DecodeError(
@@ -83,9 +109,10 @@ def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str
             message_type=expected,
             reason="not_bytes",
         )
-    if len(payload) > MAX_PAYLOAD_BYTES:
+    size = payload.nbytes if isinstance(payload, memoryview) else len(payload)
+    if size > MAX_PAYLOAD_BYTES:
         raise PayloadTooLargeError(
-            f"payload of {len(payload)} B exceeds {MAX_PAYLOAD_BYTES} B",
+            f"payload of {size} B exceeds {MAX_PAYLOAD_BYTES} B",
             key=key,
             message_type=expected,
         )

@@ -84,3 +84,16 @@ def test_stats_service_must_match_key(samples):
     with pytest.raises(s.InvalidFieldError, match="service") as info:
         s.decode(other_key, s.encode(msg))
     assert info.value.field == "service"
+
+
+def test_decode_as_checks_the_key(samples):
+    msg = samples[s.Wrench]
+    payload = s.encode(msg)
+    wrench_key = s.key_for(s.Wrench, ROBOT)
+    assert s.decode_as(s.Wrench, payload, key=wrench_key) == msg
+    with pytest.raises(s.WrongTypeError) as info:
+        s.decode_as(s.JointState, payload, key=wrench_key)
+    assert info.value.reason == "wrong_key"
+    stats = samples[s.NodeStats]
+    with pytest.raises(s.InvalidFieldError, match="service"):
+        s.decode_as(s.NodeStats, s.encode(stats), key=s.key_for(s.NodeStats, ROBOT, "reshaper"))
