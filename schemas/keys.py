@@ -53,6 +53,8 @@ class KeySpec:
     subscribers: tuple[str, ...]
     rate: str
     """Nominal publication rate, for documentation and sanity checks."""
+    realtime: bool = False
+    """On the 1 kHz motion path: publish express (unbatched) with real-time priority."""
 
     @property
     def template(self) -> str:
@@ -67,13 +69,13 @@ class KeySpec:
 
 KEYS: tuple[KeySpec, ...] = (
     KeySpec("state/joint", JointState, ("simulator",),
-            ("controller", "telemetry"), "1 kHz"),
+            ("controller", "telemetry"), "1 kHz", realtime=True),
     KeySpec("state/wrench", Wrench, ("simulator",),
-            ("controller", "identifier", "telemetry"), "1 kHz"),
+            ("controller", "identifier", "telemetry"), "1 kHz", realtime=True),
     KeySpec("state/tcp", TcpState, ("controller",),
-            ("identifier", "operator_bridge", "telemetry"), "1 kHz"),
+            ("identifier", "operator_bridge", "telemetry"), "1 kHz", realtime=True),
     KeySpec("cmd/torque", TorqueCommand, ("controller",),
-            ("simulator", "telemetry"), "1 kHz"),
+            ("simulator", "telemetry"), "1 kHz", realtime=True),
     KeySpec("operator/command", OperatorCommand, ("operator_bridge",),
             ("reshaper", "identifier", "telemetry"), "50 Hz"),
     KeySpec("operator/haptic", HapticFeedback, ("controller",),

@@ -10,10 +10,14 @@ from schemas.base import Message, Pose, SeqNo, WireModel
 
 
 class Buttons(WireModel):
-    """Operator device buttons, as levels (true = pressed / on) at the device sample."""
+    """Button state of one operator command, as levels.
+
+    `enable` and `clutch` are the device's buttons as held; `identify` and `constrained` are
+    the modes the operator has requested (the bridge toggles them on each device press).
+    """
 
     enable: bool = Field(
-        description="Dead-man / enable switch; false means the robot must not follow the pose."
+        description="Dead-man / enable switch held; false means the robot must not follow the pose."
     )
     clutch: bool = Field(
         description=(
@@ -23,12 +27,15 @@ class Buttons(WireModel):
     )
     identify: bool = Field(
         description=(
-            "Identification on: rising edge starts recording a demonstration, falling edge "
-            "stops it and asks for the constraint estimate."
+            "Identification requested (toggled by each device press): its rising edge starts "
+            "recording a demonstration, its falling edge stops it."
         )
     )
     constrained: bool = Field(
-        description="Constrained mode requested (commands are reshaped onto the constraint)."
+        description=(
+            "Constrained mode requested (toggled by each device press): commands are "
+            "reshaped onto the identified constraint."
+        )
     )
 
 

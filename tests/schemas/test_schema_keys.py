@@ -43,6 +43,12 @@ def test_publishers_and_subscribers_are_known_services():
         assert spec.rate
 
 
+def test_realtime_keys_are_the_1khz_motion_path():
+    fast = {k.message for k in s.KEYS if k.realtime}
+    assert fast == {s.JointState, s.Wrench, s.TcpState, s.TorqueCommand}
+    assert all(k.rate == "1 kHz" for k in s.KEYS if k.realtime)
+
+
 def test_torque_commands_only_from_the_controller():
     assert s.spec_for(s.TorqueCommand).publishers == ("controller",)
     assert s.resolve(s.key_for(s.TorqueCommand, ROBOT)).publishers == ("controller",)
