@@ -1,7 +1,7 @@
 """Wire codec: pydantic JSON (UTF-8), validated on decode, for every key.
 
 One format for every topic: pydantic's Rust JSON path does encode+decode of a JointState in
-about 5 µs with full validation (bench/codec.py), well inside the 20 µs aim, so no binary
+about 6 µs p50 with full validation (bench/codec.py), well inside the 20 µs aim, so no binary
 format is needed and the JSON Schemas in `schemas/json/` are the whole contract.
 
 Decoding is strict (no type coercion: ``"1"`` is not a number, ``true`` is not 1). Every

@@ -61,8 +61,8 @@ class ConstraintEstimate(Message):
     line: Vec6 = Field(
         description=(
             "Line direction l = (η, ξ) in the T0 body frame (first right singular vector, "
-            "eq. 8), unit in the weighted metric W = diag(1/ρ² ×3, 1 ×3), oriented along "
-            "the demonstrated motion."
+            "eq. 8), unit in the weighted metric W = diag(1/ρ² ×3, 1 ×3) (not checked by the "
+            "codec), oriented along the demonstrated motion."
         )
     )
     lambda_bar: Vec6 = Field(
@@ -72,8 +72,8 @@ class ConstraintEstimate(Message):
     kind: ConstraintKind = Field(description="Constraint type decided by the identifier.")
     axis: Vec3 = Field(
         description=(
-            "Screw axis direction S (unit; translation direction when prismatic), robot base "
-            "frame."
+            "Screw axis direction S, a unit vector (not checked by the codec); the translation "
+            "direction when prismatic. Robot base frame."
         )
     )
     point: Vec3 | None = Field(
