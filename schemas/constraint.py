@@ -38,6 +38,23 @@ class Setpoint(Message):
             "unit line l); 0 when constrained is false."
         )
     )
+    line: Vec6 | None = Field(
+        default=None,
+        description=(
+            "The constraint line direction l = (η, ξ) in force, T0 body frame (ρ-metric unit "
+            "length); null when constrained is false. The controller's virtual fixture and Lie "
+            "group control (eqs. 17–23) need the line with the same T0 as the setpoint, which "
+            "the reshaper may have re-anchored."
+        ),
+    )
+    lambda_bar: Vec6 | None = Field(
+        default=None, description="λ̄ of the line in force, T0 body frame; null if unconstrained."
+    )
+    rho: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="Length scale ρ of the se(3) metric [m]; null if unconstrained.",
+    )
     answers_command_seq: SeqNo = Field(description="OperatorCommand.seq this setpoint answers.")
 
 
