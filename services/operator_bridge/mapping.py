@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +34,12 @@ import se3
 from services.operator_bridge.protocol import Buttons, DeviceFrame
 
 Array = NDArray[np.float64]
+
+
+R_Z_UP_FROM_Y_UP: Final = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+"""R_base_device for a Y-up, -Z-forward tracking space (OpenVR/SteamVR standing universe)
+and a Z-up, X-forward robot base, operator facing the robot's +x: device -z -> base +x,
+device -x -> base +y, device +y -> base +z."""
 
 
 class MappingError(ValueError):
@@ -89,8 +96,9 @@ class BridgeCommand:
     """One operator command (the runtime converts it to the Zenoh OperatorCommand).
 
     t: receiver time [s] of the frame (or of the poll, for stale commands).
-    seq: bridge command sequence number (increments per command).
-    device_seq: seq of the device frame it came from (None for poll/disconnect commands).
+    seq: bridge command sequence number (0, 1, 2, ... per mapper).
+    device_seq: seq of the device frame it came from; for stale commands the last frame
+        received (None if none ever was).
     T_base_tcp: (4, 4) absolute desired TCP pose, base frame.
     buttons: button levels of the last frame.
     engaged: True when the pose follows the device (enable held, no clutch, fresh).
@@ -161,7 +169,8 @@ class ClutchMapper:
 
     def __init__(self, config: MappingConfig = MappingConfig()) -> None:
         self.config = config
-        self._seq = 0
+        self._seq = -1
+        self._last_device_seq: int | None = None
         self._tcp: tuple[Array, float] | None = None
         self._anchor: Anchor | None = None
         self._hold: Array | None = None
@@ -187,6 +196,7 @@ class ClutchMapper:
     def on_frame(self, frame: DeviceFrame, t: float) -> BridgeCommand | None:
         """Map one validated frame received at t [s]. None until a TCP pose is known."""
         self._last_rx = t
+        self._last_device_seq = frame.seq
         requests = self._mode_requests(frame.buttons)
         self._buttons = frame.buttons
         want = frame.buttons.enable and not frame.buttons.clutch
@@ -227,7 +237,7 @@ class ClutchMapper:
             self._disengage()
         if self._hold is None:
             return None
-        return self._command(t, None, self._hold, stale=True, requests=())
+        return self._command(t, self._last_device_seq, self._hold, stale=True, requests=())
 
     def _clutch_in(self, T_dev: Array, t: float) -> None:
         if self._tcp is None or t - self._tcp[1] > self.config.tcp_pose_max_age:

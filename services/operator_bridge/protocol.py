@@ -29,7 +29,7 @@ REJECT_TYPE: Final = "reject"
 
 SERVER_NAME: Final = "screwrail-operator-bridge"
 
-MAX_HAPTIC_DURATION: Final = 5.0
+MAX_HAPTIC_DURATION: Final = 10.0
 """Longest vibration a haptic frame may request [s]."""
 
 MAX_REASON_CHARS: Final = 64
@@ -79,7 +79,7 @@ class HapticFrame:
 
     strength: 0..1 (fraction of the device's maximum amplitude).
     duration: [s], 0..MAX_HAPTIC_DURATION.
-    reason: short machine-readable cause, e.g. "force_warning".
+    reason: short machine-readable cause, e.g. "wrench_warning".
     seq: bridge's haptic sequence number.
     """
 

@@ -178,7 +178,7 @@ def test_stale_after_silence_then_fresh_frames_re_anchor() -> None:
     last = c.T_base_tcp
     assert m.poll(0.22) is None  # exactly stale_after: still fresh
     s = m.poll(0.2201)
-    assert s is not None and s.stale and not s.engaged and s.device_seq is None
+    assert s is not None and s.stale and not s.engaged and s.device_seq == 1
     np.testing.assert_array_equal(s.T_base_tcp, last)
     s2 = m.poll(0.5)
     assert s2 is not None and s2.stale and s2.seq > s.seq

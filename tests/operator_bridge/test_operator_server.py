@@ -44,6 +44,7 @@ def test_hello_then_frames_become_commands(make_server, T_tcp) -> None:
         client.send_raw(fr(i, 0.02 * i, x=0.01 * i, enable=True))
     sink.wait_for(lambda c: len(c) == 10, "10 commands")
     cmds = sink.snapshot()
+    assert [c.seq for c in cmds] == list(range(10))
     assert [c.device_seq for c in cmds] == list(range(10))
     assert all(c.engaged and not c.stale for c in cmds)
     np.testing.assert_allclose(cmds[-1].T_base_tcp[:3, 3], T_tcp[:3, 3] + (0.045, 0, 0))
@@ -121,14 +122,14 @@ def test_silent_client_can_be_taken_over(make_server) -> None:
 
 def test_haptic_forwarded_to_client_and_dropped_without_client(make_server, wait_until) -> None:
     server, _ = make_server()
-    assert server.send_haptic(0.8, 0.3, "force_warning") is False
+    assert server.send_haptic(0.8, 0.3, "wrench_warning") is False
     a = LineClient(server.address)
     a.recv_message()
     wait_until(lambda: server.client_connected, "client registered")
-    assert server.send_haptic(0.8, 0.3, "force_warning") is True
+    assert server.send_haptic(0.8, 0.3, "wrench_warning") is True
     msg = a.recv_message()
     assert isinstance(msg, HapticFrame)
-    assert (msg.strength, msg.duration, msg.reason) == (0.8, 0.3, "force_warning")
+    assert (msg.strength, msg.duration, msg.reason) == (0.8, 0.3, "wrench_warning")
     c = server.counters()
     assert c.haptics_sent == 1 and c.haptics_dropped == 1
     a.close()

@@ -1,0 +1,184 @@
+"""The emulated operator as a TCP client of the operator protocol (node level: socket, threads).
+
+The operator core produces desired TCP poses in the base frame; `device_frame_for` turns
+them into the device frames a real controller would send, through the inverse of the
+bridge's mapping with the anchor the bridge will latch at clutch-in (the device's home pose,
+and the task's start pose, where the robot is when the operator grabs the dead-man). If the
+robot is elsewhere at clutch-in the commands are offset by the difference — as for a
+person, who would correct by eye; the emulated operator does not.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+import se3
+from services.operator_bridge.client import ProtocolClient
+from services.operator_bridge.emulated_operator import EmulatedOperator, OperatorSample
+from services.operator_bridge.mapping import (
+    R_Z_UP_FROM_Y_UP,
+    Anchor,
+    MappingConfig,
+    device_pose_for_tcp,
+)
+from services.operator_bridge.protocol import DeviceFrame, HapticFrame, RejectNotice
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+DEVICE_HOME: Array = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 1.1], [0.0, 0.0, 1.0, -0.3], [0.0, 0.0, 0.0, 1.0]]
+)
+"""Controller pose at clutch-in in a Y-up tracking space: hand 1.1 m up, 0.3 m ahead."""
+
+EMULATOR_MAPPING = MappingConfig(R_base_device=R_Z_UP_FROM_Y_UP)
+
+
+def device_frame_for(
+    sample: OperatorSample,
+    seq: int,
+    anchor: Anchor,
+    config: MappingConfig,
+    t_device: float | None = None,
+) -> DeviceFrame:
+    """The device frame that makes the bridge command `sample.T_base_tcp` (pure)."""
+    T_dev = device_pose_for_tcp(sample.T_base_tcp, anchor, config)
+    p = T_dev[:3, 3]
+    q = se3.matrix_to_quat(T_dev[:3, :3])
+    return DeviceFrame(
+        seq=seq,
+        t_device=sample.t if t_device is None else t_device,
+        position=(float(p[0]), float(p[1]), float(p[2])),
+        quat_xyzw=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+        buttons=sample.buttons,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatedRunStats:
+    """What one run of the client did."""
+
+    frames_sent: int
+    haptics_received: int
+    haptic_stops: int
+    rejects_reported: int
+    finished: bool
+
+
+class EmulatedOperatorClient:
+    """Streams an EmulatedOperator to a bridge at `rate_hz` of simulated time.
+
+    pace=True sends on wall-clock deadlines (a real 50 Hz device); pace=False sends as fast
+    as the socket allows (tests). Haptic frames from the bridge reach `operator.on_haptic`
+    at the simulated time of the latest frame sent. Threads live here, not in the core.
+    """
+
+    def __init__(
+        self,
+        operator: EmulatedOperator,
+        address: tuple[str, int],
+        mapping: MappingConfig = EMULATOR_MAPPING,
+        *,
+        T_device_home: Array = DEVICE_HOME,
+        rate_hz: float = 50.0,
+        pace: bool = True,
+        tail: float = 0.5,
+    ) -> None:
+        self.operator = operator
+        self.address = address
+        self.mapping = mapping
+        self.anchor = Anchor(np.array(T_device_home, dtype=np.float64), operator.task.T_start)
+        self.rate_hz = rate_hz
+        self.pace = pace
+        self.tail = tail
+        self.samples: list[OperatorSample] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._t_sim = 0.0
+        self._rejects = 0
+        self._thread: threading.Thread | None = None
+        self._result: EmulatedRunStats | None = None
+
+    def run(self, max_time: float = 120.0) -> EmulatedRunStats:
+        """Connect, stream until the operator finished (+ tail) or max_time [s, simulated]."""
+        client = ProtocolClient(self.address)
+        try:
+            hello = client.handshake()
+            log.info("emulated operator connected to %s", hello.server)
+            reader = threading.Thread(
+                target=self._read_loop, args=(client,), name="emulated-operator-rx", daemon=True
+            )
+            reader.start()
+            sent = self._send_loop(client, max_time)
+        finally:
+            self._stop.set()
+            client.close()
+        with self._lock:
+            op = self.operator
+            return EmulatedRunStats(sent, op.haptics_received, op.haptic_stops, self._rejects,
+                                    op.finished)
+
+    def start(self, max_time: float = 120.0) -> EmulatedOperatorClient:
+        """Run in a background thread; `join()` returns the stats."""
+
+        def target() -> None:
+            self._result = self.run(max_time)
+
+        self._thread = threading.Thread(target=target, name="emulated-operator", daemon=True)
+        self._thread.start()
+        return self
+
+    def join(self, timeout: float | None = None) -> EmulatedRunStats | None:
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self._result
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _send_loop(self, client: ProtocolClient, max_time: float) -> int:
+        dt = 1.0 / self.rate_hz
+        wall0 = time.monotonic()
+        k = 0
+        t_finished: float | None = None
+        while not self._stop.is_set():
+            t = k * dt
+            if t > max_time or (t_finished is not None and t >= t_finished + self.tail):
+                break
+            with self._lock:
+                sample = self.operator.step(t)
+                self._t_sim = t
+                if t_finished is None and self.operator.finished:
+                    t_finished = t
+            self.samples.append(sample)
+            try:
+                client.send_frame(device_frame_for(sample, k, self.anchor, self.mapping))
+            except OSError as exc:
+                log.warning("emulated operator: send failed at t=%.3f s: %s", t, exc)
+                break
+            k += 1
+            if self.pace:
+                delay = wall0 + k * dt - time.monotonic()
+                if delay > 0:
+                    self._stop.wait(delay)
+        return k
+
+    def _read_loop(self, client: ProtocolClient) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = client.recv_message()
+            except (OSError, ValueError):
+                return
+            if isinstance(msg, HapticFrame):
+                with self._lock:
+                    self.operator.on_haptic(self._t_sim, msg.strength, msg.reason)
+            elif isinstance(msg, RejectNotice):
+                self._rejects += 1
+                log.warning("bridge rejected our frame %s: %s", msg.seq, msg.reason)
