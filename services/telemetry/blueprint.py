@@ -1,0 +1,55 @@
+"""The default viewer layout: the 3-D scene beside time-series panels and the event log."""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+from services.telemetry import paths
+from services.telemetry.config import DEFAULT_CONFIG, TelemetryConfig
+
+
+def _plus(*entity_paths: str) -> list[str]:
+    return [f"+ /{p}" for p in entity_paths]
+
+
+def default_blueprint(config: TelemetryConfig = DEFAULT_CONFIG) -> rrb.Blueprint:
+    """3-D view (trails over the last `config.trail_s` of sim_time) + time series + logs."""
+    trail = rrb.VisibleTimeRange(
+        paths.SIM_TIME,
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-config.trail_s),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    scene = rrb.Spatial3DView(
+        name="scene (base frame)",
+        origin="/",
+        contents=_plus(
+            paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
+            paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.SIM_TCP,
+        ),
+        time_ranges=[trail],
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(name="deviation from the constraint [mm]", origin="/",
+                           contents=_plus(paths.DEVIATION_MM, paths.DEVIATION_REFERENCE_MM)),
+        rrb.TimeSeriesView(name="wrench", origin="/robot/wrench"),
+        rrb.TimeSeriesView(name="latency [ms]", origin="/metrics/latency"),
+        rrb.Tabs(
+            rrb.TimeSeriesView(name="joints q", origin=f"/{paths.JOINT_Q}"),
+            rrb.TimeSeriesView(name="tau command", origin=f"/{paths.JOINT_TAU_COMMAND}"),
+            rrb.TimeSeriesView(name="operator", origin="/operator"),
+            rrb.TimeSeriesView(name="node counters", origin=f"/{paths.STATS}"),
+            rrb.TimeSeriesView(name="telemetry counters", origin=f"/{paths.TELEMETRY}"),
+        ),
+    )
+    events = rrb.TextLogView(
+        name="events",
+        origin="/",
+        contents=_plus(paths.SAFETY, paths.MODE, paths.CONSTRAINT_INFO, paths.ROBOT_STATUS,
+                       paths.OPERATOR_HAPTIC),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(scene, events, row_shares=[3, 1]), plots,
+                       column_shares=[3, 2]),
+        rrb.TimePanel(timeline=paths.SIM_TIME),
+        collapse_panels=True,
+    )

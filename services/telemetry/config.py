@@ -1,0 +1,55 @@
+"""Telemetry settings: decimation and how the constraint is drawn."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """Knobs of `Telemetry` (one obvious place; docs/telemetry.md).
+
+    decimation: log every Nth message of each 1 kHz stream (joint state, TCP state, wrench,
+        torque command, sim ground truth); 10 turns 1 kHz into 100 Hz. Wrench norms and
+        answer latencies are the peak over the skipped messages, so no spike is lost.
+    trail_s: how much TCP / command history the default 3-D view shows [s of sim_time].
+    path_samples: points of the predicted constraint path polyline.
+    path_margin: the path is drawn over the demonstrated span (0 .. 2 alpha(lambda_bar)),
+        widened by this fraction of the span on each side.
+    min_path_span: smallest drawn span of the path parameter alpha (rho-scaled units).
+    axis_length_m: length of the screw-axis arrow [m].
+    deviation_half_width: bracket of the closest-point search around the last alpha
+        (services.metrics.track_closest_alphas re-centres it when the minimum hits an edge).
+    answer_window: how many recent seq -> receive time entries are kept for latencies.
+    flush_tick_s: Rerun batches rows into one chunk per entity for this long [s] before
+        writing; each chunk costs ~0.7 kB of framing, so 1 s instead of Rerun's 0.2 s keeps
+        real-time files several MB/min smaller (live viewers lag by up to this much).
+    """
+
+    decimation: int = 10
+    trail_s: float = 10.0
+    path_samples: int = 200
+    path_margin: float = 0.25
+    min_path_span: float = 1.0
+    axis_length_m: float = 0.2
+    deviation_half_width: float = 1.0
+    answer_window: int = 4096
+    flush_tick_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.decimation < 1:
+            raise ValueError(f"decimation must be >= 1, got {self.decimation}")
+        if self.path_samples < 2:
+            raise ValueError(f"path_samples must be >= 2, got {self.path_samples}")
+        if self.answer_window < 1:
+            raise ValueError(f"answer_window must be >= 1, got {self.answer_window}")
+        for name in ("trail_s", "min_path_span", "axis_length_m", "deviation_half_width",
+                     "flush_tick_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.path_margin < 0:
+            raise ValueError(f"path_margin must be >= 0, got {self.path_margin}")
+
+
+DEFAULT_CONFIG = TelemetryConfig()
+"""The defaults (decimation 10 -> 100 Hz)."""

@@ -1,0 +1,232 @@
+"""Telemetry: feed the core a schema-valid synthetic door session, open the .rrd, check it.
+
+Recordings are read back with Rerun 0.41's chunk API (rr.chunk.RrdReader); the older
+rr.dataframe module is gone in 0.41 and ChunkStore.reader() needs datafusion, not installed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from schemas import JointState, Message, key_for
+from screwrail.bus import InMemoryBus
+from services.telemetry import Telemetry, TelemetryConfig, open_recording, paths
+from services.telemetry.core import path_alphas
+from services.telemetry.node import TelemetryNode
+from services.telemetry.synthetic import DoorSession, door_line, door_messages
+
+SESSION = DoorSession(duration_s=1.0)
+
+
+class Column:
+    """One entity's temporal rows: sim_time [s] and one component's values."""
+
+    def __init__(self, times: list[float], values: list[Any]) -> None:
+        self.times = np.array(times)
+        self.values = values
+
+
+def read(path: Path) -> tuple[rrc.LazyStore, list[rrc.Chunk]]:
+    reader = rrc.RrdReader(path)
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1, "the default blueprint is stored with the file"
+    return reader.store(), reader.stream().to_chunks()
+
+
+def column(chunks: list[rrc.Chunk], entity: str, component: str) -> Column:
+    """Temporal rows of `entity` that carry `component`, ordered by sim_time."""
+    rows: list[tuple[float, Any]] = []
+    for chunk in chunks:
+        if chunk.entity_path != f"/{entity}" or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        times = batch.column(paths.SIM_TIME).cast("int64").to_pylist()
+        values = batch.column(component).to_pylist()
+        rows += [(t * 1e-9, v) for t, v in zip(times, values, strict=True) if v is not None]
+    rows.sort(key=lambda r: r[0])
+    return Column([t for t, _ in rows], [v for _, v in rows])
+
+
+def scalars(chunks: list[rrc.Chunk], entity: str) -> Column:
+    col = column(chunks, entity, "Scalars:scalars")
+    return Column(list(col.times), [v[0] if len(v) == 1 else v for v in col.values])
+
+
+def record(tmp_path: Path, session: DoorSession, config: TelemetryConfig,
+           name: str = "run.rrd") -> tuple[Path, Telemetry, list[tuple[str, Message, float]]]:
+    path = tmp_path / name
+    messages = list(door_messages(session))
+    with Telemetry(open_recording(record=path, config=config), config) as telemetry:
+        for key, msg, receive_time in messages:
+            telemetry.handle(key, msg, receive_time)
+    return path, telemetry, messages
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]:
+    return record(tmp_path_factory.mktemp("telemetry"), SESSION, TelemetryConfig())
+
+
+def test_recording_has_every_stream_and_timeline(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, telemetry, messages = recording
+    store, _ = read(path)
+    schema = store.schema()
+    timelines = {c.name for c in schema.index_columns()}
+    assert {paths.SIM_TIME, paths.RECEIVE_TIME, "log_time"} <= timelines
+    expected = {
+        paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
+        paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.CONSTRAINT_INFO,
+        paths.WRENCH_FORCE, paths.WRENCH_TORQUE, paths.DEVIATION_MM, paths.MODE, paths.SAFETY,
+        paths.JOINT_Q, paths.JOINT_TAU_COMMAND, paths.LATENCY_TORQUE_MS,
+        paths.LATENCY_SETPOINT_MS, paths.SIM_TCP, f"{paths.STATS}/controller/late_commands",
+        f"{paths.SIM_FIXTURE}/door_hinge",
+    }
+    assert {f"/{p}" for p in expected} <= set(schema.entity_paths())
+    handled = telemetry.counts().handled
+    assert sum(handled.values()) == len(messages)
+    assert set(handled) == {m.type for _, m, _ in messages}
+
+
+def test_time_range_and_decimation(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, telemetry, messages = recording
+    _, chunks = read(path)
+    tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
+    n = SESSION.steps
+    d = TelemetryConfig().decimation
+    stamps = [m.stamp for _, m, _ in messages if m.type == "tcp_state"]
+    assert len(stamps) == n
+    assert tcp.times.tolist() == pytest.approx(stamps[::d], abs=1e-9)  # 1st, (d+1)th, ...
+    assert tcp.times[0] == 0.0
+    assert tcp.times[-1] == pytest.approx(stamps[(n - 1) // d * d], abs=1e-9)
+    assert telemetry.counts().logged["tcp_state"] == math.ceil(n / d)
+    # 50 Hz streams are not decimated
+    commands = column(chunks, paths.OPERATOR_COMMAND, "Points3D:positions")
+    assert len(commands.times) == sum(1 for _, m, _ in messages if m.type == "operator_command")
+
+
+def test_decimation_setting_changes_the_row_count(tmp_path: Path) -> None:
+    session = replace(SESSION, duration_s=0.2)
+    for decimation in (1, 7):
+        path, _, _ = record(tmp_path, session, TelemetryConfig(decimation=decimation),
+                            f"d{decimation}.rrd")
+        _, chunks = read(path)
+        q = scalars(chunks, paths.JOINT_Q)
+        assert len(q.times) == math.ceil(session.steps / decimation)
+        assert all(len(v) == 6 for v in q.values)
+
+
+def test_wrench_peak_survives_decimation(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, _, _ = recording
+    _, chunks = read(path)
+    force = scalars(chunks, paths.WRENCH_FORCE)
+    d = TelemetryConfig().decimation
+    assert SESSION.spike_step % d != 0, "the spike must fall on a skipped sample"
+    # the window ending at the next logged sample reports the spike
+    next_logged = (SESSION.spike_step // d + 1) * d / SESSION.rate_hz
+    k = int(np.argmax(force.values))
+    assert force.values[k] == pytest.approx(SESSION.spike_force_N)
+    assert force.times[k] == pytest.approx(next_logged)
+    others = [v for i, v in enumerate(force.values) if i != k]
+    assert max(others) < 3.5  # 2 + sin(t) elsewhere
+
+
+def test_deviation_reads_the_radial_offset(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, _, _ = recording
+    _, chunks = read(path)
+    dev = scalars(chunks, paths.DEVIATION_MM)
+    assert len(dev.times) > 10
+    assert dev.times[0] >= SESSION.constraint_at_s  # only once a constraint is known
+    assert np.allclose(dev.values, 1e3 * SESSION.offset_m, atol=1e-3)
+
+
+def test_constraint_axis_and_predicted_path(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, _, _ = recording
+    _, chunks = read(path)
+    strips = column(chunks, paths.CONSTRAINT_PATH, "LineStrips3D:strips")
+    assert strips.times.tolist() == pytest.approx([SESSION.constraint_at_s])
+    points = np.array(strips.values[0][0])
+    config = TelemetryConfig()
+    assert points.shape == (config.path_samples, 3)
+    hinge = np.array(SESSION.hinge)
+    radial = np.linalg.norm(points[:, :2] - hinge[:2], axis=1)
+    assert np.allclose(radial, SESSION.radius_m, atol=1e-9)  # a circle about the hinge
+    line = door_line(SESSION)
+    assert np.allclose(points[:, 2], line.T0[2, 3], atol=1e-9)
+    # the drawn span covers the demonstrated opening (0 .. opening_rad), with margin
+    alphas = path_alphas(line, config)
+    demonstrated = 2 * float(line.alpha_of(line.lambda_bar))
+    assert alphas[0] < 0 < demonstrated < alphas[-1]
+    arrow = column(chunks, paths.CONSTRAINT_AXIS, "Arrows3D:vectors")
+    assert np.allclose(arrow.values[0], [[0, 0, config.axis_length_m]])
+
+
+def test_latencies_events_and_mode(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, telemetry, _ = recording
+    _, chunks = read(path)
+    torque = scalars(chunks, paths.LATENCY_TORQUE_MS)
+    assert np.allclose(torque.values, 1e3 * SESSION.torque_delay_s)
+    setpoint = scalars(chunks, paths.LATENCY_SETPOINT_MS)
+    assert np.allclose(setpoint.values, 1e3 * SESSION.setpoint_delay_s)
+    assert telemetry.counts().unmatched_answers == 0
+    safety = column(chunks, paths.SAFETY, "TextLog:text")
+    assert len(safety.values) == 1 and "haptic_warning from controller" in str(safety.values[0])
+    mode = column(chunks, paths.MODE, "TextLog:text")
+    assert mode.values == [["mode C4 enabled (requested by supervisor)"]]
+
+
+def test_node_over_a_bus_counts_rejections(tmp_path: Path) -> None:
+    """The node on the in-process bus (the real screwrail.bus code path, no Zenoh)."""
+    session = replace(SESSION, duration_s=0.1)
+    path = tmp_path / "node.rrd"
+    ticks = iter(range(10**6))
+    bus = InMemoryBus()
+    core = Telemetry(open_recording(record=path))
+    node = TelemetryNode(bus, core, session.robot, clock=lambda: 1e-3 * next(ticks))
+    node.start()
+    sent = list(door_messages(session))
+    for key, msg, _ in sent:
+        bus.publish(key, msg)
+    joint_key = key_for(JointState, session.robot)
+    bus.publish_raw(joint_key, b"not json")
+    bus.publish_raw(joint_key, b'{"type": "wrench"}')
+    node.publish_stats()
+    node.close()
+    bus.close()
+    counts = core.counts()
+    # every valid message plus the node's own NodeStats came back through the bus
+    assert sum(counts.handled.values()) == len(sent) + 1
+    assert counts.handled["node_stats"] == 1 + sum(1 for _, m, _ in sent if m.type == "node_stats")
+    _, chunks = read(path)
+    invalid = scalars(chunks, f"{paths.TELEMETRY}/rejected.invalid_json")
+    assert invalid.values == [1.0]
+    wrong = scalars(chunks, f"{paths.STATS}/telemetry/rejected.wrong_type")
+    assert wrong.values == [1.0]
+    tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
+    assert len(tcp.times) == math.ceil(session.steps / TelemetryConfig().decimation)
+
+
+def test_outputs_and_config_are_checked(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="needs an output"):
+        open_recording()
+    with pytest.raises(ValueError, match="decimation"):
+        TelemetryConfig(decimation=0)
+    telemetry = Telemetry(open_recording(record=tmp_path / "x.rrd"))
+    with pytest.raises(TypeError, match="known: "):
+        telemetry.handle("screwrail/indy7/state/joint", Message(seq=0, stamp=0.0, type="x"), 0.0)
+    telemetry.close()
