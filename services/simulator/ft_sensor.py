@@ -1,0 +1,77 @@
+"""Wrist F/T sensor: MuJoCo's raw reading -> the wrench our convention puts on the wire.
+
+Convention (ARCHITECTURE.md): the wrench (f, n) the ENVIRONMENT exerts on the TOOL, at the
+sensor origin, in the sensor frame, bias- and tool-weight-compensated. MuJoCo's force/torque
+sensors on the site ``ft_sensor`` report the wrench the parent (sensor housing) exerts on the
+child subtree (tool + payload), in the site frame, weight included. In static equilibrium
+    f_parent + f_env + m g_s = 0,  n_parent + n_env + c x (m g_s) = 0,
+so f_env = -f_parent - m g_s and n_env = -n_parent - c x m g_s (g_s: gravity in the sensor
+frame, c: the tool subtree's COM in the sensor frame). As a real driver, only the static
+tool weight is compensated: the tool's inertial forces m a show up while accelerating.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+from services.simulator.mismatch import FTSensorConfig
+
+Array = NDArray[np.float64]
+
+
+def environment_wrench(
+    f_mj: Array,
+    n_mj: Array,
+    R_world_sensor: Array,
+    tool_mass: float,
+    tool_com: Array,
+    gravity: Array,
+) -> Array:
+    """Environment-on-tool wrench (f, n) (6,) in the sensor frame from MuJoCo's raw reading.
+
+    ``f_mj``/``n_mj``: MuJoCo force/torque sensor (parent on child, site frame);
+    ``tool_mass`` [kg] and ``tool_com`` (3,) [m, sensor frame] of the subtree below the sensor;
+    ``gravity`` (3,) world [m/s^2].
+    """
+    weight_s = tool_mass * (R_world_sensor.T @ gravity)
+    out = np.empty(6)
+    out[:3] = -f_mj - weight_s
+    out[3:] = -n_mj - np.cross(tool_com, weight_s)
+    return out
+
+
+class FTSensorModel:
+    """Bias, white noise, first-order low-pass and delay on a true wrench (pure; 1 call/step)."""
+
+    def __init__(self, config: FTSensorConfig, dt: float, rng: np.random.Generator) -> None:
+        self.config = config
+        self._rng = rng
+        self._bias = np.asarray(config.bias, dtype=float)
+        self._std = np.array([config.noise_force_std] * 3 + [config.noise_torque_std] * 3)
+        self._noisy = bool(np.any(self._std > 0))
+        if config.cutoff_hz is None:
+            self._alpha = 1.0
+        else:
+            tau = 1.0 / (2.0 * np.pi * config.cutoff_hz)
+            self._alpha = dt / (dt + tau)
+        self._state: Array | None = None
+        self._delay: deque[Array] = deque(maxlen=config.delay_steps + 1)
+
+    def reset(self) -> None:
+        self._state = None
+        self._delay.clear()
+
+    def measure(self, true_wrench: Array) -> Array:
+        """The sensor output (6,) for this step's true wrench (6,)."""
+        raw = true_wrench + self._bias
+        if self._noisy:
+            raw = raw + self._rng.standard_normal(6) * self._std
+        if self._state is None or self._alpha >= 1.0:
+            self._state = raw.copy()
+        else:
+            self._state = self._state + self._alpha * (raw - self._state)
+        self._delay.append(self._state)
+        return self._delay[0].copy()

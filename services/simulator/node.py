@@ -1,0 +1,423 @@
+"""Simulator node: the MuJoCo simulator core on the bus, in paced lock-step or real time.
+
+Publishes, per step k: ``state/wrench`` (Wrench, state_seq k), then ``state/joint``
+(JointState seq = sim_step = k), and every ``truth_every`` steps ``sim/ground_truth``.
+Subscribes to ``cmd/torque`` and ``controller/mode`` (``enabled=true`` = re-enable request).
+
+Clocks (docs/runtime.md):
+- lockstep (default): the simulator is the clock master. After publishing state k it waits
+  for the TorqueCommand with ``answers_state_seq == k``, applies it, steps, never faster than
+  1 kHz of wall time (``--no-pace``: as fast as the loop goes). While waiting it re-publishes
+  state k every 100 ms (a late-joining or restarted controller picks it up; the controller
+  answers a state once). Before the first command arrives nothing is a fault (start-up). A
+  peer silent for ``--fault-after`` (1 s) is a fault: ``fault`` SafetyEvent, the robot steps in
+  safe hold at 1 kHz and status "fault"; recovery needs fresh answers again (the watchdog
+  core's rule) AND a re-enable (ControllerMode enabled=true, from the operator bridge on an
+  enable press or from the supervisor).
+- realtime: own 1 kHz clock, the newest command applied (zero-order hold). The watchdog core
+  counts the simulator's own steps since the last fresh command (fresh = a command not seen
+  before that answers one of the last ``--watchdog-steps`` states); N = 20 -> safe hold +
+  ``watchdog_trip`` event; recovery after fresh commands and a re-enable. After a stall of
+  the loop itself (> ``RESYNC_AFTER`` behind) the schedule is re-based on now (counted as a
+  resync), so it does not race to catch up; every late step is counted as an overrun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+from schemas import (
+    ControllerMode,
+    JointState,
+    SafetyEvent,
+    SimGroundTruth,
+    TorqueCommand,
+    Wrench,
+)
+from screwrail.bus import Bus
+from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.convert import floats, pose_msg, vec
+from screwrail.runtime.node import Node, serve
+from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
+from services.simulator.safety import EventKind, SafetyEventRecord
+from services.simulator.watchdog import Watchdog, WatchdogState
+
+log = logging.getLogger(__name__)
+
+SERVICE = "simulator"
+REPUBLISH_EVERY_S = 0.1
+RESYNC_AFTER_S = 0.02
+DEFAULT_SCENARIO = "door_free"
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """Simulator-node settings (flags / environment)."""
+
+    scenario: str = DEFAULT_SCENARIO
+    seed: int = 0
+    fault_after_s: float = 1.0
+    watchdog_steps: int = 20
+    truth_every: int = 10
+    max_steps: int = 0  # 0 = run until stopped
+    pace: bool = True
+    attached: bool | None = None
+
+
+class SimulatorNode(Node):
+    """Thin node around `services.simulator.core.Simulator`."""
+
+    def __init__(self, cfg: NodeConfig, bus: Bus, sim_cfg: SimNodeConfig) -> None:
+        super().__init__(cfg, bus)
+        self.sim_cfg = sim_cfg
+        self.sim = Simulator(
+            sim_cfg.scenario, config=SimConfig(seed=sim_cfg.seed, attached=sim_cfg.attached)
+        )
+        self.dt = self.sim.dt
+        self._cond = threading.Condition()
+        self._cmd: TorqueCommand | None = None  # newest command received
+        self._cmd_new = False  # newest not applied yet
+        self._last_cmd_seq = -1
+        self._re_enable = False
+        self._k_state_seq = self.key(JointState)
+        self._k_wrench = self.key(Wrench)
+        self._k_truth = self.key(SimGroundTruth)
+        self._k_event = self.key(SafetyEvent)
+        self.subscribe(TorqueCommand, self._on_command)
+        self.subscribe(ControllerMode, self._on_mode)
+        self.fault = False
+        self._fault_watchdog = Watchdog(limit_steps=sim_cfg.watchdog_steps)
+        self._rt_watchdog = Watchdog(limit_steps=sim_cfg.watchdog_steps)
+        self._state = self.sim.joint_state()
+        self._wrench = self.sim.last_wrench()
+
+    # ---- inputs (Zenoh threads) ----------------------------------------------------
+    def _on_command(self, msg: TorqueCommand) -> None:
+        with self._cond:
+            if self._cmd is not None and msg.seq <= self._last_cmd_seq:
+                self.count("commands_out_of_order")
+                return
+            self._last_cmd_seq = msg.seq
+            self._cmd = msg
+            self._cmd_new = True
+            self._cond.notify_all()
+        self.count("commands_received")
+
+    def _on_mode(self, msg: ControllerMode) -> None:
+        if msg.enabled:
+            with self._cond:
+                self._re_enable = True
+                self._cond.notify_all()
+            self.count("re_enable_requests")
+
+    # ---- outputs -------------------------------------------------------------------
+    def _publish_state(self, state: JointStateSample, wrench: WrenchSample, status: str) -> None:
+        self.bus.publish(
+            self._k_wrench,
+            Wrench(
+                seq=self.next_seq(self._k_wrench),
+                stamp=wrench.t,
+                force=floats(wrench.wrench[:3]),
+                torque=floats(wrench.wrench[3:]),
+                state_seq=wrench.state_seq,
+            ),
+        )
+        self.bus.publish(
+            self._k_state_seq,
+            JointState(
+                seq=state.seq,
+                stamp=state.t,
+                q=floats(state.q),
+                dq=floats(state.dq),
+                tau_measured=floats(state.tau_measured),
+                status=status,  # type: ignore[arg-type]
+                sim_step=state.seq,
+            ),
+        )
+
+    def _publish_truth(self) -> None:
+        gt = self.sim.ground_truth()
+        self.bus.publish(
+            self._k_truth,
+            SimGroundTruth(
+                seq=self.next_seq(self._k_truth),
+                stamp=gt.t,
+                tcp_pose=pose_msg(gt.T_base_tcp),
+                fixture_q={k: float(v) for k, v in gt.fixture_q.items()},
+                realised_pitch=gt.pitch_realised,
+                state_seq=gt.state_seq,
+            ),
+        )
+
+    def publish_event(self, rec: SafetyEventRecord) -> None:
+        """A core safety event -> SafetyEvent on events/safety."""
+        self.count(f"events.{rec.kind.value}")
+        log.warning("safety event at step %d: %s: %s", rec.sim_step, rec.kind.value, rec.detail)
+        self.bus.publish(
+            self._k_event,
+            SafetyEvent(
+                seq=self.next_seq(self._k_event),
+                stamp=rec.t,
+                kind=rec.kind.value,  # type: ignore[arg-type]
+                source=SERVICE,
+                detail=rec.detail[:1024],
+                values={k: float(v) for k, v in rec.values.items()},
+            ),
+        )
+
+    def _drain_core_events(self) -> None:
+        for rec in self.sim.drain_events():
+            self.publish_event(rec)
+
+    def _status(self, core_status: str) -> str:
+        return "fault" if self.fault else core_status
+
+    def _step(self, tau: object, hold: bool) -> None:
+        self._state, self._wrench = self.sim.step(None if hold else vec(tau), hold=hold)  # type: ignore[arg-type]
+        self._drain_core_events()
+        if self.sim_cfg.truth_every and self._state.seq % self.sim_cfg.truth_every == 0:
+            self._publish_truth()
+        self.count("steps")
+
+    def _take_re_enable(self) -> bool:
+        with self._cond:
+            r, self._re_enable = self._re_enable, False
+        return r
+
+    def _handle_re_enable(self, wd: Watchdog) -> None:
+        if not self._take_re_enable():
+            return
+        if self.sim.protective_stop_latched:
+            if not self.sim.re_enable():
+                self.count("re_enable_refused")
+            self._drain_core_events()
+        if wd.state is WatchdogState.TRIPPED:
+            rec = wd.re_enable(self.sim.sim_step, self.sim.t)
+            if rec is None:
+                self.count("re_enable_refused")
+                log.warning("re-enable refused: fresh commands are not flowing yet")
+            else:
+                self.fault = False
+                self.publish_event(rec)
+
+    def _done(self) -> bool:
+        m = self.sim_cfg.max_steps
+        return self.stop_event.is_set() or (m > 0 and self.sim.sim_step >= m)
+
+    # ---- lock-step -----------------------------------------------------------------
+    def run_lockstep(self) -> None:
+        """Paced lock-step loop (see module docstring)."""
+        started = False
+        next_deadline = time.perf_counter()
+        while not self._done():
+            k = self._state.seq
+            self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
+            if self.fault:
+                next_deadline = self._fault_step(next_deadline)
+                continue
+            cmd = self._wait_answer(k, started)
+            if cmd is None:
+                if self.stop_event.is_set():
+                    break
+                self._enter_fault(k)
+                continue
+            started = True
+            if self.sim_cfg.pace:
+                next_deadline = _sleep_until(next_deadline + self.dt)
+            self._step(cmd.tau, hold=False)
+        self._publish_final()
+
+    def _wait_answer(self, k: int, started: bool) -> TorqueCommand | None:
+        """The command answering state k; None after the fault limit (or when stopping)."""
+        t_start = time.monotonic()
+        last_pub = t_start
+        with self._cond:
+            while True:
+                cmd = self._cmd
+                if cmd is not None and self._cmd_new and cmd.answers_state_seq == k:
+                    self._cmd_new = False
+                    return cmd
+                if cmd is not None and self._cmd_new and cmd.answers_state_seq != k:
+                    self._cmd_new = False
+                    self.count("stale_commands")  # answers an older state: never applied
+                now = time.monotonic()
+                if self.stop_event.is_set():
+                    return None
+                if started and now - t_start > self.sim_cfg.fault_after_s:
+                    return None
+                if now - last_pub >= REPUBLISH_EVERY_S:
+                    last_pub = now
+                    self.count("state_republished")
+                    self._cond.release()
+                    try:
+                        self._publish_state(self._state, self._wrench, self._state.status.value)
+                    finally:
+                        self._cond.acquire()
+                self._cond.wait(timeout=0.02)
+
+    def _enter_fault(self, k: int) -> None:
+        self.fault = True
+        wd = self._fault_watchdog
+        wd.state = WatchdogState.TRIPPED
+        wd.trips += 1
+        wd.commands_since_trip = 0
+        wd.steps_since_command = wd.limit_steps
+        self.publish_event(
+            SafetyEventRecord(
+                self.sim.t,
+                k,
+                EventKind.FAULT,
+                f"no torque command answering state {k} for {self.sim_cfg.fault_after_s} s: "
+                "peer silent, safe hold until fresh commands and a re-enable",
+                {"silent_s": self.sim_cfg.fault_after_s},
+            )
+        )
+
+    def _fault_step(self, next_deadline: float) -> float:
+        """One safe-hold step of a faulted lock-step run, on the simulator's own 1 kHz clock."""
+        wd = self._fault_watchdog
+        next_deadline = _sleep_until(next_deadline + self.dt)
+        with self._cond:
+            cmd, new = self._cmd, self._cmd_new
+            self._cmd_new = False
+        if cmd is not None and new and cmd.answers_state_seq >= self._state.seq - wd.limit_steps:
+            wd.fresh_command()
+        self._handle_re_enable(wd)
+        if not self.fault:
+            return next_deadline
+        self._step(None, hold=True)
+        wd.tick(self._state.seq, self._state.t)
+        return next_deadline
+
+    # ---- real time -----------------------------------------------------------------
+    def run_realtime(self) -> None:
+        """Own 1 kHz clock, zero-order hold, watchdog on own steps (module docstring)."""
+        wd = self._rt_watchdog
+        deadline = time.perf_counter()
+        while not self._done():
+            self._publish_state(self._state, self._wrench, self._state.status.value)
+            deadline += self.dt
+            now = time.perf_counter()
+            if now > deadline:
+                self.count("overruns")
+                if now - deadline > RESYNC_AFTER_S:
+                    self.count("resyncs")
+                    deadline = now
+            else:
+                time.sleep(deadline - now)
+            with self._cond:
+                cmd, new = self._cmd, self._cmd_new
+                self._cmd_new = False
+            k = self._state.seq
+            if cmd is not None and new:
+                if cmd.answers_state_seq >= k - wd.limit_steps:
+                    wd.fresh_command()
+                else:
+                    self.count("stale_commands")
+            self._handle_re_enable(wd)
+            hold = wd.hold or cmd is None
+            self._step(None if hold else cmd.tau, hold=hold)  # type: ignore[union-attr]
+            rec = wd.tick(self._state.seq, self._state.t)
+            if rec is not None:
+                self.publish_event(rec)
+        self._publish_final()
+
+    def run(self) -> None:
+        self.start_stats()
+        if self.cfg.clock == "realtime":
+            self.run_realtime()
+        else:
+            self.run_lockstep()
+
+    def counters(self) -> dict[str, int]:
+        out = super().counters()
+        c = self.sim.counters
+        out.update(
+            {
+                "sim.steps": c.steps,
+                "sim.torque_clipped_steps": c.torque_clipped_steps,
+                "sim.safe_hold_steps": c.safe_hold_steps,
+                "sim.protective_stops": c.protective_stops,
+                "sim.rejected_commands": c.rejected_commands,
+                "sim_step": self.sim.sim_step,
+                "watchdog_trips": self._rt_watchdog.trips,
+                "lockstep_faults": self._fault_watchdog.trips,
+            }
+        )
+        return out
+
+    def _publish_final(self) -> None:
+        """The state after the last step (observers see where the run ended)."""
+        self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
+        self.log_summary()
+
+    def log_summary(self) -> None:
+        log.info("simulator stopped at step %d: %s", self.sim.sim_step, self.counters())
+
+
+def _sleep_until(deadline: float) -> float:
+    """Sleep until `deadline` (perf_counter); if already late by > RESYNC_AFTER_S, re-base."""
+    now = time.perf_counter()
+    if deadline > now:
+        time.sleep(deadline - now)
+        return deadline
+    return now if now - deadline > RESYNC_AFTER_S else deadline
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser)
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
+    parser.add_argument("--seed", type=int, default=int(env("SCREWRAIL_SEED", "0")))
+    parser.add_argument(
+        "--fault-after",
+        type=float,
+        default=1.0,
+        help="lock-step: a peer silent this long [s] is a fault",
+    )
+    parser.add_argument(
+        "--watchdog-steps",
+        type=int,
+        default=20,
+        help="realtime: own steps without a fresh command before safe hold",
+    )
+    parser.add_argument(
+        "--truth-every",
+        type=int,
+        default=10,
+        help="publish sim/ground_truth every N steps (0 = never)",
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=int(env("SIM_MAX_STEPS", "0")),
+        help="stop (exit 0) after this many steps; 0 = run until stopped",
+    )
+    parser.add_argument(
+        "--no-pace",
+        dest="pace",
+        action="store_false",
+        help="lock-step as fast as possible (no 1 kHz wall-clock pacing)",
+    )
+    parser.add_argument("--attached", choices=("scene", "yes", "no"), default="scene")
+
+
+def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
+    return SimNodeConfig(
+        scenario=args.scenario,
+        seed=args.seed,
+        fault_after_s=args.fault_after,
+        watchdog_steps=args.watchdog_steps,
+        truth_every=args.truth_every,
+        max_steps=args.max_steps,
+        pace=args.pace,
+        attached=None if args.attached == "scene" else args.attached == "yes",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    sim_cfg = sim_node_config(args)
+    return serve(node_config(SERVICE, args), lambda c, b: SimulatorNode(c, b, sim_cfg))
