@@ -36,8 +36,6 @@ Callback = Callable[[str, Message], None]
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where the router listens and clients connect unless configured (loopback only)."""
 
-FAST_RATE = "1 kHz"
-"""Keys whose table rate is this get express (unbatched), real-time-priority publishers."""
 
 _LOG_EVERY_S = 5.0
 
@@ -293,7 +291,7 @@ class _ZenohSubscription:
 class ZenohBus(_BusBase):
     """A bus over one Zenoh session (client of a router by default).
 
-    Publishers are declared once per key: 1 kHz keys (schemas.keys rate "1 kHz") are express
+    Publishers are declared once per key: motion-path keys (KeySpec.realtime) are express
     (no batching) at Priority.REAL_TIME; other keys are batched at Priority.DATA. All are
     reliable with congestion control BLOCK: in paced lock-step a dropped torque command would
     stall the loop for the fault limit, and the freshness rules (not drops) handle lateness.
@@ -328,7 +326,7 @@ class ZenohBus(_BusBase):
             return pub
         z = self._zenoh
         try:
-            fast = resolve(key).spec.rate == FAST_RATE
+            fast = resolve(key).spec.realtime
         except SchemaError:
             fast = False  # publish_raw on a key outside the table
         with self._lock:

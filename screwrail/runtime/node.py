@@ -40,7 +40,7 @@ class Node:
         self.stop_event = threading.Event()
         self._seq: Counter[str] = Counter()
         self._counters: Counter[str] = Counter()
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # re-entrant: handlers hold it while counting
         self._stats_thread: threading.Thread | None = None
 
     # ---- keys and messages -----------------------------------------------------------

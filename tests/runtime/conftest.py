@@ -70,3 +70,33 @@ def router(tmp_path: Path) -> Iterator[str]:
         yield endpoint
     finally:
         stop_process(proc)
+
+
+class Processes:
+    """Spawns `python -m screwrail.runtime.cli ...` children; all killed at teardown."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def spawn(self, args: list[str], name: str, **env: str) -> subprocess.Popen[bytes]:
+        proc = spawn(args, self.log_dir / f"{name}.log", **env)
+        self.procs.append(proc)
+        return proc
+
+    def log(self, name: str) -> str:
+        path = self.log_dir / f"{name}.log"
+        return path.read_text(errors="replace")[-4000:] if path.exists() else ""
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.procs):
+            stop_process(proc)
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Processes]:
+    p = Processes(tmp_path)
+    try:
+        yield p
+    finally:
+        p.stop_all()

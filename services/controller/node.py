@@ -1,0 +1,287 @@
+"""Controller node: the controller core on the bus, one step per joint state.
+
+Inputs: ``state/joint`` + ``state/wrench`` (joined by state seq), ``reshaper/setpoint``,
+``identifier/constraint``, ``controller/mode``. Outputs per state k: ``state/tcp`` (TcpState
+answering k, published as soon as state k is in: it needs no setpoint), then
+``cmd/torque`` (TorqueCommand answering k); ``operator/haptic`` + ``events/safety`` on a
+haptic-warning rising edge.
+
+Freshness (the controller never acts on stale input):
+- state: each state seq is answered once; an older seq is dropped (counted); a repeated seq
+  (the simulator re-publishes while it waits) gets the cached answer, never a second step.
+- the wrench must belong to the same state (``state_seq == k``); the state waits for it.
+- setpoint, lock-step with ``--tick-every N`` (N = 20 in the full stack): state k with
+  k % N == 0 is answered only once the setpoint for that tick has arrived (Setpoint.stamp ==
+  k·dt: the chain bridge -> reshaper carries the simulator time of the tick), and it applies
+  from step k on. With N = 0 (no operator chain) the controller holds the pose it was seeded
+  at. Real time: a setpoint older than ``--setpoint-max-age`` (receiver clock) is stale: the
+  controller latches the measured TCP pose and holds it (counted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from robots import indy7
+from schemas import (
+    ConstraintEstimate,
+    ControllerMode,
+    HapticFeedback,
+    JointState,
+    SafetyEvent,
+    Setpoint,
+    TcpState,
+    TorqueCommand,
+    Wrench,
+)
+from screwrail.bus import Bus
+from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.node import Node, serve
+from se3 import ConstraintLine
+from services.controller.controller import Controller, make_controller
+from services.controller.records import ControllerError, ControlSetpoint, RobotSample
+
+log = logging.getLogger(__name__)
+
+SERVICE = "controller"
+DT = 1e-3
+WRENCH_BUFFER = 64
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    mode: str = "N1"
+    tick_every: int = 0  # lock-step setpoint ticks (simulator steps); 0 = none
+    setpoint_max_age_s: float = 0.2  # real time: older setpoints are stale
+    haptic_strength: float = 0.8
+    haptic_duration_s: float = 0.3
+
+
+def tick_of(stamp: float, dt: float = DT) -> int:
+    """The simulator step a lock-step stamp (k·dt) names."""
+    return int(round(stamp / dt))
+
+
+def control_setpoint(sp: Setpoint, line: ConstraintLine | None) -> ControlSetpoint:
+    """Wire Setpoint (+ the constraint in force) -> the core's ControlSetpoint."""
+    return ControlSetpoint(
+        pose_des=pose_matrix(sp.pose_des),
+        t0=pose_matrix(sp.t0),
+        lambda_des=vec(sp.lambda_des),
+        constraint=line,
+        constrained=sp.constrained,
+    )
+
+
+def constraint_line(msg: ConstraintEstimate) -> ConstraintLine:
+    """Wire ConstraintEstimate -> se3.ConstraintLine (the one path function)."""
+    return ConstraintLine(pose_matrix(msg.t0), vec(msg.line), vec(msg.lambda_bar), msg.rho)
+
+
+class ControllerNode(Node):
+    """Thin node around `services.controller.controller.Controller`."""
+
+    def __init__(
+        self,
+        cfg: NodeConfig,
+        bus: Bus,
+        node_cfg: ControllerNodeConfig,
+        controller: Controller | None = None,
+        clock: object = time.monotonic,
+    ) -> None:
+        super().__init__(cfg, bus)
+        self.node_cfg = node_cfg
+        self.core = controller or make_controller(node_cfg.mode, indy7.pinocchio_model())
+        self._clock = clock
+        self._wrenches: dict[int, Wrench] = {}
+        self._pending: JointState | None = None  # state waiting for its wrench / tick setpoint
+        self._last_k = -1
+        self._last_answer: TorqueCommand | None = None
+        self._tcp_published = -1
+        self._setpoints: dict[int, Setpoint] = {}  # lock-step: tick -> setpoint
+        self._setpoint: ControlSetpoint | None = None
+        self._setpoint_rx = 0.0
+        self._setpoint_stale = False
+        self._line: ConstraintLine | None = None
+        self._mode: str | None = None
+        self._haptic = False
+        self._k_tcp = self.key(TcpState)
+        self._k_tau = self.key(TorqueCommand)
+        self.subscribe(Wrench, self._on_wrench)
+        self.subscribe(JointState, self._on_state)
+        self.subscribe(Setpoint, self._on_setpoint)
+        self.subscribe(ConstraintEstimate, self._on_constraint)
+        self.subscribe(ControllerMode, self._on_mode)
+
+    # ---- inputs ------------------------------------------------------------------
+    def _on_wrench(self, msg: Wrench) -> None:
+        with self._lock:
+            self._wrenches[msg.state_seq] = msg
+            if len(self._wrenches) > WRENCH_BUFFER:
+                for s in sorted(self._wrenches)[: len(self._wrenches) - WRENCH_BUFFER]:
+                    del self._wrenches[s]
+            self._try_pending()
+
+    def _on_state(self, msg: JointState) -> None:
+        with self._lock:
+            k = msg.seq
+            if k == self._last_k and self._last_answer is not None:
+                self.count("duplicate_states")
+                self.bus.publish(self._k_tau, self._last_answer)
+                return
+            if k <= self._last_k:
+                self.count("old_states")
+                return
+            if self._pending is not None and self._pending.seq < k:
+                self.count("states_superseded")  # never answered: a newer state is here
+            self._pending = msg
+            self._try_pending()
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        with self._lock:
+            self.count("setpoints")
+            if self.node_cfg.tick_every > 0 and self.cfg.clock == "lockstep":
+                self._setpoints[tick_of(msg.stamp)] = msg
+                self._try_pending()
+            else:
+                self._setpoint = control_setpoint(msg, self._line)
+                self._setpoint_rx = self._now()
+                self._setpoint_stale = False
+
+    def _on_constraint(self, msg: ConstraintEstimate) -> None:
+        try:
+            line = constraint_line(msg)
+        except (ValueError, ControllerError) as exc:
+            self.count("constraints_rejected")
+            log.warning("constraint estimate seq %d rejected: %s", msg.seq, exc)
+            return
+        with self._lock:
+            self._line = line
+            self.count("constraints")
+
+    def _on_mode(self, msg: ControllerMode) -> None:
+        with self._lock:
+            self._mode = msg.mode if msg.enabled else "hold"
+            self.count("mode_requests")
+
+    def _now(self) -> float:
+        return float(self._clock())  # type: ignore[operator]
+
+    # ---- the step ----------------------------------------------------------------
+    def _try_pending(self) -> None:
+        st = self._pending
+        if st is None:
+            return
+        k = st.seq
+        w = self._wrenches.get(k)
+        if w is None:
+            return  # its wrench is on the way (published just before it)
+        if self._tcp_published < k:
+            self._publish_tcp(st)
+        tick = self.node_cfg.tick_every
+        if tick > 0 and self.cfg.clock == "lockstep" and k % tick == 0:
+            sp = self._setpoints.pop(k, None)
+            if sp is None:
+                return  # wait for this tick's setpoint (the chain is keyed to step k)
+            for old in [t for t in self._setpoints if t < k]:
+                del self._setpoints[old]
+                self.count("setpoints_unused")
+            self._setpoint = control_setpoint(sp, self._line)
+        self._pending = None
+        self._answer(st, w)
+
+    def _publish_tcp(self, st: JointState) -> None:
+        T, V = self.core.evaluator.tcp_state(vec(st.q), vec(st.dq))
+        self.bus.publish(
+            self._k_tcp,
+            TcpState(
+                seq=self.next_seq(self._k_tcp),
+                stamp=st.stamp,
+                pose=pose_msg(T),
+                twist=floats(V),
+                answers_state_seq=st.seq,
+            ),
+        )
+        self._tcp_published = st.seq
+        self._T_tcp = T
+
+    def _current_setpoint(self) -> ControlSetpoint | None:
+        if (
+            self.cfg.clock == "realtime"
+            and self._setpoint is not None
+            and not self._setpoint_stale
+            and self._now() - self._setpoint_rx > self.node_cfg.setpoint_max_age_s
+        ):
+            self._setpoint_stale = True
+            self.count("setpoint_stale")
+            self._setpoint = ControlSetpoint(pose_des=self._T_tcp.copy())
+        return self._setpoint
+
+    def _answer(self, st: JointState, w: Wrench) -> None:
+        sample = RobotSample(
+            q=vec(st.q), dq=vec(st.dq), wrench=np.concatenate([vec(w.force), vec(w.torque)])
+        )
+        if st.status != "ok" and self._mode != "hold":
+            # the robot is held by its own safety: keep the nominal robot on the real one,
+            # so leaving the hold never jumps (re-seed on the next ok state)
+            self.core.reset()
+            self.count("states_not_ok")
+        mode, self._mode = self._mode, None
+        try:
+            out = self.core.step(sample, self._current_setpoint(), mode=mode, dt=DT)
+        except ControllerError as exc:
+            self.count("core_errors")
+            log.error("controller core rejected state %d: %s; holding", st.seq, exc)
+            self.core.set_mode("hold")
+            out = self.core.step(sample, None, dt=DT)
+        cmd = TorqueCommand(
+            seq=self.next_seq(self._k_tau), stamp=st.stamp, tau=floats(out.tau),
+            answers_state_seq=st.seq,
+        )
+        self.bus.publish(self._k_tau, cmd)
+        self._last_k = st.seq
+        self._last_answer = cmd
+        self.count("commands")
+        if out.haptic_warning and not self._haptic:
+            self._warn(st, sample.wrench)
+        self._haptic = out.haptic_warning
+
+    def _warn(self, st: JointState, wrench: np.ndarray) -> None:
+        fn, nn = float(np.linalg.norm(wrench[:3])), float(np.linalg.norm(wrench[3:]))
+        self.count("haptic_warnings")
+        kh, ke = self.key(HapticFeedback), self.key(SafetyEvent)
+        self.bus.publish(kh, HapticFeedback(
+            seq=self.next_seq(kh), stamp=st.stamp, strength=self.node_cfg.haptic_strength,
+            duration_s=self.node_cfg.haptic_duration_s, reason="wrench_warning"))
+        self.bus.publish(ke, SafetyEvent(
+            seq=self.next_seq(ke), stamp=st.stamp, kind="haptic_warning", source=SERVICE,
+            detail=f"wrench |f| = {fn:.1f} N, |n| = {nn:.1f} Nm above the vibration threshold",
+            values={"force_norm_N": fn, "moment_norm_Nm": nn}))
+
+    def counters(self) -> dict[str, int]:
+        out = super().counters()
+        out["last_answered_state"] = max(self._last_k, 0)
+        return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser)
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "N1"),
+                        help="initial configuration N1..N4, C1..C4, IDENT, hold")
+    parser.add_argument("--tick-every", type=int, default=int(env("SCREWRAIL_TICK_EVERY", "0")),
+                        help="lock-step: wait at every Nth state for that tick's setpoint")
+    parser.add_argument("--setpoint-max-age", type=float, default=0.2,
+                        help="realtime: a setpoint older than this [s] is stale")
+
+
+def run(args: argparse.Namespace) -> int:
+    ncfg = ControllerNodeConfig(
+        mode=args.mode, tick_every=args.tick_every, setpoint_max_age_s=args.setpoint_max_age
+    )
+    return serve(node_config(SERVICE, args), lambda c, b: ControllerNode(c, b, ncfg))
