@@ -7,6 +7,10 @@ rr.dataframe module is gone in 0.41 and ChunkStore.reader() needs datafusion, no
 from __future__ import annotations
 
 import math
+import socket
+import subprocess
+import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -16,7 +20,7 @@ import pytest
 import rerun.chunk as rrc
 
 from schemas import JointState, Message, key_for
-from screwrail.bus import InMemoryBus
+from screwrail.bus import InMemoryBus, ZenohBus, open_router
 from services.telemetry import Telemetry, TelemetryConfig, open_recording, paths
 from services.telemetry.core import path_alphas
 from services.telemetry.node import TelemetryNode
@@ -230,3 +234,64 @@ def test_outputs_and_config_are_checked(tmp_path: Path) -> None:
     with pytest.raises(TypeError, match="known: "):
         telemetry.handle("screwrail/indy7/state/joint", Message(seq=0, stamp=0.0, type="x"), 0.0)
     telemetry.close()
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _without_mode(core: Telemetry) -> int:
+    return sum(n for t, n in core.counts().handled.items() if t != "controller_mode")
+
+
+def test_node_over_real_zenoh(tmp_path: Path) -> None:
+    """Router, telemetry node and a publisher as Zenoh sessions on loopback."""
+    session = replace(SESSION, duration_s=0.05)
+    sent = list(door_messages(session))
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    path = tmp_path / "zenoh.rrd"
+    router = open_router([endpoint])
+    try:
+        with ZenohBus.connect(endpoint) as sub_bus, ZenohBus.connect(endpoint) as pub_bus:
+            core = Telemetry(open_recording(record=path))
+            node = TelemetryNode(sub_bus, core, session.robot)
+            node.start()
+            mode_key, mode_msg, _ = sent[0]
+            deadline = time.monotonic() + 10  # bounded wait for the subscription to propagate
+            while not core.counts().handled and time.monotonic() < deadline:
+                pub_bus.publish(mode_key, mode_msg)
+                time.sleep(0.05)
+            assert core.counts().handled, "nothing reached telemetry through the router in 10 s"
+            # the probe above may still have mode messages in flight: count the others
+            expected = sum(1 for _, m, _ in sent if m.type != "controller_mode")
+            for key, msg, _ in sent[1:]:
+                pub_bus.publish(key, msg)
+            pub_bus.publish_raw(key_for(JointState, session.robot), b"\xff")
+            deadline = time.monotonic() + 20
+            while (_without_mode(core) < expected
+                   or not sub_bus.stats.get("rejected.invalid_json")) and (
+                    time.monotonic() < deadline):
+                time.sleep(0.05)
+            got = _without_mode(core)
+            node.publish_stats()
+            node.close()
+    finally:
+        router.close()
+    assert got == expected  # lossless, nothing extra
+    assert sub_bus.stats.get("rejected.invalid_json") == 1
+    _, chunks = read(path)
+    assert scalars(chunks, f"{paths.TELEMETRY}/rejected.invalid_json").values == [1.0]
+    tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
+    assert len(tcp.times) == math.ceil(session.steps / TelemetryConfig().decimation)
+
+
+def test_rerun_cli_verifies_the_recording(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    path, _, _ = recording
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    done = subprocess.run([str(rerun_cli), "rrd", "verify", str(path)], capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "verified without error" in done.stdout + done.stderr
