@@ -117,9 +117,16 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self._hold = SafeHold(indy7.RobotModel(), np.asarray(self.config.hold_damping, float))
         self._tau_max = np.asarray(self.config.torque_limits, dtype=float)
+        self._tau_min = -self._tau_max
         self._gravity = np.array(self.model.opt.gravity)
         self._fx_names = [n for n in (SLIDE_JOINT, HINGE_JOINT) if n in self.index.fixture_qpos]
         self._fx_adr = [self.index.fixture_qpos[n] for n in self._fx_names]
+        # the arm's joints come first in the plant: slices are cheaper than fancy indexing
+        if not (
+            np.array_equal(self.index.arm_qpos, np.arange(6))
+            and np.array_equal(self.index.arm_dof, np.arange(6))
+        ):
+            raise RuntimeError(f"arm joints are not the plant's first six: {self.index}")
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -162,12 +169,12 @@ class Simulator:
 
     def joint_state(self) -> JointStateSample:
         """The current joint state sample (no stepping)."""
-        d, ix = self.data, self.index
+        d = self.data
         return JointStateSample(
             self._step,
             self.t,
-            d.qpos[ix.arm_qpos].copy(),
-            d.qvel[ix.arm_dof].copy(),
+            d.qpos[:6].copy(),
+            d.qvel[:6].copy(),
             self._last_tau.copy(),
             self._last_status,
         )
@@ -190,13 +197,13 @@ class Simulator:
     # ------------------------------------------------------------------ step
     def step(self, tau: Array | None, hold: bool = False) -> tuple[JointStateSample, WrenchSample]:
         """Apply ``tau`` (6,) [N m, gravity included] for dt; ``None``/``hold`` -> safe hold."""
-        d, ix = self.data, self.index
-        q = d.qpos[ix.arm_qpos]
-        dq = d.qvel[ix.arm_dof]
+        d = self.data
+        q = d.qpos[:6]
+        dq = d.qvel[:6]
         in_hold = hold or self._latched or tau is None
         if not in_hold:
             cmd = np.asarray(tau, dtype=float)
-            if cmd.shape != (6,) or not np.all(np.isfinite(cmd)):
+            if cmd.shape != (6,) or not np.isfinite(cmd).all():
                 self.counters.rejected_commands += 1
                 in_hold = True
         if in_hold:
@@ -204,8 +211,8 @@ class Simulator:
             self.counters.safe_hold_steps += 1
         else:
             applied = cmd
-        clipped = np.clip(applied, -self._tau_max, self._tau_max)
-        if np.any(clipped != applied):
+        clipped = np.minimum(np.maximum(applied, self._tau_min), self._tau_max)
+        if (clipped != applied).any():
             self.counters.torque_clipped_steps += 1
         d.ctrl[:6] = clipped
         mujoco.mj_step(self.model, d)  # sensors/site frames: start of step; qpos: end

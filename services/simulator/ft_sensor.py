@@ -36,10 +36,16 @@ def environment_wrench(
     ``tool_mass`` [kg] and ``tool_com`` (3,) [m, sensor frame] of the subtree below the sensor;
     ``gravity`` (3,) world [m/s^2].
     """
-    weight_s = tool_mass * (R_world_sensor.T @ gravity)
+    wx, wy, wz = tool_mass * (gravity @ R_world_sensor)  # = m R^T g
+    cx, cy, cz = tool_com
     out = np.empty(6)
-    out[:3] = -f_mj - weight_s
-    out[3:] = -n_mj - np.cross(tool_com, weight_s)
+    out[0] = -f_mj[0] - wx
+    out[1] = -f_mj[1] - wy
+    out[2] = -f_mj[2] - wz
+    # n = -n_mj - c x w (np.cross costs ~50 us here; written out)
+    out[3] = -n_mj[0] - (cy * wz - cz * wy)
+    out[4] = -n_mj[1] - (cz * wx - cx * wz)
+    out[5] = -n_mj[2] - (cx * wy - cy * wx)
     return out
 
 

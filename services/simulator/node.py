@@ -42,6 +42,7 @@ from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_msg, vec
 from screwrail.runtime.node import Node, serve
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
 from services.simulator.safety import EventKind, SafetyEventRecord
 from services.simulator.watchdog import Watchdog, WatchdogState
@@ -51,7 +52,6 @@ log = logging.getLogger(__name__)
 SERVICE = "simulator"
 REPUBLISH_EVERY_S = 0.1
 RESYNC_AFTER_S = 0.02
-DEFAULT_SCENARIO = "door_free"
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,8 @@ class SimulatorNode(Node):
         super().__init__(cfg, bus)
         self.sim_cfg = sim_cfg
         self.sim = Simulator(
-            sim_cfg.scenario, config=SimConfig(seed=sim_cfg.seed, attached=sim_cfg.attached)
+            get_scenario(sim_cfg.scenario).get_scene(),
+            config=SimConfig(seed=sim_cfg.seed, attached=sim_cfg.attached),
         )
         self.dt = self.sim.dt
         self._cond = threading.Condition()
