@@ -9,6 +9,7 @@ Used by experiments, telemetry and tests alike:
 from services.metrics.contact import (
     PROTECTIVE_STOP,
     EventCounts,
+    HasKind,
     WrenchStats,
     count_events,
     count_protective_stops,
@@ -29,6 +30,7 @@ __all__ = [
     "Deviation",
     "DeviationReport",
     "EventCounts",
+    "HasKind",
     "WrenchStats",
     "constraint_line_from_screw",
     "count_events",

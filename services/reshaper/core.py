@@ -107,10 +107,6 @@ def _same_line(a: se3.ConstraintLine | None, b: se3.ConstraintLine | None) -> bo
     )
 
 
-def _rotation(T: Array) -> float:
-    return float(se3.rotation_angle(T[:3, :3]))
-
-
 class Reshaper:
     """Projection filter with hand-over, hold and branch tracking (paper III-C).
 
@@ -205,11 +201,12 @@ class Reshaper:
                 # Re-anchoring moved the target (lam_perp != 0): blend that step too.
                 T_from = self._blend(T_before, t)
         else:
-            if (
-                self._mode is not Mode.PASSTHROUGH
-                or self._pass_T0 is None
-                or _rotation(se3.inverse(self._pass_T0) @ cmd.T_cmd) > cfg.reanchor_angle
-            ):
+            lam_cmd = np.zeros(6)
+            if self._mode is Mode.PASSTHROUGH and self._pass_T0 is not None:
+                lam_cmd = se3.log(se3.inverse(self._pass_T0) @ cmd.T_cmd)
+                if float(np.linalg.norm(lam_cmd[3:])) > cfg.reanchor_angle:
+                    self._pass_T0, lam_cmd = None, np.zeros(6)
+            if self._mode is not Mode.PASSTHROUGH or self._pass_T0 is None:
                 self._pass_T0 = cmd.T_cmd  # (re-)anchor the passthrough frame
             T_target, alpha_local = cmd.T_cmd, 0.0
 
@@ -234,7 +231,7 @@ class Reshaper:
         else:
             assert self._pass_T0 is not None
             line, T0, alpha = None, self._pass_T0, 0.0
-            lam = se3.log(se3.inverse(T0) @ T_des)
+            lam = se3.log(se3.inverse(T0) @ T_des) if blending else lam_cmd
 
         self._mode = mode
         self._holding = False

@@ -99,7 +99,8 @@ def test_projection_corners(line: se3.ConstraintLine) -> None:
     ]
     for T_cmd in corners:
         out = _project_once(line, T_cmd)
-        np.testing.assert_allclose(out.lambda_des, out.line.lambda_at(out.alpha_local),  # type: ignore[union-attr]
+        assert out.line is not None
+        np.testing.assert_allclose(out.lambda_des, out.line.lambda_at(out.alpha_local),
                                    atol=1e-9)
     # Metric corners: rho very small (rotation-dominated) and very large (position-dominated).
     for rho in (1e-3, 10.0):
