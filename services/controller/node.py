@@ -41,7 +41,7 @@ from schemas import (
 )
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
-from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.node import Node, serve
 from se3 import ConstraintLine
 from services.controller.controller import Controller, make_controller
@@ -77,11 +77,6 @@ def control_setpoint(sp: Setpoint, line: ConstraintLine | None) -> ControlSetpoi
         constraint=line,
         constrained=sp.constrained,
     )
-
-
-def constraint_line(msg: ConstraintEstimate) -> ConstraintLine:
-    """Wire ConstraintEstimate -> se3.ConstraintLine (the one path function)."""
-    return ConstraintLine(pose_matrix(msg.t0), vec(msg.line), vec(msg.lambda_bar), msg.rho)
 
 
 class ControllerNode(Node):
@@ -137,6 +132,14 @@ class ControllerNode(Node):
                 return
             if k <= self._last_k:
                 self.count("old_states")
+                return
+            if self._pending is not None and self._pending.seq == k:
+                # re-published while we wait (e.g. for a tick's setpoint): say TcpState again,
+                # a late-joining bridge needs it to start the tick's chain
+                self.count("duplicate_pending_states")
+                if self._tcp_published == k:
+                    self._publish_tcp(self._pending)
+                self._try_pending()
                 return
             if self._pending is not None and self._pending.seq < k:
                 self.count("states_superseded")  # never answered: a newer state is here

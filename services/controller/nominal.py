@@ -1,0 +1,70 @@
+"""The nominal robot (proxy) of the admittance structure, integrated every control period.
+
+    M(q_n) q̈_n + C(q_n, q̇_n) q̇_n + g(q_n) = τ_c + J_ft(q_n)ᵀ F_ext + τ_fb
+
+F_ext is the measured wrench the environment exerts on the tool (f, n), at the F/T sensor
+origin, in the sensor frame; J_ft is the LOCAL Jacobian of the ``ft_sensor`` frame, so
+J_ftᵀ F_ext is its joint torque: a push on the tool makes the nominal robot yield along the
+push (tested), which is the admittance. Integration: ABA + semi-implicit Euler,
+q̇_n⁺ = q̇_n + dt q̈_n, q_n⁺ = q_n + dt q̇_n⁺; the velocity update that includes τ_fb is the
+implicit one of `energy_flow.py`. Seeded from the real robot at start and restart
+(q_n = q, q̇_n = q̇; the NRIC integral is reset by its owner).
+
+Wrench dead band (our addition): F_ext enters through a soft dead zone on |f| and |n|
+separately, f' = f (1 − δ_f/|f|) for |f| > δ_f, else 0 (continuous). A tared F/T sensor keeps
+a residual offset; without the dead band the admittance yields to it: with the default
+scenario's 0.54 N residual bias the nominal robot of N3 settles ~2.3 mm off the path
+(task inertia × K_p,se3 ≈ 225 N/m). δ_f = 1 N, δ_n = 0.1 Nm, below the 30 N / 15 Nm warning
+levels by far.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.controller.kinematics import ModelEvaluator
+from services.controller.records import Array, ControllerError, ModelTerms
+
+WRENCH_DEADBAND = (1.0, 0.1)  # (δ_f [N], δ_n [Nm])
+
+
+def soft_deadband(x: Array, delta: float) -> Array:
+    """x (1 − δ/|x|) for |x| > δ, else 0 (continuous, direction kept)."""
+    n = float(np.sqrt(x @ x))
+    if n <= delta:
+        return np.zeros_like(x)
+    return x * (1.0 - delta / n)
+
+
+@dataclass
+class NominalRobot:
+    """State (q_n, q̇_n) of the proxy; ``seeded`` is False until the first real sample."""
+
+    evaluator: ModelEvaluator
+    q: Array = field(default_factory=lambda: np.zeros(6))  # [rad]
+    dq: Array = field(default_factory=lambda: np.zeros(6))  # [rad/s]
+    seeded: bool = False
+    deadband: tuple[float, float] = WRENCH_DEADBAND
+
+    def seed(self, q: Array, dq: Array) -> None:
+        """q_n = q, q̇_n = q̇ (start/restart)."""
+        self.q, self.dq, self.seeded = np.array(q, float), np.array(dq, float), True
+
+    def external_torque(self, terms: ModelTerms, wrench: Array) -> Array:
+        """J_ft(q_n)ᵀ F_ext (6,) [Nm], F_ext through the dead band."""
+        f = soft_deadband(wrench[:3], self.deadband[0])
+        n = soft_deadband(wrench[3:], self.deadband[1])
+        return terms.J_ft.T @ np.concatenate([f, n])
+
+    def free_velocity(self, tau: Array, dt: float) -> Array:
+        """q̇_n + dt ABA(q_n, q̇_n, τ): the velocity after the step without τ_fb."""
+        return self.dq + dt * self.evaluator.forward_dynamics(self.q, self.dq, tau)
+
+    def advance(self, dq_next: Array, dt: float) -> None:
+        """Semi-implicit Euler position update with the solved velocity."""
+        if not np.all(np.isfinite(dq_next)):
+            raise ControllerError(f"nominal velocity not finite: {dq_next}")
+        self.dq = dq_next
+        self.q = self.q + dt * dq_next

@@ -1,0 +1,97 @@
+"""Bounded, predictable behaviour: joint-limit slowdown, torque saturation, haptic warning,
+and the mode-switch torque rate limit.
+
+Joint guard (added to τ_c, so the nominal robot slows and the real one follows it): within
+`margin` of a position limit, a spring K m_ii (depth) pushing back and a damping D m_ii q̇
+on motion toward the limit; above `velocity_fraction` of a velocity limit, a damping on the
+excess. m_ii is the nominal inertia's diagonal, so the guard's bandwidth is the same on
+every joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.controller.records import Array
+
+HAPTIC_FORCE_N = 30.0  # paper section IV-A vibration threshold
+HAPTIC_MOMENT_NM = 15.0
+MODE_SWITCH_RATE = 0.02  # fraction of each joint's torque limit per millisecond
+
+
+def haptic_warning(wrench: Array) -> bool:
+    """True when |f| > 30 N or |n| > 15 Nm (paper section IV-A)."""
+    return bool(
+        np.linalg.norm(wrench[:3]) > HAPTIC_FORCE_N or np.linalg.norm(wrench[3:]) > HAPTIC_MOMENT_NM
+    )
+
+
+def saturate(tau: Array, limits: Array) -> tuple[Array, bool]:
+    """Clip to ±limits; (τ, True if any joint was clipped)."""
+    out = np.clip(tau, -limits, limits)
+    return out, bool(np.any(out != tau))
+
+
+@dataclass(frozen=True)
+class JointGuard:
+    """Limit-aware slowdown near position and velocity limits (module docstring)."""
+
+    lower: Array  # (6,) [rad]
+    upper: Array  # (6,) [rad]
+    velocity_limit: Array  # (6,) [rad/s]
+    margin: float = 0.25  # [rad] buffer inside each position limit
+    stiffness: float = 400.0  # [1/s²] × m_ii
+    damping: float = 40.0  # [1/s] × m_ii
+    velocity_fraction: float = 0.8
+    velocity_damping: float = 100.0  # [1/s] × m_ii
+
+    def torque(self, q: Array, dq: Array, m_diag: Array) -> tuple[Array, bool]:
+        """(guard torque (6,) [Nm], active)."""
+        depth_lo = np.maximum(0.0, (self.lower + self.margin) - q)
+        depth_hi = np.maximum(0.0, q - (self.upper - self.margin))
+        toward = np.where(depth_hi > 0, np.maximum(dq, 0.0), 0.0) + np.where(
+            depth_lo > 0, np.minimum(dq, 0.0), 0.0
+        )
+        tau = m_diag * (self.stiffness * (depth_lo - depth_hi) - self.damping * toward)
+        vmax = self.velocity_fraction * self.velocity_limit
+        excess = np.sign(dq) * np.maximum(0.0, np.abs(dq) - vmax)
+        tau = tau - m_diag * self.velocity_damping * excess
+        active = bool(np.any(depth_lo > 0) or np.any(depth_hi > 0) or np.any(excess != 0))
+        return tau, active
+
+
+@dataclass
+class TorqueRateLimiter:
+    """After a mode switch, moves the output torque toward the new law's torque by at most
+    `rate` × limit per millisecond per joint; releases once it has caught up."""
+
+    limits: Array  # (6,) [Nm]
+    rate: float = MODE_SWITCH_RATE
+    active: bool = False
+    _last: Array | None = field(default=None)
+
+    def start(self) -> None:
+        """Begin rate limiting (a mode switch happened)."""
+        self.active = self._last is not None
+
+    def reset(self) -> None:
+        """Forget the last torque (no limiting until a new one is known)."""
+        self._last, self.active = None, False
+
+    def apply(self, tau: Array, dt: float) -> Array:
+        """Rate-limited torque (equal to ``tau`` when not active)."""
+        if self.active and self._last is not None:
+            step = self.rate * self.limits * (dt / 1e-3)
+            delta = tau - self._last
+            if np.all(np.abs(delta) <= step):
+                self.active = False
+            else:
+                tau = self._last + np.clip(delta, -step, step)
+        self._last = tau
+        return tau
+
+    def prime(self, tau: Array) -> None:
+        """Set the last applied torque (e.g. the robot's measured torque at start)."""
+        self._last = np.array(tau, float)

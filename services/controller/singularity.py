@@ -1,0 +1,46 @@
+"""Damped least-squares inverse with manipulability-dependent damping (the J⁻¹ of eq. 23).
+
+    J⁺ = Jᵀ (J Jᵀ + μ² I)⁻¹,   μ² = μ_max² (1 − (w/w₀)²) for w < w₀, else 0,
+    w = |det J|  (Yoshikawa's manipulability for a square Jacobian)
+
+Above w₀ this is the exact inverse; below it the damping grows smoothly to μ_max² at the
+singularity, so q̈ = J⁺ V̇ stays bounded (|J⁺| ≤ 1/(2μ)) instead of the operator meeting a
+surprise stop. With the tcp LOCAL Jacobian of the Indy7 model: w = 0.072 at HOME, median
+0.017 over uniformly random joint configurations; w = 0 at the wrist (q5 = 0) and elbow
+(q3 = 0) singularities.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.controller.records import Array
+
+DEFAULT_W0 = 0.005  # manipulability below which damping starts
+DEFAULT_MU_MAX = 0.1  # damping at the singularity [same units as J's singular values]
+
+
+@dataclass(frozen=True)
+class DampedInverse:
+    """Result of :func:`damped_solve`."""
+
+    x: Array  # (6,) J⁺ b
+    manipulability: float  # w = |det J|
+    damped: bool  # True when μ > 0
+    null_projector: Array | None  # (6, 6) I − J⁺J when damped (None when exact)
+
+
+def damped_solve(
+    J: Array, b: Array, w0: float = DEFAULT_W0, mu_max: float = DEFAULT_MU_MAX
+) -> DampedInverse:
+    """x = J⁺ b with the damping above (exact J⁻¹ b when w ≥ w₀)."""
+    w = abs(float(np.linalg.det(J)))
+    if w >= w0:
+        x = np.asarray(np.linalg.solve(J, b), dtype=np.float64)
+        return DampedInverse(x, w, False, None)
+    mu2 = mu_max**2 * (1.0 - (w / w0) ** 2)
+    n = J.shape[0]
+    J_pinv = J.T @ np.linalg.inv(J @ J.T + mu2 * np.eye(n))
+    return DampedInverse(J_pinv @ b, w, True, np.eye(n) - J_pinv @ J)

@@ -1,0 +1,99 @@
+"""Virtual fixture: a PD wrench toward the closest point of the constraint path (N2, C2).
+
+    α*    = argmin_α |p(α) − p_n|,   T_vf = T0 exp(λ̄⊥ + α* l)    (the one path function)
+    e_vf  = (R_nᵀ (p_vf − p_n), log(R_nᵀ R_vf))                    (tcp body frame, as eq. 4)
+    F_vf  = K_vf e_vf − D_vf V_⊥,   τ_vf = Jᵀ F_vf                 (gains eq. 25)
+
+Position AND orientation are pulled to the path point whose position is closest (the
+orientation the path has there). V_⊥ is the body twist minus its component along the path
+tangent (metric W of the line): the fixture damps motion off the path, not along it.
+
+Closest point: `ConstraintLine.closest_alpha` with a bracket tracked around the previous
+α* (a helix has one local minimum per turn). That search costs ~0.4 ms in Python, too much
+for every 1 ms step, so between searches α* is tracked by one Gauss–Newton step per control
+step on |p(α) − p_n|² using the same path function (`pose_at`) and its tangent
+dp/dα = R(α) [dexp_{−λ(α)} l]_v; the bracketed search runs at the first step, when the
+constraint changes, and every `search_period` steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import se3
+from services.controller.records import Array, ControlSetpoint, LawOutput, ModelTerms
+from services.controller.task_pd import pose_error_body
+
+DEFAULT_SEARCH_PERIOD = 200  # control steps between bracketed closest-point searches
+FIRST_HALF_WIDTH = 2.0  # α bracket of the first search (ρ-metric units)
+TRACK_HALF_WIDTH = 0.25  # α bracket of the periodic searches around the tracked α
+
+
+@dataclass(frozen=True)
+class FixturePoint:
+    """The path point the fixture pulls toward."""
+
+    alpha: float
+    T_base_path: Array  # (4, 4)
+    tangent_body: Array  # (6,) d/dα of the path, body twist at the path point
+
+
+def path_point(line: se3.ConstraintLine, alpha: float) -> FixturePoint:
+    """Pose and body tangent dexp_{−λ(α)} l of the path at α (eq. 16, eq. 19)."""
+    lam = line.lambda_at(np.float64(alpha))
+    return FixturePoint(alpha, line.pose_at(np.float64(alpha)), se3.dexp(-lam) @ line.line)
+
+
+@dataclass
+class VirtualFixture:
+    """PD wrench toward the constraint path; zero torque when the setpoint has no constraint."""
+
+    K_vf: Array  # (6,) [N/m ×3, Nm/rad ×3]
+    D_vf: Array  # (6,) [Ns/m ×3, Nms/rad ×3]
+    search_period: int = DEFAULT_SEARCH_PERIOD
+    _alpha: float | None = field(default=None, init=False)
+    _line: se3.ConstraintLine | None = field(default=None, init=False)
+    _steps: int = field(default=0, init=False)
+
+    def closest(self, line: se3.ConstraintLine, T_base_tcp: Array) -> FixturePoint:
+        """Tracked path point closest to the tcp position (module docstring)."""
+        p = T_base_tcp[:3, 3]
+        if self._line is not line or self._alpha is None:
+            guess = float(line.alpha_of(line.lambda_of_pose(T_base_tcp)))
+            self._alpha = line.closest_alpha(p, guess, FIRST_HALF_WIDTH)
+            self._line, self._steps = line, 0
+        elif self._steps >= self.search_period:
+            self._alpha = line.closest_alpha(p, self._alpha, TRACK_HALF_WIDTH)
+            self._steps = 0
+        else:
+            pt = path_point(line, self._alpha)
+            dp = pt.T_base_path[:3, :3] @ pt.tangent_body[:3]
+            denom = float(dp @ dp)
+            if denom > 1e-12:
+                step = float(dp @ (p - pt.T_base_path[:3, 3])) / denom
+                self._alpha += float(np.clip(step, -TRACK_HALF_WIDTH, TRACK_HALF_WIDTH))
+        self._steps += 1
+        return path_point(line, self._alpha)
+
+    def torque(self, terms: ModelTerms, setpoint: ControlSetpoint, dt: float) -> LawOutput:
+        """τ_vf = Jᵀ (K_vf e_vf − D_vf V_⊥) (eq. 25 gains)."""
+        line = setpoint.constraint
+        if line is None:
+            return LawOutput(np.zeros(6))
+        T = terms.T_base_tcp
+        pt = self.closest(line, T)
+        e = pose_error_body(T, pt.T_base_path)
+        t = se3.Ad(se3.inverse(T) @ pt.T_base_path) @ pt.tangent_body
+        w = se3.metric(line.rho)
+        V = terms.twist_tcp
+        tw = float(t @ (w * t))
+        V_perp = V - t * (float(t @ (w * V)) / tw) if tw > 1e-12 else V
+        wrench = self.K_vf * e - self.D_vf * V_perp
+        return LawOutput(terms.J_tcp.T @ wrench)
+
+    def reset(self) -> None:
+        """Forget the tracked α (the next step searches the wide bracket)."""
+        self._alpha, self._line, self._steps = None, None, 0
+
