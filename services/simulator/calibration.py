@@ -7,6 +7,7 @@ values, which the simulator publishes as ground truth next to the commanded ones
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import cache
 from typing import NamedTuple
 
 import mujoco
@@ -112,3 +113,23 @@ def measure_weld_stiffness(
     dp = float((poses[1][0] - poses[0][0]) @ perp)
     dr = float((poses[2][1] - poses[0][1]) @ perp)
     return WeldStiffness(force, force / max(abs(dp), 1e-12), moment, moment / max(abs(dr), 1e-12))
+
+
+class RealisedConstants(NamedTuple):
+    """Ground-truth constants of a scene's plant as MuJoCo realises them (measured)."""
+
+    pitch_commanded: float | None  # [m/rad]; None unless helical
+    pitch_realised: float | None  # [m/rad]
+    grasp_translational: float  # [N/m]
+    grasp_rotational: float  # [N m/rad]
+
+
+@cache
+def realised_constants(scene: Scene, mismatch: ModelMismatch) -> RealisedConstants:
+    """Measure (once per scene and mismatch) the realised pitch and grasp stiffness."""
+    h_cmd = h_real = None
+    if scene.fixture.kind is FixtureKind.HELICAL:
+        m = measure_realised_pitch(scene, mismatch)
+        h_cmd, h_real = m.commanded, m.realised
+    k = measure_weld_stiffness(scene, mismatch)
+    return RealisedConstants(h_cmd, h_real, k.translational, k.rotational)

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+import se3
 from robots.mujoco_conventions import quat_from_matrix_wxyz
 
 Array = NDArray[np.float64]
@@ -76,6 +77,22 @@ class FixtureSpec:
             raise ValueError("a helical fixture needs a non-zero pitch (use revolute)")
         if self.kind is not FixtureKind.PRISMATIC and self.radius < 1e-3:
             raise ValueError(f"handle is on the axis (radius {self.radius:.4f} m)")
+
+    def twist_base(self) -> Array:
+        """Unit screw twist (v, ω) (6,) of the fixture in the base frame (eq. 3).
+
+        Prismatic: (S, 0); otherwise (-S x point + h S, S). The grasp frame moves as
+        T(θ) = exp([twist] θ) T_base_handle0 for fixture coordinate θ (slide [m] or hinge [rad]).
+        """
+        s = np.asarray(self.axis, dtype=float)
+        if self.kind is FixtureKind.PRISMATIC:
+            return np.concatenate([s, np.zeros(3)])
+        p = np.asarray(self.point, dtype=float)
+        return np.concatenate([-np.cross(s, p) + self.pitch * s, s])
+
+    def T_base_handle(self, coord: float) -> Array:
+        """Grasp-frame pose (4, 4) at fixture coordinate ``coord`` (ideal, rigid fixture)."""
+        return np.asarray(se3.exp(self.twist_base() * coord) @ self.T_base_handle0)
 
     @property
     def T_base_handle0(self) -> Array:

@@ -11,6 +11,11 @@ h = 0.03/2pi = 4.77 mm/rad and 0.15/2pi = 23.9 mm/rad): a 7.7 cm valve advancing
 turn (the per-radian reading) is a slide, not a screw. ``pitch_convention="per_rad"`` builds
 the other reading; every scene's description states which one it uses. The project's h is
 always in m/rad.
+
+**Demonstration range** (``Scene.demo_range``): a fixture-coordinate interval the arm follows
+from HOME_Q with IK converging and cond(J_tcp) < 100 (``tests/simulator/test_scenes.py``).
+Measured reach from HOME_Q: prismatic -0.21..+0.30 m; door r = 25/30/35 cm:
+-96/-84/-78 deg (opening toward the robot) .. +54/+42/+36 deg; valves -210..+126 deg.
 """
 
 from __future__ import annotations
@@ -35,6 +40,16 @@ class PitchConvention(StrEnum):
 
 DEFAULT_PITCH_CONVENTION = PitchConvention.LEAD_PER_REV
 LEFT = np.array([0.0, 1.0, 0.0])  # where rotational axes sit relative to the handle
+DEMO_RANGES: dict[FixtureKind, tuple[float, float]] = {
+    FixtureKind.PRISMATIC: (0.0, 0.20),  # [m] pull the drawer 20 cm toward the robot
+    FixtureKind.REVOLUTE: (-1.05, 0.0),  # [rad] open the door 60 deg toward the robot
+    FixtureKind.HELICAL: (-math.pi, 0.0),  # [rad] half a turn
+}
+
+
+def _home() -> Vec6:
+    h = [float(v) for v in indy7.HOME_Q]
+    return (h[0], h[1], h[2], h[3], h[4], h[5])
 
 
 @dataclass(frozen=True)
@@ -47,6 +62,7 @@ class Scene:
     start_q: Vec6
     description: str
     table1_id: int | None = None
+    demo_range: tuple[float, float] = (0.0, 0.0)  # fixture coordinate [m or rad], see below
 
 
 @dataclass(frozen=True)
@@ -126,7 +142,7 @@ def table1_scene(
     if row_id not in rows:
         raise KeyError(f"Table I has rows {sorted(rows)}, not {row_id}")
     row = rows[row_id]
-    q0: Vec6 = start_q if start_q is not None else tuple(float(v) for v in indy7.HOME_Q)  # type: ignore[assignment]
+    q0: Vec6 = start_q if start_q is not None else _home()
     h = pitch_m_per_rad(row.pitch_printed, pitch_convention) if row.pitch_printed else 0.0
     fx = _fixture(row.kind, row.axis, row.radius, h, q0)
     text = f"Table I #{row.id}: {row.kind} about {row.axis} (base frame)"
@@ -138,18 +154,18 @@ def table1_scene(
             f" -> h = {h * 1000:.3f} mm/rad (lead {2 * math.pi * h * 100:.2f} cm/rev)"
         )
     text += "; attached (tool welded to the handle at the start pose)."
-    return Scene(_row_name(row), fx, True, q0, text, row.id)
+    return Scene(_row_name(row), fx, True, q0, text, row.id, DEMO_RANGES[row.kind])
 
 
 def door_free_scene(radius: float = 0.30, start_q: Vec6 | None = None) -> Scene:
     """The free-motion test's door: revolute about +z, r = 30 cm, robot detached."""
-    q0: Vec6 = start_q if start_q is not None else tuple(float(v) for v in indy7.HOME_Q)  # type: ignore[assignment]
+    q0: Vec6 = start_q if start_q is not None else _home()
     fx = _fixture(FixtureKind.REVOLUTE, (0.0, 0.0, 1.0), radius, 0.0, q0)
     text = (
         f"free-motion door: revolute about +z, r = {radius * 100:g} cm; detached (the arm "
         "moves freely, the door only defines the constraint path)."
     )
-    return Scene("door_free", fx, False, q0, text, None)
+    return Scene("door_free", fx, False, q0, text, None, DEMO_RANGES[FixtureKind.REVOLUTE])
 
 
 def scene_names() -> tuple[str, ...]:

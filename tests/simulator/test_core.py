@@ -183,3 +183,30 @@ def test_plant_differs_from_the_nominal_model() -> None:
     g_nom = pin.computeGeneralizedGravity(nominal, nominal.createData(), q)
     assert np.abs(sim.data.qfrc_bias[sim.index.arm_dof] - g_nom).max() > 0.5
     assert sim.model.dof_frictionloss[sim.index.arm_dof].max() > 0
+
+
+def test_a_passive_arm_yields_in_the_direction_the_sensor_reports() -> None:
+    """Gravity comp only (zero stiffness): a push moves the TCP the way the wrench says."""
+    sim = Simulator("door_free", IDEAL, NO_STOP)
+    robot = indy7.RobotModel()
+    p0 = sim.ground_truth().T_base_tcp[:3, 3]
+    push = np.array([0.0, 10.0, 0.0])
+    sim.data.xfrc_applied[sim.index.tool_body, :3] = push
+    for _ in range(150):
+        st = sim.joint_state()
+        _, w = sim.step(robot.gravity(st.q) - 2.0 * st.dq)
+    gt = sim.ground_truth()
+    moved = gt.T_base_tcp[:3, 3] - p0
+    R = robot.fk(sim.joint_state().q, "ft_sensor")[:3, :3]
+    f_world = R @ w.wrench[:3]
+    assert moved @ push > 0 and np.linalg.norm(moved) > 1e-3
+    assert f_world @ push / 10.0 > 5.0  # mostly the push (the rest accelerates the tool)
+    # admittance-style sign check: J^T w drives the nominal model the way the plant moved
+    J = robot.jacobian_local(sim.joint_state().q, "ft_sensor")
+    M = robot.mass_matrix(sim.joint_state().q)
+    qdd = np.linalg.solve(M, J.T @ w.wrench)
+    v_world = (
+        robot.fk(sim.joint_state().q)[:3, :3]
+        @ (robot.jacobian_local(sim.joint_state().q) @ qdd)[:3]
+    )
+    assert v_world @ push > 0

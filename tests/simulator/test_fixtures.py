@@ -9,7 +9,11 @@ import numpy as np
 import pytest
 
 from robots import indy7
-from services.simulator.calibration import measure_realised_pitch, measure_weld_stiffness
+from services.simulator.calibration import (
+    measure_realised_pitch,
+    measure_weld_stiffness,
+    realised_constants,
+)
 from services.simulator.core import SimConfig, Simulator
 from services.simulator.fixtures import FixtureKind, FixtureSpec
 from services.simulator.mismatch import DEFAULT, IDEAL
@@ -140,3 +144,12 @@ def test_fixture_friction_is_configurable() -> None:
     j = sim.model.joint("fx_hinge")
     assert sim.model.dof_damping[j.dofadr[0]] == 5.0
     assert sim.model.dof_frictionloss[j.dofadr[0]] == 1.0
+
+
+def test_realised_constants_are_cached_ground_truth() -> None:
+    scene = get_scene("helical_r7p7_h15")
+    a = realised_constants(scene, DEFAULT)
+    assert a is realised_constants(scene, DEFAULT)
+    assert a.pitch_realised == pytest.approx(scene.fixture.pitch, rel=5e-3)
+    assert a.grasp_translational == pytest.approx(3.0e4, rel=0.05)
+    assert realised_constants(get_scene("prismatic"), DEFAULT).pitch_realised is None
