@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import socket
 
 from services.operator_bridge.protocol import (
@@ -65,6 +66,9 @@ class ProtocolClient:
         return decode_server_message(line)
 
     def close(self) -> None:
+        """Shut down (wakes a thread blocked in recv, sends FIN at once), then close."""
+        with contextlib.suppress(OSError):
+            self.sock.shutdown(socket.SHUT_RDWR)
         self.sock.close()
 
     def __enter__(self) -> ProtocolClient:

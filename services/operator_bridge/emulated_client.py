@@ -75,9 +75,10 @@ class EmulatedRunStats:
 class EmulatedOperatorClient:
     """Streams an EmulatedOperator to a bridge at `rate_hz` of simulated time.
 
-    pace=True sends on wall-clock deadlines (a real 50 Hz device); pace=False sends as fast
-    as the socket allows (tests). Haptic frames from the bridge reach `operator.on_haptic`
-    at the simulated time of the latest frame sent. Threads live here, not in the core.
+    speedup=1 sends on wall-clock deadlines like a real 50 Hz device; speedup=k runs k times
+    faster than real time; speedup=None sends as fast as the socket allows. Haptic frames
+    from the bridge reach `operator.on_haptic` at the simulated time of the latest frame
+    sent. Threads live here, not in the core.
     """
 
     def __init__(
@@ -88,7 +89,7 @@ class EmulatedOperatorClient:
         *,
         T_device_home: Array = DEVICE_HOME,
         rate_hz: float = 50.0,
-        pace: bool = True,
+        speedup: float | None = 1.0,
         tail: float = 0.5,
     ) -> None:
         self.operator = operator
@@ -96,7 +97,7 @@ class EmulatedOperatorClient:
         self.mapping = mapping
         self.anchor = Anchor(np.array(T_device_home, dtype=np.float64), operator.task.T_start)
         self.rate_hz = rate_hz
-        self.pace = pace
+        self.speedup = speedup
         self.tail = tail
         self.samples: list[OperatorSample] = []
         self._lock = threading.Lock()
@@ -164,8 +165,8 @@ class EmulatedOperatorClient:
                 log.warning("emulated operator: send failed at t=%.3f s: %s", t, exc)
                 break
             k += 1
-            if self.pace:
-                delay = wall0 + k * dt - time.monotonic()
+            if self.speedup is not None:
+                delay = wall0 + k * dt / self.speedup - time.monotonic()
                 if delay > 0:
                     self._stop.wait(delay)
         return k

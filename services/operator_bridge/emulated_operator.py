@@ -307,9 +307,11 @@ class EmulatedOperator:
         return (1.0 - c) * on_path + c * chord
 
     def _waves(self, t: float, amplitude: float, rows: slice) -> Array:
-        if amplitude == 0.0:
+        """Tremor, zero at the first step: the command equals T_start at clutch-in."""
+        if amplitude == 0.0 or self._t_first is None:
             return np.zeros(3)
-        s = np.sin(2 * math.pi * self._tremor_freq[rows] * t + self._tremor_phase[rows])
+        w, phase = 2 * math.pi * self._tremor_freq[rows], self._tremor_phase[rows]
+        s = np.sin(w * t + phase) - np.sin(w * self._t_first + phase)
         return amplitude * (s @ self._tremor_dirs[rows])
 
     def _elapsed(self, t: float) -> float:

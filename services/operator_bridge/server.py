@@ -18,6 +18,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,8 +39,17 @@ log = logging.getLogger(__name__)
 
 DEFAULT_PORT = 7450
 
-RawLineHook = Callable[[float, bytes, DeviceFrame | Rejection], None]
-"""(receiver time [s], raw line, DeviceFrame | Rejection) -> None; e.g. a frame recorder."""
+class DeviceRecorder(Protocol):
+    """Receives what the bridge received (e.g. `recording.DeviceFrameWriter`).
+
+    Called on server threads with the server lock held, in arrival order.
+    """
+
+    def on_tcp_pose(self, t: float, T_base_tcp: NDArray[np.float64]) -> None: ...
+
+    def on_line(self, t: float, line: bytes, result: DeviceFrame | Rejection) -> None: ...
+
+    def on_disconnect(self, t: float) -> None: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,12 +122,12 @@ class BridgeServer:
         config: ServerConfig = ServerConfig(),
         *,
         clock: Callable[[], float] = time.monotonic,
-        on_raw_line: RawLineHook | None = None,
+        recorder: DeviceRecorder | None = None,
     ) -> None:
         self.mapper = mapper
         self.config = config
         self._on_command = on_command
-        self._on_raw_line = on_raw_line
+        self._recorder = recorder
         self._clock = clock
         self._validator = FrameValidator(config.limits)
         self._lock = threading.RLock()
@@ -186,7 +196,10 @@ class BridgeServer:
     def update_tcp_pose(self, T_base_tcp: NDArray[np.float64], t: float | None = None) -> None:
         """Measured TCP pose (base frame); t defaults to the server clock."""
         with self._lock:
-            self.mapper.update_tcp_pose(T_base_tcp, self._clock() if t is None else t)
+            t = self._clock() if t is None else t
+            self.mapper.update_tcp_pose(T_base_tcp, t)
+            if self._recorder is not None:
+                self._recorder.on_tcp_pose(t, T_base_tcp)
 
     def send_haptic(self, strength: float, duration: float, reason: str) -> bool:
         """Forward a vibration request to the client. False if no client or send failed."""
@@ -318,8 +331,8 @@ class BridgeServer:
             t = self._clock()
             client.last_rx = t
             result = self._validator.check(line)
-            if self._on_raw_line is not None:
-                self._on_raw_line(t, line, result)
+            if self._recorder is not None:
+                self._recorder.on_line(t, line, result)
             if isinstance(result, Rejection):
                 self._reject(client, result)
                 return
@@ -332,7 +345,10 @@ class BridgeServer:
             if self._client is client:
                 self._client = None
                 self._c["disconnects"] += 1
-                cmd = self.mapper.disconnect(self._clock())
+                t = self._clock()
+                if self._recorder is not None:
+                    self._recorder.on_disconnect(t)
+                cmd = self.mapper.disconnect(t)
                 if cmd is not None:
                     self._emit(cmd)
         client.sock.close()
