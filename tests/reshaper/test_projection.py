@@ -213,3 +213,65 @@ def test_identified_line_with_offset_turns_twice_without_jumps(
     assert max(steps) < 0.05
     for out in outs:
         assert np.linalg.norm(out.lambda_des[3:]) < np.pi - 0.5
+
+
+def test_random_session_keeps_every_invariant(lines: dict[str, se3.ConstraintLine]) -> None:
+    """Seeded random session: constraints come, change and go, the mode and enable toggle,
+    commands wander along the line with noise, jump, and fall silent."""
+    rng = np.random.default_rng(11)
+    cfg = ReshaperConfig()
+    choices = [None, lines["door_r30"], lines["valve_r77_h3"], lines["identified_valve"],
+               lines["prismatic"]]
+    r = Reshaper(cfg)
+    r.seed(lines["door_r30"].T0, 0.0)
+    constraint, constrained, enable, silent_until = choices[1], True, True, -1.0
+    walk, seq = 0.0, 0
+    prev: ReshapedSetpoint | None = None
+    T_in_force: np.ndarray | None = None  # the last accepted command pose
+    counts = {"on_line": 0, "passthrough": 0, "holding": 0, "blending": 0}
+    for k in range(1, 1501):
+        t = k * DT
+        if rng.random() < 0.01:
+            constraint = choices[int(rng.integers(len(choices)))]
+        if rng.random() < (0.005 if constrained else 0.05):
+            constrained = not constrained
+        if rng.random() < (0.005 if enable else 0.1):
+            enable = not enable
+        if rng.random() < 0.005:
+            silent_until = t + rng.uniform(0.1, 0.6)
+        walk += rng.normal(scale=0.05)
+        path = constraint or lines["door_r30"]
+        T_cmd = _perturbed(path.pose_at(walk), rng, 0.005, 0.05)
+        if rng.random() < 0.01:
+            T_cmd = _perturbed(T_cmd, rng, 0.1, 0.5)  # a jump
+        cmd = None
+        if t >= silent_until:
+            seq += 1
+            cmd = OperatorInput(T_cmd, constrained, enable, seq)
+            T_in_force = T_cmd
+        out = _check_output(r.update(t, cmd, constraint))
+        assert np.linalg.norm(out.lambda_des[3:]) < np.pi - 0.5
+        if out.holding:
+            counts["holding"] += 1
+            assert prev is not None
+            np.testing.assert_array_equal(out.T_des, prev.T_des)
+        elif out.blending:
+            counts["blending"] += 1
+        elif out.mode is Mode.PASSTHROUGH:
+            counts["passthrough"] += 1
+            assert T_in_force is not None
+            np.testing.assert_allclose(out.T_des, T_in_force, atol=1e-12)
+        else:
+            counts["on_line"] += 1
+            used = out.line
+            assert used is not None and T_in_force is not None
+            np.testing.assert_allclose(out.lambda_des, used.lambda_at(out.alpha_local),
+                                       atol=1e-12)
+            along = float(used.alpha_of(used.lambda_of_pose(T_in_force)))
+            if along != pytest.approx(out.alpha_local, abs=1e-9):
+                # Only a command too far off the path to project within reanchor_angle.
+                assert float(used.rotation_at(along)) > cfg.reanchor_angle
+        if prev is not None:
+            assert out.answers_seq >= prev.answers_seq
+        prev = out
+    assert min(counts.values()) > 20, counts
