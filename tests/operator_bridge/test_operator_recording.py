@@ -132,8 +132,9 @@ def test_command_player_zero_order_hold() -> None:
     at_mid, just_after = player.at(mid.t), player.at(mid.t + 0.005)
     assert at_mid is not None and at_mid.t == mid.t
     assert just_after is not None and just_after.t == mid.t
-    assert player.at(1e9) is cmds[-1]
-    assert player.t_end == cmds[-1].t
+    last = cmds[-1]
+    assert player.t_end == last.t
+    assert player.at(1e9) is last
 
 
 @pytest.mark.parametrize(
