@@ -22,6 +22,7 @@ SERVICE_MODULES: dict[str, str] = {
     "reshaper": "services.reshaper.node",
     "identifier": "services.identifier.node",
     "operator_bridge": "services.operator_bridge.node",
+    "emulated_operator": "screwrail.runtime.emulated_operator",
     "telemetry": "services.telemetry.node",
 }
 """`screwrail run` words -> module with add_arguments(parser) and run(args)."""

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import se3
-from schemas import Pose
+from schemas import ConstraintEstimate, Pose
 
 Array = NDArray[np.float64]
 
@@ -33,3 +33,8 @@ def pose_matrix(pose: Pose) -> Array:
 def vec(values: Iterable[float]) -> Array:
     """Wire vector -> float64 array."""
     return np.asarray(tuple(values), dtype=np.float64)
+
+
+def constraint_line(msg: ConstraintEstimate) -> se3.ConstraintLine:
+    """Wire ConstraintEstimate -> se3.ConstraintLine (the one path function)."""
+    return se3.ConstraintLine(pose_matrix(msg.t0), vec(msg.line), vec(msg.lambda_bar), msg.rho)

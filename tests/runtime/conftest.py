@@ -100,3 +100,9 @@ def procs(tmp_path: Path) -> Iterator[Processes]:
         yield p
     finally:
         p.stop_all()
+
+
+@pytest.fixture
+def port() -> int:
+    """A free loopback TCP port."""
+    return free_port()

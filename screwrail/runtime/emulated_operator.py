@@ -1,0 +1,214 @@
+"""`screwrail run emulated_operator`: the emulated operator as a TCP client of the bridge.
+
+- lockstep: answers each ``clock`` line of the bridge (protocol extension, docs/runtime.md)
+  with its frame for that simulated time: frame seq = tick, t = the tick's time. Nothing is
+  sent on its own, so the operator stream is keyed to simulator steps (deterministic).
+- realtime: streams at 50 Hz of wall-clock time (services.operator_bridge.emulated_client).
+
+The operator core, its profiles and the device-frame inverse mapping are the operator-bridge
+helper's (services/operator_bridge/emulated_*.py); this is only the lock-step adapter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from screwrail.runtime.config import CLOCK_MODES, env
+from screwrail.runtime.node import stop_on_signals
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from services.operator_bridge.client import ProtocolClient
+from services.operator_bridge.emulated_client import (
+    DEVICE_HOME,
+    EMULATOR_MAPPING,
+    EmulatedOperatorClient,
+    device_frame_for,
+)
+from services.operator_bridge.emulated_operator import (
+    PROFILES,
+    EmulatedOperator,
+    OperatorSample,
+    Phase,
+)
+from services.operator_bridge.mapping import Anchor, MappingConfig
+from services.operator_bridge.protocol import HAPTIC_TYPE, Buttons, DeviceFrame
+from services.operator_bridge.server import DEFAULT_PORT
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+CLOCK_TYPE = "clock"
+
+
+class OperatorCore(Protocol):
+    """What the adapter needs of an operator core."""
+
+    def step(self, t: float) -> OperatorSample: ...
+
+    def on_haptic(self, t: float, strength: float = 1.0, reason: str = "") -> None: ...
+
+
+class HoldingOperator:
+    """An operator that holds the dead-man and keeps the hand at the start pose."""
+
+    def __init__(self, T_start: Array) -> None:
+        self.T_start = np.array(T_start, dtype=np.float64)
+        self.haptics_received = 0
+
+    def step(self, t: float) -> OperatorSample:
+        return OperatorSample(t, self.T_start.copy(), Buttons(enable=True), Phase.LEAD_IN, 0.0, 0.0)
+
+    def on_haptic(self, t: float, strength: float = 1.0, reason: str = "") -> None:
+        self.haptics_received += 1
+
+
+def make_operator(scenario: str, seed: int, profile: str | None = None) -> OperatorCore:
+    """The scenario's emulated operator core (seeded)."""
+    sc = get_scenario(scenario)
+    task = sc.make_task()
+    if task is None:
+        return HoldingOperator(sc.start_pose())
+    return EmulatedOperator(task, PROFILES[profile or sc.profile], seed=seed)
+
+
+def start_anchor(scenario: str) -> Anchor:
+    """The clutch-in anchor the bridge will latch: device home, robot at the start pose."""
+    return Anchor(np.array(DEVICE_HOME, dtype=np.float64), get_scenario(scenario).start_pose())
+
+
+def clocked_frame(
+    operator: OperatorCore, tick: int, t: float, anchor: Anchor, mapping: MappingConfig
+) -> DeviceFrame:
+    """The frame the emulated operator answers a clock line (tick, t) with."""
+    return device_frame_for(operator.step(t), tick, anchor, mapping, t_device=t)
+
+
+@dataclass
+class LockstepStats:
+    frames_sent: int = 0
+    clock_lines: int = 0
+    duplicate_ticks: int = 0
+    haptics: int = 0
+
+
+class LockstepOperatorClient:
+    """Answers the bridge's clock lines with frames (see module docstring)."""
+
+    def __init__(
+        self,
+        operator: OperatorCore,
+        address: tuple[str, int],
+        anchor: Anchor,
+        mapping: MappingConfig = EMULATOR_MAPPING,
+    ) -> None:
+        self.operator = operator
+        self.address = address
+        self.anchor = anchor
+        self.mapping = mapping
+        self.stats = LockstepStats()
+        self._last_tick = -1
+        self._t = 0.0
+
+    def serve(self, stop: threading.Event) -> None:
+        """One connection: read lines until the bridge closes or `stop` is set."""
+        client = ProtocolClient(self.address)
+        client.sock.settimeout(0.2)
+        try:
+            client.sock.settimeout(10.0)
+            client.handshake()
+            client.sock.settimeout(0.2)
+            log.info("emulated operator (lock-step) connected to %s:%d", *self.address)
+            while not stop.is_set():
+                try:
+                    line = client.recv_line()
+                except TimeoutError:
+                    continue
+                if line is None:
+                    log.info("bridge closed the connection")
+                    return
+                self.on_line(client, line)
+        finally:
+            client.close()
+
+    def on_line(self, client: ProtocolClient, line: bytes) -> None:
+        try:
+            obj = json.loads(line)
+        except ValueError:
+            log.warning("unreadable line from the bridge: %r", line[:80])
+            return
+        kind = obj.get("type") if isinstance(obj, dict) else None
+        if kind == CLOCK_TYPE:
+            self.stats.clock_lines += 1
+            tick, t = int(obj["tick"]), float(obj["t"])
+            if tick <= self._last_tick:
+                self.stats.duplicate_ticks += 1
+                return
+            self._last_tick, self._t = tick, t
+            client.send_frame(clocked_frame(self.operator, tick, t, self.anchor, self.mapping))
+            self.stats.frames_sent += 1
+        elif kind == HAPTIC_TYPE:
+            self.stats.haptics += 1
+            self.operator.on_haptic(self._t, float(obj.get("strength", 1.0)),
+                                    str(obj.get("reason", "")))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bridge-host", default=env("OPERATOR_BRIDGE_HOST", "127.0.0.1"),
+                        help="operator bridge host (env OPERATOR_BRIDGE_HOST)")
+    parser.add_argument("--port", type=int, default=int(env("OPERATOR_PORT", str(DEFAULT_PORT))))
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
+    parser.add_argument("--seed", type=int, default=int(env("SCREWRAIL_SEED", "0")))
+    parser.add_argument("--profile", default=None, help="operator profile (default: scenario's)")
+    parser.add_argument("--clock", choices=CLOCK_MODES, default=env("SCREWRAIL_CLOCK", "lockstep"))
+    parser.add_argument("--connect-timeout", type=float, default=30.0,
+                        help="keep retrying the bridge this long [s] before giving up")
+
+
+def _connect_retry(address: tuple[str, int], stop: threading.Event, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not stop.is_set() and time.monotonic() < deadline:
+        try:
+            socket.create_connection(address, timeout=1.0).close()
+            return True
+        except OSError:
+            stop.wait(0.2)
+    return False
+
+
+def run(args: argparse.Namespace) -> int:
+    """Connect (retrying), serve until stopped; reconnect when the bridge restarts."""
+    address = (args.bridge_host, args.port)
+    stop = threading.Event()
+    operator = make_operator(args.scenario, args.seed, args.profile)
+    with stop_on_signals(stop.set):
+        while not stop.is_set():
+            if not _connect_retry(address, stop, args.connect_timeout):
+                if stop.is_set():
+                    break
+                log.error("operator bridge at %s:%d not reachable", *address)
+                return 1
+            try:
+                if args.clock == "lockstep":
+                    LockstepOperatorClient(operator, address, start_anchor(args.scenario)).serve(
+                        stop
+                    )
+                else:
+                    if not isinstance(operator, EmulatedOperator):
+                        raise SystemExit("realtime streaming needs a scenario with a task")
+                    client = EmulatedOperatorClient(operator, address).start(max_time=1e9)
+                    while not stop.is_set() and client.join(0.2) is None:
+                        pass
+                    client.stop()
+            except (OSError, ConnectionError) as exc:
+                log.warning("emulated operator connection ended: %s", exc)
+            stop.wait(0.5)
+    return 0

@@ -1,0 +1,88 @@
+"""Named scenarios of the distributed runtime: which scene the simulator loads, which task
+the emulated operator performs (with which profile and seed), which controller mode runs.
+
+`screwrail up --scenario NAME` passes NAME to every service (env SCREWRAIL_SCENARIO); each
+looks up what it needs here, so the services cannot disagree about the scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robots import indy7
+from services.operator_bridge.tasks import TaskParams, door_task, drawer_task, valve_task
+from services.simulator.scenes import Scene, get_scene
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One runnable scenario.
+
+    scene: simulator scene name (services.simulator.scenes).
+    task: builds the operator's task from the TCP start pose; None = the operator holds still.
+    profile: emulated operator profile (services.operator_bridge.emulated_operator.PROFILES).
+    mode: initial controller configuration.
+    """
+
+    name: str
+    scene: str
+    task: Callable[[Array], TaskParams] | None
+    profile: str
+    mode: str
+    description: str
+
+    def get_scene(self) -> Scene:
+        return get_scene(self.scene)
+
+    def start_pose(self) -> Array:
+        """T_base_tcp at the scene's start configuration, from the shared robot model."""
+        return _start_pose(tuple(float(v) for v in self.get_scene().start_q))
+
+    def make_task(self) -> TaskParams | None:
+        return None if self.task is None else self.task(self.start_pose())
+
+
+@lru_cache(maxsize=16)
+def _start_pose(q: tuple[float, ...]) -> Array:
+    from services.controller.kinematics import ModelEvaluator
+
+    T, _ = ModelEvaluator(indy7.pinocchio_model()).tcp_state(np.array(q), np.zeros(6))
+    return T
+
+
+def _short_door(T: Array) -> TaskParams:
+    return door_task(T, radius=0.30, travel=math.radians(20.0), duration=2.0, name="door_short")
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("hold", "door_free", None, "perfect", "N1",
+                 "free arm; the operator holds the dead-man and stands still"),
+        Scenario("door_short", "door_free", _short_door, "perfect", "N1",
+                 "free arm; the operator opens a 30 cm door by 20 degrees in 2 s (N1)"),
+        Scenario("door_free", "door_free", lambda T: door_task(T, radius=0.30), "careful", "N1",
+                 "free arm; a careful operator opens a 30 cm door by 60 degrees (N1)"),
+        Scenario("drawer", "door_free", lambda T: drawer_task(T), "careful", "N1",
+                 "free arm; a careful operator pulls a drawer by 25 cm (N1)"),
+        Scenario("valve", "door_free", lambda T: valve_task(T), "careful", "N1",
+                 "free arm; a careful operator turns a valve (r 7.7 cm, h 3 cm/rad)"),
+    )
+}
+DEFAULT_SCENARIO = "door_short"
+
+
+def get_scenario(name: str) -> Scenario:
+    """A named scenario; the error lists the valid names."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; available: {sorted(SCENARIOS)}") from None

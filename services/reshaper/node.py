@@ -1,0 +1,123 @@
+"""Reshaper node: operator command (+ constraint) -> setpoint, one per operator command.
+
+Inputs ``operator/command`` and ``identifier/constraint``; output ``reshaper/setpoint``.
+Time given to the core: lock-step, the command's stamp (the simulator time of its tick, so the
+Setpoint's stamp tells the controller from which step it applies); real time, the receiver's
+clock, plus a 50 Hz timer so a silent operator stream becomes a hold (the core's staleness
+rule) even when no command arrives.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+
+from schemas import ConstraintEstimate, OperatorCommand, Setpoint
+from screwrail.bus import Bus
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
+from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg
+from screwrail.runtime.node import Node, serve
+from se3 import ConstraintLine
+from services.reshaper import OperatorInput, ReshapedSetpoint, Reshaper, ReshaperError
+
+log = logging.getLogger(__name__)
+
+SERVICE = "reshaper"
+TIMER_PERIOD_S = 0.02
+
+
+def operator_input(msg: OperatorCommand) -> OperatorInput:
+    """Wire OperatorCommand -> the core's OperatorInput."""
+    return OperatorInput(
+        T_cmd=pose_matrix(msg.pose),
+        constrained=msg.buttons.constrained,
+        enable=msg.buttons.enable and not msg.buttons.clutch,
+        seq=msg.seq,
+        stale=msg.stale,
+    )
+
+
+def setpoint_msg(out: ReshapedSetpoint, seq: int, stamp: float) -> Setpoint:
+    """The core's ReshapedSetpoint -> wire Setpoint."""
+    return Setpoint(
+        seq=seq,
+        stamp=stamp,
+        t0=pose_msg(out.T0),
+        lambda_des=floats(out.lambda_des),
+        pose_des=pose_msg(out.T_des),
+        constrained=out.constrained,
+        alpha=float(out.alpha) if out.constrained else 0.0,
+        answers_command_seq=max(out.answers_seq, 0),
+    )
+
+
+class ReshaperNode(Node):
+    """Thin node around `services.reshaper.Reshaper`."""
+
+    def __init__(self, cfg: NodeConfig, bus: Bus, core: Reshaper | None = None) -> None:
+        super().__init__(cfg, bus)
+        self.core = core or Reshaper()
+        self.lockstep = cfg.clock == "lockstep"
+        self._lock_core = threading.Lock()
+        self._line: ConstraintLine | None = None
+        self._t_last = -float("inf")
+        self._k = self.key(Setpoint)
+        self.subscribe(OperatorCommand, self._on_command)
+        self.subscribe(ConstraintEstimate, self._on_constraint)
+
+    def _on_constraint(self, msg: ConstraintEstimate) -> None:
+        try:
+            line = constraint_line(msg)
+        except ValueError as exc:
+            self.count("constraints_rejected")
+            log.warning("constraint estimate seq %d rejected: %s", msg.seq, exc)
+            return
+        with self._lock_core:
+            self._line = line
+        self.count("constraints")
+
+    def _on_command(self, msg: OperatorCommand) -> None:
+        t = msg.stamp if self.lockstep else time.monotonic()
+        self._update(t, operator_input(msg), msg.stamp)
+
+    def _update(self, t: float, cmd: OperatorInput | None, stamp: float) -> None:
+        with self._lock_core:
+            if t < self._t_last:
+                self.count("commands_out_of_order")
+                return
+            self._t_last = t
+            try:
+                out = self.core.update(t, cmd, self._line)
+            except ReshaperError as exc:
+                self.count("core_rejected")
+                log.warning("reshaper core rejected a command: %s", exc)
+                return
+            if out is None:
+                self.count("no_setpoint_yet")
+                return
+            self.bus.publish(self._k, setpoint_msg(out, self.next_seq(self._k), stamp))
+        self.count("holding" if out.holding else "setpoints")
+        if out.stale:
+            self.count("stale_holds")
+
+    def run(self) -> None:
+        self.start_stats()
+        if self.lockstep:
+            self.stop_event.wait()
+            return
+        while not self.stop_event.wait(TIMER_PERIOD_S):  # silence -> hold (real time)
+            now = time.monotonic()
+            with self._lock_core:
+                idle = now - self._t_last >= TIMER_PERIOD_S
+            if idle:
+                self._update(now, None, now)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    return serve(node_config(SERVICE, args), lambda c, b: ReshaperNode(c, b))

@@ -1,0 +1,66 @@
+"""Parity: clock 1 (cores composed in one process) == clock 2 (paced lock-step over Zenoh).
+
+Same scenario and seed; the operator moves (door_short: a 20 degree door opening after a 1 s
+lead-in). Tolerance: bit-identical joint trajectories (np.array_equal): every float crosses
+the wire as repr-precision JSON (exact) and both runs use the same edge conversions.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+
+from schemas import JointState, Message, Setpoint
+from screwrail.bus import ZenohBus
+from screwrail.runtime.inprocess import run_inprocess
+
+SCENARIO = "door_short"
+STEPS = 1600  # 1.6 s: 0.6 s of motion after the operator's 1 s lead-in
+SEED = 3
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.states: dict[int, JointState] = {}
+        self.setpoints: list[Setpoint] = []
+
+    def __call__(self, key: str, msg: Message) -> None:
+        with self.lock:
+            if isinstance(msg, JointState):
+                self.states[msg.seq] = msg
+            elif isinstance(msg, Setpoint):
+                self.setpoints.append(msg)
+
+
+def test_lockstep_over_zenoh_equals_in_process(router: str, procs: Any, port: int) -> None:
+    ref = run_inprocess(SCENARIO, STEPS, seed=SEED)
+    moved = np.abs(ref.q[-1] - ref.q[0]).max()
+    assert moved > 1e-3, f"the reference run barely moves ({moved} rad): not a useful check"
+    env = {"SCREWRAIL_SCENARIO": SCENARIO, "SCREWRAIL_SEED": str(SEED),
+           "SCREWRAIL_TICK_EVERY": "20", "OPERATOR_PORT": str(port)}
+    common = ["--connect", router]
+    rec = Recorder()
+    with ZenohBus.connect(router) as bus:
+        bus.subscribe("screwrail/indy7/state/joint", rec)
+        bus.subscribe("screwrail/indy7/reshaper/setpoint", rec)
+        procs.spawn(["run", "controller", *common], "controller", **env)
+        procs.spawn(["run", "reshaper", *common], "reshaper", **env)
+        procs.spawn(["run", "operator_bridge", *common], "operator_bridge", **env)
+        procs.spawn(["run", "emulated_operator"], "emulated_operator", **env)
+        sim = procs.spawn(["run", "simulator", *common, "--max-steps", str(STEPS)],
+                          "simulator", **env)
+        rc = sim.wait(timeout=240)
+        assert rc == 0, procs.log("simulator")
+    with rec.lock:
+        states = dict(rec.states)
+        n_setpoints = len({tuple(s.pose_des.position) for s in rec.setpoints})
+    assert set(range(STEPS + 1)) <= set(states), procs.log("simulator")
+    q = np.array([states[k].q for k in range(STEPS + 1)])
+    dq = np.array([states[k].dq for k in range(STEPS + 1)])
+    assert n_setpoints > 5, "the operator chain produced no motion"
+    diff = float(np.abs(q - ref.q).max())
+    assert np.array_equal(q, ref.q), f"max |q_zenoh - q_inprocess| = {diff} rad"
+    assert np.array_equal(dq, ref.dq)
