@@ -75,6 +75,8 @@ class ReshapedSetpoint:
     T_des: Array  # (4, 4) desired TCP pose, base frame (T_proj, eq. 16, when on the line)
     T0: Array  # (4, 4) anchor of lam_des, base frame (the line's T0 when constrained)
     lambda_des: Array  # (6,) log(T0^-1 T_des) (v [m], w [rad]), T0 body frame (eq. 18)
+    lambda_dot_des: Array  # (6,) [1/s] backward difference of lambda_des over the last update,
+    #   the previous setpoint re-expressed in this T0 (no spike at a re-anchor); 0 if holding
     line: se3.ConstraintLine | None  # the constraint line in force (T0 = line.T0); None if not
     alpha: float  # continuous path parameter from the source constraint's T0; 0 if not
     alpha_local: float  # path parameter on `line` (line.alpha_of(lambda_des) when on it)
@@ -130,16 +132,19 @@ class Reshaper:
 
     # --- public -------------------------------------------------------------------------
     def seed(self, T_current: ArrayLike, t: float) -> ReshapedSetpoint:
-        """Start holding at the robot's current TCP pose, so the first command blends in."""
+        """Start (or restart) holding at the robot's current TCP pose, so the next command
+        blends in. Forgets the last command: call it when the operator bridge restarts (its
+        seq may start again) or the controller re-enables; the constraint is kept."""
         T = self._check_pose(T_current, "seed pose")
         self._check_time(t)
         self._t = t
+        self._cmd, self._cmd_t = None, -math.inf
         self._mode = Mode.PASSTHROUGH
         self._pass_T0 = T
         self._handover = None
         self._holding = True
         self._last = ReshapedSetpoint(
-            t, T, T, np.zeros(6), None, 0.0, 0.0, Mode.PASSTHROUGH,
+            t, T, T, np.zeros(6), np.zeros(6), None, 0.0, 0.0, Mode.PASSTHROUGH,
             holding=True, stale=False, blending=False, anchor_changed=True, answers_seq=-1,
         )
         return self._last
@@ -177,7 +182,8 @@ class Reshaper:
         if self._last is None:
             return None
         self._last = replace(
-            self._last, t=t, holding=True, stale=stale, blending=False, anchor_changed=False
+            self._last, t=t, lambda_dot_des=np.zeros(6), holding=True, stale=stale,
+            blending=False, anchor_changed=False,
         )
         return self._last
 
@@ -233,11 +239,20 @@ class Reshaper:
             line, T0, alpha = None, self._pass_T0, 0.0
             lam = se3.log(se3.inverse(T0) @ T_des) if blending else lam_cmd
 
+        lam = np.asarray(lam, dtype=np.float64)
+        anchor_changed = prev_T0 is None or not np.array_equal(prev_T0, T0)
+        lam_dot = np.zeros(6)
+        if self._last is not None and t > self._last.t:
+            lam_prev = (
+                se3.log(se3.inverse(T0) @ self._last.T_des)
+                if anchor_changed
+                else self._last.lambda_des
+            )
+            lam_dot = (lam - lam_prev) / (t - self._last.t)
         self._mode = mode
         self._holding = False
-        anchor_changed = prev_T0 is None or not np.array_equal(prev_T0, T0)
         self._last = ReshapedSetpoint(
-            t, T_des, T0, np.asarray(lam, dtype=np.float64), line, float(alpha),
+            t, T_des, T0, lam, lam_dot, line, float(alpha),
             float(alpha_local), mode, holding=False, stale=False, blending=blending,
             anchor_changed=anchor_changed, answers_seq=cmd.seq,
         )

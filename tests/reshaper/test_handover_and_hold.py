@@ -145,6 +145,7 @@ def test_hold_when_enable_is_released_and_when_commands_stop(
     assert stale is not None and stale.holding and stale.stale
     np.testing.assert_array_equal(stale.T_des, first.T_des)
     np.testing.assert_array_equal(stale.lambda_des, first.lambda_des)
+    assert not np.any(stale.lambda_dot_des)  # a hold commands no velocity
     # An older seq is ignored: still stale.
     old = r.update(0.22, OperatorInput(line.pose_at(0.5), True, True, 0), line)
     assert old is not None and old.holding and old.answers_seq == 1
@@ -190,3 +191,15 @@ def test_invalid_inputs_are_rejected_with_context(lines: dict[str, se3.Constrain
 def test_config_rejects_nonsense(kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         ReshaperConfig(**kwargs)
+
+
+def test_seed_restarts_the_command_sequence(lines: dict[str, se3.ConstraintLine]) -> None:
+    line = lines["door_r30"]
+    r = Reshaper()
+    r.update(0.0, OperatorInput(line.pose_at(0.1), True, True, 100), line)
+    ignored = r.update(0.02, OperatorInput(line.pose_at(0.2), True, True, 1), line)
+    assert ignored is not None and ignored.answers_seq == 100
+    held = r.seed(line.pose_at(0.1), 0.04)
+    assert held.holding and held.answers_seq == -1
+    again = r.update(0.06, OperatorInput(line.pose_at(0.2), True, True, 1), line)
+    assert again is not None and again.answers_seq == 1 and not again.holding

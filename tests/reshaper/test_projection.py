@@ -163,6 +163,10 @@ def test_turning_beyond_half_a_turn_along_the_path(
         assert np.linalg.norm(out.lambda_des[3:]) == pytest.approx(
             float(turning_line.rotation_at(out.alpha_local)) if out.line is turning_line
             else np.linalg.norm(out.lambda_des[3:]))
+    for a, b in zip(outs, outs[1:], strict=False):  # velocity on the line, also at re-anchors
+        assert b.line is not None
+        np.testing.assert_allclose(b.lambda_dot_des, (b.alpha - a.alpha) / DT * b.line.line,
+                                   atol=1e-7)
     anchors = 1 + sum(o.anchor_changed for o in outs[1:])
     assert anchors >= int(degrees // np.rad2deg(reanchor))
     # The naive projection on the original anchor flips branch: this test can fail.
