@@ -207,11 +207,10 @@ class BridgeServer:
             self._haptic_seq += 1
             frame = HapticFrame(strength, duration, reason, seq=self._haptic_seq)
             client = self._client
-        if client is None or not self._send(client, frame):
-            self._c["haptics_dropped"] += 1
-            return False
-        self._c["haptics_sent"] += 1
-        return True
+        ok = client is not None and self._send(client, frame)
+        with self._lock:
+            self._c["haptics_sent" if ok else "haptics_dropped"] += 1
+        return ok
 
     def counters(self) -> BridgeCounters:
         """Snapshot of all counters."""

@@ -20,6 +20,7 @@ from services.operator_bridge.emulated_operator import (
     OperatorProfile,
     Phase,
 )
+from services.operator_bridge.inprocess import InProcessOperator
 from services.operator_bridge.mapping import (
     Anchor,
     BridgeCommand,
@@ -143,3 +144,23 @@ def test_haptic_from_bridge_stops_the_operator(wait_until) -> None:
     for T in held:
         np.testing.assert_allclose(T, held[0], atol=1e-12)  # the robot is told to stay
     assert client.samples[-1].theta == pytest.approx(task.travel)
+
+
+def test_in_process_operator_equals_the_tcp_run_bit_for_bit(wait_until) -> None:
+    task = valve_task(T0, radius=0.077, pitch=0.03, duration=3.0)
+    commands: list[BridgeCommand] = []
+    server = BridgeServer(ClutchMapper(MAPPING), commands.append, ServerConfig(port=0))
+    with server:
+        server.update_tcp_pose(T0)
+        client = EmulatedOperatorClient(EmulatedOperator(task, CARELESS, seed=5), server.address,
+                                        MAPPING, speedup=None)
+        stats = client.run()
+        wait_until(lambda: server.counters().disconnects == 1, "disconnect seen")
+    tcp = [c for c in commands if not c.stale]
+    local = InProcessOperator(EmulatedOperator(task, CARELESS, seed=5), MAPPING)
+    in_proc = [local.step(k * 0.02, T0) for k in range(stats.frames_sent)]
+    assert len(tcp) == len(in_proc) == stats.frames_sent
+    for a, b in zip(tcp, in_proc, strict=True):
+        assert b is not None
+        np.testing.assert_array_equal(a.T_base_tcp, b.T_base_tcp)
+        assert (a.device_seq, a.buttons, a.engaged) == (b.device_seq, b.buttons, b.engaged)
