@@ -187,6 +187,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="log every Nth message of the 1 kHz streams (default %(default)s)")
     parser.add_argument("--record", type=Path, default=Path("out/synthetic.rrd"),
                         metavar="FILE.rrd", help="output file (default %(default)s)")
+    parser.add_argument("--flush-every", type=float, metavar="S",
+                        help="flush the recording every S seconds of session time, as a node "
+                             "running in real time with flush_tick_s = S would")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
@@ -198,13 +201,18 @@ def run_from_args(args: argparse.Namespace) -> int:
     session = DoorSession(duration_s=args.duration)
     config = TelemetryConfig(decimation=args.decimation)
     n = 0
+    next_flush = args.flush_every
     with Telemetry(open_recording(record=args.record, config=config), config) as telemetry:
         for key, msg, receive_time in door_messages(session):
             telemetry.handle(key, msg, receive_time)
             n += 1
+            if next_flush is not None and msg.stamp >= next_flush:
+                telemetry.stream.flush()
+                next_flush += args.flush_every
     size = args.record.stat().st_size
     print(json.dumps({"duration_s": args.duration, "decimation": args.decimation,
-                      "messages": n, "file": str(args.record), "bytes": size,
+                      "flush_every_s": args.flush_every, "messages": n, "file": str(args.record),
+                      "bytes": size,
                       "bytes_per_s": round(size / args.duration)}))
     return 0
 

@@ -6,6 +6,8 @@ rr.dataframe module is gone in 0.41 and ChunkStore.reader() needs datafusion, no
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
 import socket
 import subprocess
@@ -21,9 +23,12 @@ import rerun.chunk as rrc
 
 from schemas import JointState, Message, key_for
 from screwrail.bus import InMemoryBus, ZenohBus, open_router
+from screwrail.runtime.config import NodeConfig
 from services.telemetry import Telemetry, TelemetryConfig, open_recording, paths
+from services.telemetry import node as node_module
+from services.telemetry.cli import register
 from services.telemetry.core import path_alphas
-from services.telemetry.node import TelemetryNode
+from services.telemetry.node import SERVICE, TelemetryNode
 from services.telemetry.synthetic import DoorSession, door_line, door_messages
 
 SESSION = DoorSession(duration_s=1.0)
@@ -201,8 +206,8 @@ def test_node_over_a_bus_counts_rejections(tmp_path: Path) -> None:
     ticks = iter(range(10**6))
     bus = InMemoryBus()
     core = Telemetry(open_recording(record=path))
-    node = TelemetryNode(bus, core, session.robot, clock=lambda: 1e-3 * next(ticks))
-    node.start()
+    node = TelemetryNode(NodeConfig(SERVICE, robot=session.robot), bus, core,
+                         clock=lambda: 1e-3 * next(ticks))
     sent = list(door_messages(session))
     for key, msg, _ in sent:
         bus.publish(key, msg)
@@ -210,17 +215,19 @@ def test_node_over_a_bus_counts_rejections(tmp_path: Path) -> None:
     bus.publish_raw(joint_key, b"not json")
     bus.publish_raw(joint_key, b'{"type": "wrench"}')
     node.publish_stats()
-    node.close()
+    node.shutdown()  # final NodeStats, as serve() does
+    node.close_recording()
     bus.close()
     counts = core.counts()
     # every valid message plus the node's own NodeStats came back through the bus
-    assert sum(counts.handled.values()) == len(sent) + 1
-    assert counts.handled["node_stats"] == 1 + sum(1 for _, m, _ in sent if m.type == "node_stats")
+    assert sum(counts.handled.values()) == len(sent) + 2
+    assert counts.handled["node_stats"] == 2 + sum(1 for _, m, _ in sent if m.type == "node_stats")
     _, chunks = read(path)
-    invalid = scalars(chunks, f"{paths.TELEMETRY}/rejected.invalid_json")
-    assert invalid.values == [1.0]
-    wrong = scalars(chunks, f"{paths.STATS}/telemetry/rejected.wrong_type")
-    assert wrong.values == [1.0]
+    invalid = scalars(chunks, f"{paths.TELEMETRY}/bus.rejected.invalid_json")
+    assert invalid.values == [1.0, 1.0]  # logged by both publish_stats calls
+    wrong = scalars(chunks, f"{paths.STATS}/telemetry/bus.rejected.wrong_type")
+    assert wrong.values == [1.0, 1.0]  # the node's own NodeStats, back through the bus
+    assert scalars(chunks, f"{paths.STATS}/telemetry/messages").values[0] >= len(sent)
     tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
     assert len(tcp.times) == math.ceil(session.steps / TelemetryConfig().decimation)
 
@@ -256,8 +263,7 @@ def test_node_over_real_zenoh(tmp_path: Path) -> None:
     try:
         with ZenohBus.connect(endpoint) as sub_bus, ZenohBus.connect(endpoint) as pub_bus:
             core = Telemetry(open_recording(record=path))
-            node = TelemetryNode(sub_bus, core, session.robot)
-            node.start()
+            node = TelemetryNode(NodeConfig(SERVICE, robot=session.robot), sub_bus, core)
             mode_key, mode_msg, _ = sent[0]
             deadline = time.monotonic() + 10  # bounded wait for the subscription to propagate
             while not core.counts().handled and time.monotonic() < deadline:
@@ -276,13 +282,13 @@ def test_node_over_real_zenoh(tmp_path: Path) -> None:
                 time.sleep(0.05)
             got = _without_mode(core)
             node.publish_stats()
-            node.close()
+            node.close_recording()
     finally:
         router.close()
     assert got == expected  # lossless, nothing extra
     assert sub_bus.stats.get("rejected.invalid_json") == 1
     _, chunks = read(path)
-    assert scalars(chunks, f"{paths.TELEMETRY}/rejected.invalid_json").values == [1.0]
+    assert scalars(chunks, f"{paths.TELEMETRY}/bus.rejected.invalid_json").values == [1.0]
     tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
     assert len(tcp.times) == math.ceil(session.steps / TelemetryConfig().decimation)
 
@@ -295,3 +301,25 @@ def test_rerun_cli_verifies_the_recording(recording: tuple[Path, Telemetry, list
                           text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     assert "verified without error" in done.stdout + done.stderr
+
+
+def test_cli_synthetic_writes_a_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                          ) -> None:
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "cli.rrd"
+    args = parser.parse_args(["telemetry", "synthetic", "--duration", "0.1", "--decimation",
+                              "5", "--record", str(out)])
+    assert args.handler(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bytes"] == out.stat().st_size > 0
+    _, chunks = read(out)
+    assert len(column(chunks, paths.TCP_ACTUAL, "Points3D:positions").times) == 20
+
+
+def test_run_refuses_without_an_output() -> None:
+    parser = argparse.ArgumentParser()
+    node_module.add_arguments(parser)
+    args = parser.parse_args(["--robot", "r2", "--connect", "tcp/127.0.0.1:1"])
+    args.record = None  # TELEMETRY_RECORD may be set in the environment
+    assert node_module.run(args) == 2, "no output given: refused before touching the bus"
