@@ -83,7 +83,7 @@ def measure_weld_stiffness(
     mismatch: ModelMismatch,
     force: float = 20.0,
     moment: float = 2.0,
-    settle: float = 0.6,
+    settle: float = 2.0,
     arm_damping: float = 20.0,
 ) -> WeldStiffness:
     """Grasp stiffness (compliance + weld in series) from a static push/twist on the tool.

@@ -123,7 +123,7 @@ def test_grasp_stiffness_is_measured() -> None:
     compliant = measure_weld_stiffness(get_scene("revolute_r30"), DEFAULT)
     kt, kr = DEFAULT.attachment_stiffness  # type: ignore[misc]
     assert compliant.translational == pytest.approx(kt, rel=0.05)
-    assert compliant.rotational == pytest.approx(kr, rel=0.25)
+    assert compliant.rotational == pytest.approx(kr, rel=0.05)
 
 
 def test_fixture_spec_rejects_nonsense() -> None:
