@@ -98,11 +98,7 @@ class FixtureSpec:
     def T_base_handle0(self) -> Array:
         """Grasp-frame pose at fixture coordinate 0 (4, 4)."""
         p, q = self.handle_pose
-        T = np.eye(4)
-        x, y, z, w = q
-        T[:3, :3] = _quat_xyzw_matrix(np.array([x, y, z, w]))
-        T[:3, 3] = p
-        return T
+        return np.asarray(se3.pose_from_pq(np.asarray(p), np.asarray(q)))
 
     @property
     def radius(self) -> float:
@@ -129,17 +125,6 @@ class FixtureSpec:
         T[:3, :3] = np.column_stack([x, np.cross(s, x), s])
         T[:3, 3] = origin
         return T
-
-
-def _quat_xyzw_matrix(q: Array) -> Array:
-    x, y, z, w = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _any_perpendicular(s: Array) -> Array:
