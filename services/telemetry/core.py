@@ -73,6 +73,8 @@ class TelemetryCounts:
     """Answers (torque command, TCP state, setpoint) whose request was never seen."""
     rejected: Mapping[str, int]
     """Rejections reported through `log_rejection`, by SchemaError reason."""
+    invalid_constraints: int
+    """Constraint estimates whose line could not be built (not drawn, not used)."""
 
 
 class _AnswerClock:
@@ -177,6 +179,7 @@ class Telemetry:
         self._logged: Counter[str] = Counter()
         self._rejected: Counter[str] = Counter()
         self._unmatched = 0
+        self._invalid_constraints = 0
         self._seen: Counter[str] = Counter()  # per decimated stream (by key)
         self._t_first: float | None = None
         self._last_stamp = 0.0
@@ -232,7 +235,7 @@ class Telemetry:
     def counts(self) -> TelemetryCounts:
         """A snapshot of what was handled, logged and rejected."""
         return TelemetryCounts(dict(self._handled), dict(self._logged), self._unmatched,
-                               dict(self._rejected))
+                               dict(self._rejected), self._invalid_constraints)
 
     def close(self) -> None:
         """Flush the stream to its sinks and disconnect them (the file is complete after)."""
@@ -374,8 +377,20 @@ class Telemetry:
         self._logged[msg.type] += 1
 
     def log_constraint(self, msg: ConstraintEstimate, receive_time: float, key: str = "") -> None:
-        """Screw axis arrow, predicted path polyline (eq. 16) and the fit's quality."""
-        line = constraint_line(msg)
+        """Screw axis arrow, predicted path polyline (eq. 16) and the fit's quality.
+
+        An estimate whose line is not a valid ConstraintLine (e.g. a zero direction) is
+        reported on constraint/info and counted; the previous constraint stays in use.
+        """
+        try:
+            line = constraint_line(msg)
+        except ValueError as exc:
+            self._invalid_constraints += 1
+            self._at(msg.stamp, receive_time)
+            self.stream.log(paths.CONSTRAINT_INFO, rr.TextLog(
+                f"constraint #{msg.seq} ({msg.kind}) not drawable: {exc}",
+                level=rr.TextLogLevel.WARN))
+            return
         self._deviation = _Deviation(line, self.config.deviation_half_width)
         positions = line.pose_at(path_alphas(line, self.config))[:, :3, 3]
         origin = msg.point if msg.point is not None else msg.t0.position

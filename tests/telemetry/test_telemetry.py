@@ -21,9 +21,12 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 
-from schemas import JointState, Message, key_for
+import se3
+from schemas import ConstraintEstimate, JointState, Message, Pose, Uncertainty, key_for
+from schemas.constraint import ConstraintKind
 from screwrail.bus import InMemoryBus, ZenohBus, open_router
 from screwrail.runtime.config import NodeConfig
+from services.metrics import constraint_line_from_screw
 from services.telemetry import Telemetry, TelemetryConfig, open_recording, paths
 from services.telemetry import node as node_module
 from services.telemetry.cli import register
@@ -32,6 +35,7 @@ from services.telemetry.node import SERVICE, TelemetryNode
 from services.telemetry.synthetic import DoorSession, door_line, door_messages
 
 SESSION = DoorSession(duration_s=1.0)
+F32 = 1e-6  # [m] Rerun stores positions as float32: ~3e-8 m resolution at 0.5 m
 
 
 class Column:
@@ -173,9 +177,9 @@ def test_constraint_axis_and_predicted_path(recording: tuple[Path, Telemetry, li
     assert points.shape == (config.path_samples, 3)
     hinge = np.array(SESSION.hinge)
     radial = np.linalg.norm(points[:, :2] - hinge[:2], axis=1)
-    assert np.allclose(radial, SESSION.radius_m, atol=1e-9)  # a circle about the hinge
+    assert np.allclose(radial, SESSION.radius_m, atol=F32)  # a circle about the hinge
     line = door_line(SESSION)
-    assert np.allclose(points[:, 2], line.T0[2, 3], atol=1e-9)
+    assert np.allclose(points[:, 2], line.T0[2, 3], atol=F32)
     # the drawn span covers the demonstrated opening (0 .. opening_rad), with margin
     alphas = path_alphas(line, config)
     demonstrated = 2 * float(line.alpha_of(line.lambda_bar))
@@ -323,3 +327,63 @@ def test_run_refuses_without_an_output() -> None:
     args = parser.parse_args(["--robot", "r2", "--connect", "tcp/127.0.0.1:1"])
     args.record = None  # TELEMETRY_RECORD may be set in the environment
     assert node_module.run(args) == 2, "no output given: refused before touching the bus"
+
+
+def _estimate(T0: np.ndarray, line: np.ndarray, lambda_bar: np.ndarray, kind: ConstraintKind,
+              axis: np.ndarray, point: np.ndarray | None, pitch: float | None,
+              radius: float | None) -> ConstraintEstimate:
+    p, q = se3.pq_from_pose(T0)
+    return ConstraintEstimate(
+        seq=3, stamp=1.5, t0=Pose(position=tuple(p.tolist()), quaternion_xyzw=tuple(q.tolist())),
+        line=tuple(line.tolist()), lambda_bar=tuple(lambda_bar.tolist()), rho=0.1, kind=kind,
+        axis=tuple(axis.tolist()), point=None if point is None else tuple(point.tolist()),
+        pitch=pitch, radius=radius,
+        uncertainty=Uncertainty(axis_deg=0.5, radius_m=None, pitch_m_per_rad=None),
+        med=0.01, samples_used=100, singular_value_ratio=0.02)
+
+
+def _drawn_path(tmp_path: Path, msg: ConstraintEstimate) -> tuple[np.ndarray, Telemetry]:
+    path = tmp_path / "c.rrd"
+    with Telemetry(open_recording(record=path)) as telemetry:
+        telemetry.handle(key_for(ConstraintEstimate, "indy7"), msg, 0.0)
+    _, chunks = read(path)
+    strips = column(chunks, paths.CONSTRAINT_PATH, "LineStrips3D:strips")
+    return np.array(strips.values[0][0]) if strips.values else np.zeros((0, 3)), telemetry
+
+
+T0_TILTED = se3.pose_from_pq([0.45, 0.1, 0.35], se3.matrix_to_quat(se3.so3_exp([0.3, -0.2, 0.5])))
+
+
+def test_prismatic_path_is_a_segment_along_the_axis(tmp_path: Path) -> None:
+    axis = np.array([0.6, 0.0, 0.8])
+    truth = constraint_line_from_screw(T0_TILTED, axis, None, 0.0)
+    line = se3.ConstraintLine(T0_TILTED, truth.line, 1.5 * truth.line)  # demonstrated alpha 3
+    msg = _estimate(T0_TILTED, line.line, line.lambda_bar, "prismatic", axis, None, None, None)
+    points, _ = _drawn_path(tmp_path, msg)
+    offsets = points - T0_TILTED[:3, 3]
+    assert np.allclose(np.cross(offsets, axis), 0.0, atol=F32)  # on the line through T0
+    travel = offsets @ axis
+    assert travel[0] < 0.0 < 2 * 1.5 * 0.1 < travel[-1]  # alpha 0..3 = 0..0.3 m, widened
+
+
+def test_helical_path_rises_by_the_pitch(tmp_path: Path) -> None:
+    axis, centre, h, r = np.array([0.0, 0.0, 1.0]), np.array([0.4, 0.0, 0.35]), 0.015, 0.105
+    T0 = se3.pose_from_pq(centre + [r, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
+    truth = constraint_line_from_screw(T0, axis, centre, h)
+    line = se3.ConstraintLine(T0, truth.line, 4.0 * truth.line)  # about a turn demonstrated
+    msg = _estimate(T0, line.line, line.lambda_bar, "helical", axis, centre, h, r)
+    points, _ = _drawn_path(tmp_path, msg)
+    rel = points - centre
+    assert np.allclose(np.hypot(rel[:, 0], rel[:, 1]), r, atol=F32)
+    theta = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))  # 0 at T0; the first sample is > -pi
+    assert np.allclose(rel[:, 2], h * theta, atol=F32)
+    assert theta[-1] - theta[0] > 2 * math.pi  # more than a turn: no branch trouble
+
+
+def test_undrawable_estimate_is_reported_not_raised(tmp_path: Path) -> None:
+    zero = np.zeros(6)
+    msg = _estimate(np.eye(4), zero, zero, "unknown", np.array([0.0, 0.0, 1.0]), None, None,
+                    None)
+    points, telemetry = _drawn_path(tmp_path, msg)
+    assert points.shape == (0, 3)
+    assert telemetry.counts().invalid_constraints == 1
