@@ -106,6 +106,11 @@ def test_recording_has_every_stream_and_timeline(recording: tuple[Path, Telemetr
         f"{paths.SIM_FIXTURE}/door_hinge",
     }
     assert {f"/{p}" for p in expected} <= set(schema.entity_paths())
+    reader = rrc.RrdReader(path)
+    layout = reader.store(store=reader.blueprints()[0]).schema().entity_paths()
+    views = [p for p in layout if p.startswith("/view/") and p.count("/") == 2]
+    assert len(views) == 10  # 3-D, text log, 3 plots, 5 tabs (blueprint.default_blueprint)
+    assert sum(p.endswith("/VisibleTimeRanges") for p in layout) == 1  # the 3-D trail window
     handled = telemetry.counts().handled
     assert sum(handled.values()) == len(messages)
     assert set(handled) == {m.type for _, m, _ in messages}
