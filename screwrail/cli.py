@@ -14,7 +14,10 @@ from collections.abc import Sequence
 
 # Modules exposing `register(subparsers: argparse._SubParsersAction) -> None`.
 COMMAND_MODULES: tuple[str, ...] = (
-    "schemas.cli",
+    "screwrail.runtime.cli",  # run <service>, up
+    "schemas.cli",  # schemas export
+    "services.operator_bridge.cli",  # operator serve|emulate
+    "services.telemetry.cli",  # telemetry synthetic
 )
 
 
