@@ -7,6 +7,7 @@ import math
 import time
 
 import numpy as np
+import pytest
 
 from services.operator_bridge import validation as v
 from services.operator_bridge.client import ProtocolClient as LineClient
@@ -217,8 +218,9 @@ def _malformed(rng: np.random.Generator, seq: int, t: float, last: tuple[int, fl
     return json.dumps(obj).encode(), v.SEQ_NOT_INCREASING
 
 
-def test_fuzz_malformed_frames_server_survives_and_counts(make_server) -> None:
-    rng = np.random.default_rng(1212)
+@pytest.mark.parametrize("seed", [1212, 7, 2026])
+def test_fuzz_malformed_frames_server_survives_and_counts(make_server, seed: int) -> None:
+    rng = np.random.default_rng(seed)
     server, sink = make_server()
     a = LineClient(server.address)
     a.recv_message()
@@ -272,4 +274,5 @@ def test_fuzz_malformed_frames_server_survives_and_counts(make_server) -> None:
     b = LineClient(server.address)
     assert isinstance(b.recv_message(), Hello)
     b.close()
-    print(json.dumps({"fuzz_lines": 601, "rejected": c.rejected, "accepted": c.frames_accepted}))
+    print(json.dumps({"seed": seed, "lines": 602, "accepted": c.frames_accepted,
+                      "rejected_total": c.rejected_total, "rejected": c.rejected}))
