@@ -217,6 +217,8 @@ class Telemetry:
             raise TypeError(f"telemetry cannot log a {type(msg).__name__} (key {key!r}); "
                             f"known: {known}")
         self._handled[msg.type] += 1
+        if not isinstance(msg, NodeStats):
+            self._last_stamp = msg.stamp  # sim "now", for stats and counters
         fn(msg, receive_time, key)
 
     def log_rejection(self, key: str, reason: str, receive_time: float) -> None:
@@ -442,8 +444,12 @@ class Telemetry:
         self._logged[msg.type] += 1
 
     def log_node_stats(self, msg: NodeStats, receive_time: float, key: str = "") -> None:
-        """Each counter of a node as a scalar at stats/<service>/<counter>."""
-        self._at(msg.stamp, receive_time)
+        """Each counter of a node as a scalar at stats/<service>/<counter>.
+
+        Nodes stamp NodeStats with their own wall clock (screwrail.runtime.node), not sim
+        time, so on sim_time they are placed at the latest stamp of the other streams.
+        """
+        self._at(self._last_stamp, receive_time)
         prefix = f"{paths.STATS}/{rr.escape_entity_path_part(msg.service)}"
         for name, value in sorted(msg.counters.items()):
             self.stream.log(self._counter_path(prefix, name), rr.Scalars(float(value)))
@@ -455,7 +461,6 @@ class Telemetry:
         """Set both timelines (per thread in Rerun, so set before every log)."""
         if self._t_first is None:
             self._t_first = receive_time
-        self._last_stamp = stamp
         self.stream.set_time(paths.SIM_TIME, duration=stamp)
         self.stream.set_time(paths.RECEIVE_TIME, duration=receive_time - self._t_first)
 

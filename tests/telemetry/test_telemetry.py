@@ -236,7 +236,11 @@ def test_node_over_a_bus_counts_rejections(tmp_path: Path) -> None:
     assert invalid.values == [1.0, 1.0]  # logged by both publish_stats calls
     wrong = scalars(chunks, f"{paths.STATS}/telemetry/bus.rejected.wrong_type")
     assert wrong.values == [1.0, 1.0]  # the node's own NodeStats, back through the bus
-    assert scalars(chunks, f"{paths.STATS}/telemetry/messages").values[0] >= len(sent)
+    own = scalars(chunks, f"{paths.STATS}/telemetry/messages")
+    assert own.values[0] >= len(sent)
+    # NodeStats carry the node's wall clock; on sim_time they sit at the last sim stamp
+    last_stamp = max(m.stamp for _, m, _ in sent)
+    assert own.times.tolist() == [last_stamp, last_stamp]
     tcp = column(chunks, paths.TCP_ACTUAL, "Points3D:positions")
     assert len(tcp.times) == math.ceil(session.steps / TelemetryConfig().decimation)
 
