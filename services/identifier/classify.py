@@ -1,0 +1,93 @@
+"""Type decision: prismatic, revolute, helical or unknown, by stated statistical tests.
+
+Parsimony: the simplest model that the data do not reject, each test at level
+`significance` (1e-3) and with a practical floor, in this order:
+
+1. unknown "too short": translation extent < min_translation AND rotation extent < min_rotation.
+2. unknown "no motion above noise": F_1 < motion_f_min, F_1 = variance along l over the
+   noise variance along l (noise from second differences, see fit.py).
+3. unknown "not one-dimensional": sigma2/sigma1 > dimension_ratio_floor AND F_2 > dimension_f_max
+   (the second direction carries more variance than the noise explains). The ratio alone
+   cannot decide: vision-grade noise gives sigma2/sigma1 ~ 0.3 on a clean line.
+4. rotation present iff xi^T Cov(xi)^-1 xi > chi2_3(1 - significance) AND the rotation along
+   the line over the demonstration >= min_line_rotation; otherwise prismatic.
+5. rotating: helical iff |h| > z(1 - significance/2) sigma_h AND |h| >= min_pitch; otherwise
+   revolute (h consistent with 0 -> the line is snapped to h = 0: no spurious pitch).
+   A small pitch is kept whenever the data resolve it: the test is on |h|/sigma_h, not on |h|.
+6. unknown "too noisy": the 95 % axis interval of the chosen kind exceeds max_axis_uncertainty.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from services.identifier.config import IdentifierConfig
+from services.identifier.estimate import ConstraintKind
+from services.identifier.fit import LineFit
+from services.identifier.screw_params import chi2_critical, normal_quantile
+
+
+class Gate(NamedTuple):
+    """Outcome of the pre-checks 1-3 (None when the motion is a usable 1-D line)."""
+
+    reason: str | None
+
+
+def motion_gate(
+    fit: LineFit, extent_translation: float, extent_rotation: float, config: IdentifierConfig
+) -> Gate:
+    """Checks 1-3: is there a one-dimensional motion above the noise?"""
+    if extent_translation < config.min_translation and extent_rotation < config.min_rotation:
+        return Gate(
+            f"too short: moved {extent_translation * 1e3:.1f} mm and "
+            f"{np.rad2deg(extent_rotation):.1f} deg (need {config.min_translation * 1e3:.0f} mm "
+            f"or {np.rad2deg(config.min_rotation):.0f} deg)"
+        )
+    if fit.f_ratios[0] < config.motion_f_min:
+        return Gate(
+            f"no motion above noise: variance along the line is {fit.f_ratios[0]:.1f}x the "
+            f"noise (need {config.motion_f_min:.0f}x)"
+        )
+    ratio = fit.singular_value_ratio
+    if ratio > config.dimension_ratio_floor and fit.f_ratios[1] > config.dimension_f_max:
+        return Gate(
+            f"not one-dimensional: sigma2/sigma1 = {ratio:.2f} and the second direction carries "
+            f"{fit.f_ratios[1]:.1f}x the noise variance (limit {config.dimension_f_max:.0f}x)"
+        )
+    return Gate(None)
+
+
+class RotationTest(NamedTuple):
+    chi2: float
+    critical: float
+    line_rotation: float  # [rad]
+    present: bool
+
+
+def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
+    """Check 4: H0 xi = 0 (prismatic), chi^2 with 3 dof, plus the practical floor."""
+    xi = fit.line[3:]
+    cov = fit.cov[3:6, 3:6]
+    chi2 = float(xi @ np.linalg.pinv(cov, rcond=1e-12, hermitian=True) @ xi)
+    if not np.isfinite(chi2):
+        chi2 = float("inf")
+    critical = chi2_critical(config.significance, 3)
+    line_rotation = float(np.ptp(fit.alpha) * np.linalg.norm(xi))
+    present = chi2 > critical and line_rotation >= config.min_line_rotation
+    return RotationTest(chi2, critical, line_rotation, present)
+
+
+class PitchTest(NamedTuple):
+    z: float
+    critical: float
+    kind: ConstraintKind
+
+
+def pitch_test(pitch: float, sigma: float, config: IdentifierConfig) -> PitchTest:
+    """Check 5: helical iff |h| is significantly non-zero and above the practical floor."""
+    critical = normal_quantile(1.0 - config.significance)
+    z = abs(pitch) / sigma if sigma > 0 else float("inf")
+    helical = z > critical and abs(pitch) >= config.min_pitch
+    return PitchTest(z, critical, ConstraintKind.HELICAL if helical else ConstraintKind.REVOLUTE)

@@ -1,0 +1,62 @@
+"""Every threshold of the identifier, in one frozen record (units in the comments)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import se3
+
+MAX_ANCHOR_ANGLE = 2.5  # [rad] anchors must come well before the principal log's branch cut (pi)
+
+
+@dataclass(frozen=True)
+class IdentifierConfig:
+    """Configuration of the batch fit, the online fit (Algorithm 1) and the type rule."""
+
+    # --- metric and wrench weights (eqs. 7-9) ------------------------------------------
+    rho: float = se3.DEFAULT_RHO  # [m] length scale of lam_w = (eta/rho, xi); also on the wire
+    force_floor: float = 2.0  # [N] |f| below this counts as this (sensor-noise level; eq. 7 guard)
+    moment_floor: float = 0.2  # [Nm] |n| below this counts as this
+    refine_iterations: int = 2  # re-anchor T0 onto the fitted path and re-fit this many times
+
+    # --- unwrapping beyond 180 degrees ----------------------------------------------------
+    anchor_angle: float = np.deg2rad(90.0)  # [rad] new anchor past this rotation from the last
+    anchor_window: int = 25  # samples averaged into an anchor pose (noise / 5)
+
+    # --- online fit (Algorithm 1) ---------------------------------------------------------
+    refit_translation: float = 0.10  # [m] TCP displacement since the last fit -> re-fit
+    refit_rotation: float = np.deg2rad(10.0)  # [rad] rotation since the last fit that triggers one
+    samples_per_fit: int = 100  # N: evenly spaced (by index) over all samples since T0
+
+    # --- type decision --------------------------------------------------------------------
+    min_samples: int = 10
+    min_translation: float = 0.03  # [m] extent below this ...
+    min_rotation: float = np.deg2rad(5.0)  # [rad] ... and rotation extent below this -> too short
+    motion_f_min: float = 10.0  # variance along l / noise variance along l below this -> no motion
+    dimension_f_max: float = 3.0  # variance along v2 / noise variance along v2 above this ...
+    dimension_ratio_floor: float = 0.05  # ... and sigma2/sigma1 above this -> not one-dimensional
+    significance: float = 1e-3  # test level of "rotation present" and "pitch present"
+    min_line_rotation: float = np.deg2rad(1.0)  # [rad] rotation along the line, practical floor
+    min_pitch: float = 1e-4  # [m/rad] |h| below this is never called helical (practical floor)
+    max_axis_uncertainty: float = 10.0  # [deg] 95 % axis interval above this -> too noisy
+    confidence: float = 0.95  # level of the reported uncertainty intervals
+
+    def __post_init__(self) -> None:
+        if not self.rho > 0:
+            raise ValueError(f"rho must be positive, got {self.rho}")
+        if self.samples_per_fit < self.min_samples:
+            raise ValueError(
+                f"samples_per_fit={self.samples_per_fit} is below min_samples={self.min_samples}"
+            )
+        if not 0 < self.anchor_angle <= MAX_ANCHOR_ANGLE:
+            raise ValueError(
+                f"anchor_angle must be in (0, {MAX_ANCHOR_ANGLE}] rad, got {self.anchor_angle}"
+            )
+        if self.anchor_window < 1:
+            raise ValueError(f"anchor_window must be >= 1, got {self.anchor_window}")
+        if not 0 < self.confidence < 1 or not 0 < self.significance < 1:
+            raise ValueError("confidence and significance must be in (0, 1)")
+        if self.force_floor <= 0 or self.moment_floor <= 0:
+            raise ValueError("force_floor and moment_floor must be positive (they guard 1/|f|)")

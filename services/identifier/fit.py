@@ -1,0 +1,117 @@
+"""Weighted line fit in se(3) (paper eqs. 8, 9, 13) with its sampling covariance.
+
+Coordinates are rho-scaled, lam_w = (eta/rho, xi) (ARCHITECTURE.md "Metric"), so the SVD
+and the MED mix metres and radians at the stated length scale rho. The first right
+singular vector is mapped back, l = (rho v_eta, v_xi), which is unit in the metric
+W = diag(1/rho^2 x3, 1 x3), and oriented along the demonstrated motion: towards the
+sample farthest (along the line) from the first one. For a monotone demonstration this
+is the ARCHITECTURE's l^T W (lam_last - lam_bar) > 0; it stays stable when the operator
+returns towards the start.
+
+Covariance: the infinitesimal jackknife (sandwich, HC-type) of the weighted eigenvector
+problem. Perturbing sample i's weight changes the weighted scatter C by w_i (z_i z_i^T - C),
+hence v_1 by  IF_i = sum_{k>1} v_k w_i (z_i.v_k)(z_i.v_1) / (mu_1 - mu_k),  and the mean by
+w_i (lam_i - lam_bar); Cov = n/(n-2) sum_i IF_i IF_i^T. It needs no noise model and
+accounts for the weights and for heteroscedastic residuals; it assumes the residuals of
+different samples are independent.
+
+Noise level: from second differences of the (time-ordered) samples, which cancel any
+motion that is locally linear in time: E[d2 d2^T] = 6 Sigma for white noise Sigma. The
+variance along each singular direction divided by the noise variance along it (F_k) tells
+motion from noise (F_1) and a second degree of freedom from noise (F_2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+_TINY = 1e-300
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """Result of one weighted SVD line fit (all lam in the reference frame's body frame)."""
+
+    lambda_bar: Array  # (6,) weighted mean (eq. 9), (eta [m], xi [rad])
+    line: Array  # (6,) direction l = (eta, xi), |l|_W = 1, oriented along the motion (eq. 8)
+    rho: float  # [m] length scale of W
+    singular_values: Array  # (6,) of the weighted, rho-scaled data matrix Z (eq. 8), Sum w = 1
+    med: float  # weighted mean distance of lam_i from the line, in the W metric (eq. 13)
+    alpha: Array  # (n,) coordinates l^T W (lam_i - lam_bar) of the samples along the line
+    cov: Array  # (12, 12) covariance of (l, lam_bar), unscaled coordinates
+    noise_cov: Array  # (6, 6) per-sample noise covariance, rho-scaled coordinates
+    f_ratios: Array  # (6,) variance along v_k / noise variance along v_k
+    basis: Array  # (6, 6) rows v_k: right singular vectors, rho-scaled coordinates
+
+    @property
+    def singular_value_ratio(self) -> float:
+        """sigma_2 / sigma_1 (0 for a perfect line; ~1 without a dominant direction)."""
+        return float(self.singular_values[1] / max(self.singular_values[0], _TINY))
+
+    @property
+    def direction_sigma(self) -> float:
+        """Standard error of the line direction [rad in the W metric]: sqrt(tr Cov(v_1))."""
+        scale = np.concatenate([np.full(3, 1.0 / self.rho), np.ones(3)])
+        cov_v = self.cov[:6, :6] * np.outer(scale, scale)
+        return float(np.sqrt(max(np.trace(cov_v), 0.0)))
+
+
+def _second_difference_noise(zc: Array, w: Array) -> Array:
+    """Per-sample noise covariance from second differences, E[d2 d2^T] = 6 Sigma."""
+    if len(zc) < 3:
+        return np.zeros((6, 6))
+    d2 = zc[2:] - 2.0 * zc[1:-1] + zc[:-2]
+    wt = np.minimum(np.minimum(w[2:], w[1:-1]), w[:-2])
+    return (d2 * wt[:, None]).T @ d2 / (6.0 * max(float(wt.sum()), _TINY))
+
+
+def fit_line(lambdas: Array, weights: Array, rho: float) -> LineFit:
+    """Weighted mean (eq. 9), weighted SVD (eq. 8) and MED (eq. 13) of lam (n, 6).
+
+    `weights` (n,) are eq. 7's (normalised here to sum 1). The samples must be in time
+    order (for the noise estimate and the orientation of l).
+    MED is the weighted mean distance sum w_i d_i / sum w_i; the paper's eq. 13 has an
+    extra factor 1/N (its weights already sum to 1), which we drop so that MED is a distance.
+    """
+    lam = np.asarray(lambdas, dtype=np.float64)
+    n = len(lam)
+    if lam.shape != (n, 6) or n < 3:
+        raise ValueError(f"need at least 3 samples of shape (n, 6), got {lam.shape}")
+    w = np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    scale = np.concatenate([np.full(3, 1.0 / rho), np.ones(3)])
+    lambda_bar = w @ lam
+    zc = (lam - lambda_bar) * scale
+    _, s, vt = np.linalg.svd(np.sqrt(w)[:, None] * zc, full_matrices=False)
+    proj = zc @ vt.T  # (n, 6) coordinates along each v_k
+    a = proj[:, 0]
+    far = int(np.argmax(np.abs(a - a[0])))
+    if a[far] < a[0]:
+        vt[0] = -vt[0]
+        proj[:, 0] = -proj[:, 0]
+        a = proj[:, 0]
+    v1 = vt[0]
+    line = v1 / scale
+    residual = zc - np.outer(a, v1)
+    med = float(w @ np.linalg.norm(residual, axis=1))
+
+    mu = s**2
+    gap = np.maximum(mu[0] - mu[1:], _TINY)
+    # IF of v_1 (scaled coords) and of lam_bar (unscaled), one row per sample.
+    coef = (w * a)[:, None] * proj[:, 1:] / gap  # (n, 5)
+    if_v = coef @ vt[1:]  # (n, 6)
+    if_l = if_v / scale
+    if_bar = w[:, None] * (lam - lambda_bar)
+    influence = np.concatenate([if_l, if_bar], axis=1)
+    correction = n / (n - 2.0)
+    cov = correction * influence.T @ influence
+
+    noise = _second_difference_noise(zc, w)
+    noise_along = np.einsum("ki,ij,kj->k", vt, noise, vt)
+    f = mu / np.maximum(noise_along, _TINY)
+    return LineFit(lambda_bar, line, rho, s, med, a, cov, noise, f, vt)

@@ -1,0 +1,188 @@
+"""Batch identification of a constraint from one demonstration (eqs. 1-2, 7-13).
+
+Pipeline: lam_i = log(T0^-1 T_i) (unwrapped beyond 90 degrees, see unwrap.py), wrench
+weights (eq. 7), weighted mean (eq. 9), weighted SVD in rho-scaled coordinates (eq. 8),
+MED (eq. 13); then T0 is moved onto the fitted path (se3.ConstraintLine.reanchored) and the
+fit repeated (`refine_iterations`), so that noise on the first sample does not tilt the
+line; then screw parameters (eqs. 10-11) with their uncertainty and the type decision
+(classify.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+import se3
+from services.identifier.classify import motion_gate, pitch_test, rotation_test
+from services.identifier.config import IdentifierConfig
+from services.identifier.estimate import (
+    ConstraintEstimate,
+    ConstraintKind,
+    ScrewParameters,
+    TypeEvidence,
+)
+from services.identifier.fit import LineFit, fit_line
+from services.identifier.screw_params import screw_with_uncertainty
+from services.identifier.unwrap import AnchorPlan, plan_anchors, unwrapped_lambdas
+from services.identifier.weights import wrench_weights
+
+Array = NDArray[np.float64]
+
+
+class IdentificationError(ValueError):
+    """The samples cannot be identified at all (too few, wrong shape, not finite)."""
+
+
+def _check_poses(poses: ArrayLike, min_samples: int) -> Array:
+    P = np.asarray(poses, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4):
+        raise IdentificationError(f"poses must have shape (n, 4, 4), got {P.shape}")
+    if len(P) < min_samples:
+        raise IdentificationError(f"need at least {min_samples} samples, got {len(P)}")
+    finite = np.all(np.isfinite(P), axis=(1, 2))
+    if not np.all(finite):
+        raise IdentificationError(f"pose of sample {int(np.argmin(finite))} is not finite")
+    return P
+
+
+def fit_samples(
+    T_start: Array,
+    poses: Array,
+    wrenches: Array | None,
+    plan: AnchorPlan,
+    indices: NDArray[np.int64],
+    config: IdentifierConfig,
+) -> tuple[Array, LineFit, Array]:
+    """Fit the line to poses[indices] (time order): (T0 on the path, fit, lam (N, 6))."""
+    w = wrench_weights(
+        None if wrenches is None else wrenches[indices],
+        len(indices),
+        config.force_floor,
+        config.moment_floor,
+    )
+    T_ref = T_start
+    lam = unwrapped_lambdas(T_ref, poses, plan, indices)
+    fit = fit_line(lam, w, config.rho)
+    for _ in range(config.refine_iterations):
+        T_ref = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, config.rho).reanchored(0.0).T0
+        lam = unwrapped_lambdas(T_ref, poses, plan, indices)
+        fit = fit_line(lam, w, config.rho)
+    return T_ref, fit, lam
+
+
+def _snap(line: Array, kind: ConstraintKind, rho: float) -> Array:
+    """The line of the decided kind: prismatic xi = 0, revolute h = 0; unit in W."""
+    eta, xi = line[:3].copy(), line[3:].copy()
+    if kind is ConstraintKind.PRISMATIC:
+        xi[:] = 0.0
+    elif kind is ConstraintKind.REVOLUTE:
+        eta -= (xi @ eta) / (xi @ xi) * xi
+    snapped = np.concatenate([eta, xi])
+    return snapped / np.sqrt(snapped @ (se3.metric(rho) * snapped))
+
+
+def estimate_from_fit(
+    T_start: Array,
+    T_ref: Array,
+    fit: LineFit,
+    lam: Array,
+    config: IdentifierConfig,
+    t_last: float | None = None,
+) -> ConstraintEstimate:
+    """Screw parameters, uncertainty and type of a fitted line (classify.py's rule)."""
+    # Travel along the fitted line (projections, so bursts pushed off the path do not count).
+    span = float(np.ptp(fit.alpha))
+    extent_t = span * float(np.linalg.norm(fit.line[:3]))
+    extent_r = span * float(np.linalg.norm(fit.line[3:]))
+    gate = motion_gate(fit, extent_t, extent_r, config)
+    rot = rotation_test(fit, config)
+    screw = screw_with_uncertainty(fit, T_ref, not rot.present, config.confidence)
+    pt = None
+    if gate.reason is not None:
+        kind, reason = ConstraintKind.UNKNOWN, gate.reason
+    elif not rot.present:
+        kind = ConstraintKind.PRISMATIC
+        reason = (
+            f"prismatic: rotation not significant (chi2 = {rot.chi2:.1f} <= {rot.critical:.1f} "
+            f"or {np.rad2deg(rot.line_rotation):.2f} deg along the line)"
+        )
+    else:
+        assert screw.pitch is not None and screw.pitch_sigma is not None
+        pt = pitch_test(screw.pitch, screw.pitch_sigma, config)
+        kind = pt.kind
+        reason = (
+            f"{kind.value}: rotation significant (chi2 = {rot.chi2:.0f}); pitch "
+            f"{screw.pitch * 1e3:.3f} +- {screw.pitch_sigma * 1e3:.3f} mm/rad, "
+            f"|z| = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
+            f"{pt.critical:.2f}"
+        )
+    too_noisy = screw.uncertainty.axis_deg > config.max_axis_uncertainty
+    if kind is not ConstraintKind.UNKNOWN and too_noisy:
+        reason = (
+            f"too noisy: axis known to {screw.uncertainty.axis_deg:.1f} deg "
+            f"(limit {config.max_axis_uncertainty:.0f} deg) [{reason}]"
+        )
+        kind = ConstraintKind.UNKNOWN
+    body, base = screw.body, screw.base
+    if kind is ConstraintKind.REVOLUTE:
+        body = ScrewParameters(body.axis, body.point, 0.0, body.radius)
+        base = ScrewParameters(base.axis, base.point, 0.0, base.radius)
+    evidence = TypeEvidence(
+        reason=reason,
+        extent_translation=extent_t,
+        extent_rotation=extent_r,
+        f_motion=float(fit.f_ratios[0]),
+        f_second=float(fit.f_ratios[1]),
+        singular_value_ratio=fit.singular_value_ratio,
+        rotation_chi2=rot.chi2,
+        rotation_chi2_critical=rot.critical,
+        line_rotation=rot.line_rotation,
+        pitch_fit=screw.pitch,
+        pitch_z=None if pt is None else pt.z,
+        pitch_z_critical=pitch_test(0.0, 1.0, config).critical,
+    )
+    line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
+    return ConstraintEstimate(
+        kind=kind,
+        T0=T_ref,
+        T_start=T_start,
+        line=line,
+        line_fit=fit.line,
+        lambda_bar=fit.lambda_bar,
+        rho=config.rho,
+        body=body,
+        base=base,
+        uncertainty=screw.uncertainty,
+        med=fit.med,
+        samples_used=len(lam),
+        singular_values=fit.singular_values,
+        evidence=evidence,
+        t_last=t_last,
+    )
+
+
+def identify(
+    poses: ArrayLike,
+    wrenches: ArrayLike | None = None,
+    config: IdentifierConfig | None = None,
+    T0: ArrayLike | None = None,
+    t_last: float | None = None,
+) -> ConstraintEstimate:
+    """Identify the constraint from all samples of a demonstration (time order).
+
+    poses: (n, 4, 4) T_base_tcp; wrenches: (n, 6) (f [N], n [Nm]) or None (uniform weights);
+    T0: start pose (default: the first sample).
+    """
+    cfg = config or IdentifierConfig()
+    P = _check_poses(poses, cfg.min_samples)
+    F = None if wrenches is None else np.asarray(wrenches, dtype=np.float64)
+    if F is not None and F.shape != (len(P), 6):
+        raise IdentificationError(f"wrenches must have shape ({len(P)}, 6), got {F.shape}")
+    T_start = P[0] if T0 is None else np.asarray(T0, dtype=np.float64)
+    plan = plan_anchors(
+        T_start, P, F, cfg.anchor_angle, cfg.anchor_window, cfg.force_floor, cfg.moment_floor
+    )
+    idx = np.arange(len(P), dtype=np.int64)
+    T_ref, fit, lam = fit_samples(T_start, P, F, plan, idx, cfg)
+    return estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last)

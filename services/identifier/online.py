@@ -1,0 +1,156 @@
+"""Online identification (paper Algorithm 1), fed one sample at a time.
+
+Each sample (t, T_base_tcp, wrench) is stored. A re-fit runs whenever the TCP has moved
+`refit_translation` (10 cm) or turned `refit_rotation` (10 deg) since the pose of the last
+fit (the first time: since T0), whichever comes first: the type is not known yet. Travel is
+measured as displacement from that pose, not as accumulated path length, so sensor noise
+(1-3 cm frame to frame for vision tracking) cannot trigger re-fits while the tool stands still.
+
+Each re-fit uses N = `samples_per_fit` samples evenly spaced by index over ALL samples since
+T0 (deterministic), so a later fit always spans the whole demonstration so far.
+
+Keeping the better line: the paper keeps the fit with the smaller MED (eq. 13). MED is the
+noise level of the residuals; it does not shrink with travel, so it cannot tell a 10-degree
+fit (axis uncertain by degrees) from a 90-degree one, and a short fit with a lucky MED would
+be kept. We keep the candidate with the smaller standard error of the line direction
+(`LineFit.direction_sigma`, from the fit's sandwich covariance), which falls as
+noise / (travel sqrt(N)) and rises when new data disagree with a line (a second degree of
+freedom, bursts off the path). Every candidate is reported in `last_candidate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+import se3
+from services.identifier.config import IdentifierConfig
+from services.identifier.estimate import ConstraintEstimate
+from services.identifier.identify import estimate_from_fit, fit_samples
+from services.identifier.unwrap import AnchorTracker, _rotation_angles
+
+Array = NDArray[np.float64]
+
+_INITIAL_CAPACITY = 1024
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One re-fit of Algorithm 1 and whether it replaced the kept estimate."""
+
+    estimate: ConstraintEstimate
+    direction_sigma: float  # standard error of the line direction [rad, W metric]
+    accepted: bool
+
+
+class OnlineIdentifier:
+    """Algorithm 1 as a pure core: `push` samples, read `estimate` (None until the first fit)."""
+
+    def __init__(self, config: IdentifierConfig | None = None) -> None:
+        self.config = config or IdentifierConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything; the next sample is the new T0."""
+        self._t = np.zeros(_INITIAL_CAPACITY)
+        self._poses = np.zeros((_INITIAL_CAPACITY, 4, 4))
+        self._wrenches = np.zeros((_INITIAL_CAPACITY, 6))
+        self._n = 0
+        self._has_wrench: bool | None = None
+        self._tracker: AnchorTracker | None = None
+        self._last_fit_pose: Array | None = None
+        self._best_sigma = np.inf
+        self.estimate: ConstraintEstimate | None = None
+        self.last_candidate: Candidate | None = None
+        self.fits = 0
+        self.accepted = 0
+
+    @property
+    def samples(self) -> int:
+        return self._n
+
+    @property
+    def T_start(self) -> Array | None:
+        """The first sample's pose (the demonstration's start), None before it."""
+        return None if self._n == 0 else self._poses[0].copy()
+
+    def _grow(self) -> None:
+        cap = 2 * len(self._t)
+        self._t = np.resize(self._t, cap)
+        self._poses = np.concatenate([self._poses, np.zeros_like(self._poses)])
+        self._wrenches = np.concatenate([self._wrenches, np.zeros_like(self._wrenches)])
+
+    def push(
+        self, t: float, T_base_tcp: ArrayLike, wrench: ArrayLike | None = None
+    ) -> ConstraintEstimate | None:
+        """Add one sample; returns the new estimate when this sample's re-fit was accepted.
+
+        t [s] strictly increasing; T_base_tcp (4, 4) rigid; wrench (6,) (f [N], n [Nm]) or
+        None for no F/T sensor (uniform weights) - the same choice for every sample.
+        """
+        T = np.asarray(T_base_tcp, dtype=np.float64)
+        if not se3.is_rigid_transform(T):
+            raise ValueError(f"sample {self._n}: T_base_tcp is not a finite rigid 4x4 transform")
+        if not np.isfinite(t) or (self._n and t <= self._t[self._n - 1]):
+            prev = self._t[self._n - 1] if self._n else None
+            raise ValueError(f"sample {self._n}: time {t} is not after the previous {prev}")
+        has_wrench = wrench is not None
+        if self._has_wrench is None:
+            self._has_wrench = has_wrench
+        elif has_wrench != self._has_wrench:
+            raise ValueError(
+                f"sample {self._n}: wrench {'given' if has_wrench else 'missing'}, unlike sample 0"
+            )
+        if wrench is not None:
+            F = np.asarray(wrench, dtype=np.float64)
+            if F.shape != (6,) or not np.all(np.isfinite(F)):
+                raise ValueError(f"sample {self._n}: wrench must be 6 finite numbers, got {F}")
+        if self._n == len(self._t):
+            self._grow()
+        i = self._n
+        self._t[i], self._poses[i] = t, T
+        if wrench is not None:
+            self._wrenches[i] = F
+        self._n += 1
+        if self._tracker is None:
+            c = self.config
+            self._tracker = AnchorTracker(
+                T, c.anchor_angle, c.anchor_window, c.force_floor, c.moment_floor
+            )
+            self._last_fit_pose = T
+        self._tracker.push(self._poses, self._wrenches if self._has_wrench else None, i)
+        assert self._last_fit_pose is not None
+        moved = float(np.linalg.norm(T[:3, 3] - self._last_fit_pose[:3, 3]))
+        turned = float(_rotation_angles(self._last_fit_pose[:3, :3], T[None, :3, :3])[0])
+        if moved >= self.config.refit_translation or turned >= self.config.refit_rotation:
+            self._last_fit_pose = T
+            return self.refit()
+        return None
+
+    def refit(self) -> ConstraintEstimate | None:
+        """Re-fit now on N samples of all data since T0; returns the estimate if accepted."""
+        if self._n < self.config.min_samples or self._tracker is None:
+            return None
+        n_fit = min(self.config.samples_per_fit, self._n)
+        idx = np.unique(np.round(np.linspace(0, self._n - 1, n_fit)).astype(np.int64))
+        poses = self._poses[: self._n]
+        wrenches = self._wrenches[: self._n] if self._has_wrench else None
+        T_start = poses[0]
+        T_ref, fit, lam = fit_samples(
+            T_start, poses, wrenches, self._tracker.plan(), idx, self.config
+        )
+        candidate = estimate_from_fit(
+            T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1])
+        )
+        sigma = fit.direction_sigma
+        accepted = sigma <= self._best_sigma
+        self.fits += 1
+        self.last_candidate = Candidate(candidate, sigma, accepted)
+        if not accepted:
+            return None
+        self._best_sigma = sigma
+        self.accepted += 1
+        self.estimate = candidate
+        return candidate

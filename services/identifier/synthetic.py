@@ -1,0 +1,188 @@
+"""Synthetic demonstrations with known ground truth (for tests and bench/identify.py).
+
+Poses follow T_i = exp(alpha_i V) T_start with V the unit screw twist of the ground truth in
+the base frame (se3.twist_from_screw), alpha along a minimum-jerk profile; then noise
+(position in the base frame, orientation in the tool frame) and, optionally, excursions
+off the path in short bursts during which the environment pushes back with a wrench
+proportional to the excursion (what an attached robot's F/T sensor reads). Outside the
+bursts the wrench is sensor noise only.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+import se3
+
+Array = NDArray[np.float64]
+
+TABLE1_PATH = Path("/work/shared/data/paper_table1.json")
+START_POSITION = np.array([0.55, 0.05, 0.35])  # [m] a TCP pose in front of an Indy7-class arm
+START_RPY = (np.pi, 0.1, 0.3)  # tool pointing down, slightly tilted and yawed
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Measurement noise and off-path excursions (sigma per axis)."""
+
+    position: float = 0.5e-3  # [m]
+    orientation: float = np.deg2rad(0.2)  # [rad] per axis of the rotation vector
+    force: float = 1.0  # [N] per axis
+    moment: float = 0.1  # [Nm] per axis
+    excursion_fraction: float = 0.10  # share of samples in excursion bursts
+    excursion_position: float = 0.015  # [m] peak displacement off the path
+    excursion_orientation: float = np.deg2rad(2.0)  # [rad] peak rotation off the path
+    burst_length: int = 8  # samples per excursion burst
+    stiffness: float = 2000.0  # [N/m] environment stiffness (force per displacement)
+    rotational_stiffness: float = 300.0  # [Nm/rad]
+
+
+NOISE_FREE = NoiseModel(0.0, 0.0, 0.0, 0.0, 0.0)
+BENCH_NOISE = NoiseModel()
+VISION_NOISE = NoiseModel(0.02, np.deg2rad(3.0), 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A 1-DoF constraint in the robot base frame and the demonstrated travel."""
+
+    kind: str  # "prismatic" | "revolute" | "helical"
+    T_start: Array  # (4, 4)
+    axis: Array  # (3,) unit, base frame
+    point: Array | None  # (3,) axis point nearest the start position; None if prismatic
+    pitch: float | None  # [m/rad]; None if prismatic
+    travel: float  # alpha_end: [m] if prismatic, [rad] otherwise
+
+    @property
+    def radius(self) -> float | None:
+        if self.point is None:
+            return None
+        return float(np.linalg.norm(self.point - self.T_start[:3, 3]))
+
+    @property
+    def twist(self) -> Array:
+        """Unit screw twist (v, w) in the base frame (eq. 3)."""
+        return se3.twist_from_screw(self.axis, self.point, self.pitch or 0.0)
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    t: Array  # (n,) [s]
+    poses: Array  # (n, 4, 4) measured T_base_tcp
+    wrenches: Array  # (n, 6) measured (f, n)
+    true_poses: Array  # (n, 4, 4)
+    excursion: NDArray[np.bool_]  # (n,) True inside excursion bursts
+
+
+def start_pose(position: Array = START_POSITION) -> Array:
+    roll, pitch, yaw = START_RPY
+    R = (
+        se3.so3_exp(np.array([0, 0, yaw]))
+        @ se3.so3_exp(np.array([0, pitch, 0]))
+        @ se3.so3_exp(np.array([roll, 0, 0]))
+    )
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, position
+    return T
+
+
+def _radial(axis: Array, angle: float) -> Array:
+    """A unit vector normal to `axis` at `angle` around it."""
+    helper = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.cos(angle) * e1 + np.sin(angle) * np.cross(axis, e1)
+
+
+def make_truth(
+    kind: str,
+    axis: Array,
+    radius: float | None = None,
+    pitch: float | None = None,
+    travel: float = 0.2,
+    T_start: Array | None = None,
+    radial_angle: float = 0.7,
+) -> GroundTruth:
+    """Ground truth with the axis at `radius` from the start position."""
+    T = start_pose() if T_start is None else T_start
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    if kind == "prismatic":
+        return GroundTruth(kind, T, a, None, None, travel)
+    assert radius is not None
+    point = T[:3, 3] + radius * _radial(a, radial_angle)
+    return GroundTruth(kind, T, a, point, 0.0 if pitch is None else pitch, travel)
+
+
+def table1_truths(pitch_unit: str = "per_rev") -> list[tuple[int, GroundTruth]]:
+    """The eight Table I constraints. Travel: 0.20 m, 40 deg (revolute), 90 deg (helical).
+
+    The paper prints h in cm without saying per radian or per revolution: pitch_unit
+    "per_rev" reads it as a lead (h = lead / 2 pi, m/rad), "per_rad" as cm/rad.
+    """
+    rows = json.loads(TABLE1_PATH.read_text())["rows"]
+    out = []
+    for row in rows:
+        S = np.array(row["S_gt"], dtype=np.float64)
+        if row["type"] == "prismatic":
+            out.append((row["id"], make_truth("prismatic", S, travel=0.20)))
+            continue
+        r = row["r_gt"] / 100.0
+        h_cm = float(row["h_gt"])
+        h = h_cm / 100.0 / (2 * np.pi) if pitch_unit == "per_rev" else h_cm / 100.0
+        travel = np.deg2rad(40.0) if row["type"] == "revolute" else np.deg2rad(90.0)
+        out.append((row["id"], make_truth(row["type"], S, r, h, travel)))
+    return out
+
+
+def synthesize(
+    truth: GroundTruth,
+    noise: NoiseModel,
+    rng: np.random.Generator,
+    n: int = 600,
+    duration: float = 6.0,
+) -> Demonstration:
+    """Sample a demonstration of `truth` (minimum-jerk travel) with `noise`."""
+    t = np.linspace(0.0, duration, n)
+    s = t / duration
+    alpha = truth.travel * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    V = truth.twist
+    true_poses = se3.exp(alpha[:, None] * V) @ truth.T_start
+    poses = true_poses.copy()
+    wrench = np.concatenate(
+        [rng.normal(0, noise.force, (n, 3)), rng.normal(0, noise.moment, (n, 3))], axis=1
+    )
+    excursion = np.zeros(n, dtype=bool)
+    n_bursts = int(round(noise.excursion_fraction * n / max(noise.burst_length, 1)))
+    if n_bursts:
+        starts = rng.choice(np.arange(5, n - noise.burst_length - 5), n_bursts, replace=False)
+        for k0 in starts:
+            k = np.arange(k0, k0 + noise.burst_length)
+            excursion[k] = True
+            bump = np.sin(np.pi * (np.arange(noise.burst_length) + 0.5) / noise.burst_length)
+            for j, b in zip(k, bump, strict=True):
+                p = true_poses[j, :3, 3]
+                if truth.point is None:
+                    out = _radial(truth.axis, 0.3)
+                else:
+                    rel = p - truth.point
+                    out = rel - (rel @ truth.axis) * truth.axis
+                    out /= np.linalg.norm(out)
+                d = b * noise.excursion_position * out
+                phi = b * noise.excursion_orientation * np.cross(truth.axis, out)
+                poses[j, :3, 3] += d
+                poses[j, :3, :3] = se3.so3_exp(phi) @ poses[j, :3, :3]
+                wrench[j, :3] += -noise.stiffness * d
+                wrench[j, 3:] += -noise.rotational_stiffness * phi
+    poses[:, :3, 3] += rng.normal(0, noise.position, (n, 3))
+    poses[:, :3, :3] = poses[:, :3, :3] @ se3.so3_exp(rng.normal(0, noise.orientation, (n, 3)))
+    return Demonstration(t, poses, wrench, true_poses, excursion)
+
+
+def with_travel(truth: GroundTruth, travel: float) -> GroundTruth:
+    return replace(truth, travel=travel)
