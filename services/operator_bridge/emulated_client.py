@@ -27,7 +27,12 @@ from services.operator_bridge.mapping import (
     MappingConfig,
     device_pose_for_tcp,
 )
-from services.operator_bridge.protocol import DeviceFrame, HapticFrame, RejectNotice
+from services.operator_bridge.protocol import (
+    DeviceFrame,
+    HapticFrame,
+    ProtocolError,
+    RejectNotice,
+)
 
 log = logging.getLogger(__name__)
 
@@ -175,7 +180,10 @@ class EmulatedOperatorClient:
         while not self._stop.is_set():
             try:
                 msg = client.recv_message()
-            except (OSError, ValueError):
+            except ProtocolError as exc:  # e.g. a message type added later: ignore it
+                log.debug("ignoring bridge line: %s", exc)
+                continue
+            except OSError:  # incl. ConnectionError: the bridge went away
                 return
             if isinstance(msg, HapticFrame):
                 with self._lock:

@@ -164,3 +164,22 @@ def test_in_process_operator_equals_the_tcp_run_bit_for_bit(wait_until) -> None:
         assert b is not None
         np.testing.assert_array_equal(a.T_base_tcp, b.T_base_tcp)
         assert (a.device_seq, a.buttons, a.engaged) == (b.device_seq, b.buttons, b.engaged)
+
+
+def test_client_ignores_unknown_bridge_lines_and_still_gets_haptics(wait_until) -> None:
+    task = door_task(T0, duration=30.0)
+    op = EmulatedOperator(task, OperatorProfile(lead_in=0.2), seed=0)
+    server = BridgeServer(ClutchMapper(MAPPING), lambda c: None, ServerConfig(port=0))
+    with server:
+        server.update_tcp_pose(T0)
+        client = EmulatedOperatorClient(op, server.address, MAPPING, speedup=5.0).start()
+        wait_until(lambda: server.counters().frames_accepted > 20, "frames flowing")
+        conn = server._client  # the live connection: write lines a newer bridge might send
+        assert conn is not None
+        conn.sock.sendall(b'{"type":"clock","version":1,"tick":3,"t":0.06}\n'
+                          b'{"type":"something_new","version":1}\nnot json\n')
+        assert server.send_haptic(1.0, 0.2, "wrench_warning")
+        wait_until(lambda: op.haptics_received == 1, "the haptic after the unknown lines")
+        client.stop()
+        stats = client.join(timeout=30)
+    assert stats is not None and stats.haptics_received == 1
