@@ -161,7 +161,7 @@ class Controller:
         tau_c = law.tau
         if mode_.fixture is not None:
             tau_c = tau_c + mode_.fixture.torque(terms, sp, dt).tau
-        tau_guard, slowdown = self.guard.torque(nom.q, nom.dq, np.diag(terms.M))
+        tau_guard, slowdown = self.guard.torque(nom.q, nom.dq, terms.M)
         tau_c = tau_c + tau_guard
         v_free = nom.free_velocity(tau_c + nom.external_torque(terms, wrench), dt)
         flow = self._flows[self.mode].step(terms.M, q, dq, nom.q, v_free, dt)

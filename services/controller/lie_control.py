@@ -26,7 +26,8 @@ one path function; with no T0 at all, T0 = T_des and λ_des = 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +37,11 @@ from services.controller.singularity import DEFAULT_MU_MAX, DEFAULT_W0, damped_s
 
 DEFAULT_NULL_DAMPING = 10.0  # [1/s] K_null, near-null-space joint damping while damped
 DEFAULT_MAX_ERROR = 0.5  # max |λ_des − λ_cur| in the ρ metric (0.05 m at ρ = 0.1 m, or 0.5 rad)
+
+
+@functools.lru_cache(maxsize=8)
+def _metric(rho: float) -> Array:
+    return se3.metric(rho)
 
 
 @dataclass(frozen=True)
@@ -62,7 +68,7 @@ def lie_target(setpoint: ControlSetpoint, project: bool) -> tuple[Array, Array]:
 
 
 def lie_reference(
-    T0: Array,
+    T0_inv: Array,
     lambda_des: Array,
     T_cur: Array,
     V_cur: Array,
@@ -71,11 +77,11 @@ def lie_reference(
     max_error: float = DEFAULT_MAX_ERROR,
     rho: float = se3.DEFAULT_RHO,
 ) -> LieReference:
-    """Reference body acceleration V̇_ref (eqs. 17, 19, 21, 22)."""
-    lam = se3.log(se3.inverse(T0) @ T_cur)  # eq. 17
+    """Reference body acceleration V̇_ref (eqs. 17, 19, 21, 22); ``T0_inv`` = T0⁻¹."""
+    lam = se3.log(T0_inv @ T_cur)  # eq. 17
     lam_dot = se3.dexp_inv(-lam) @ V_cur  # eq. 19
     err = lambda_des - lam
-    w = se3.metric(rho)
+    w = _metric(rho)
     norm = float(np.sqrt(err @ (w * err)))
     if norm > max_error:
         err = err * (max_error / norm)
@@ -95,13 +101,18 @@ class LieSetpointControl:
     w0: float = DEFAULT_W0
     mu_max: float = DEFAULT_MU_MAX
     null_damping: float = DEFAULT_NULL_DAMPING
+    _T0: Array | None = field(default=None, init=False, repr=False)
+    _T0_inv: Array = field(default_factory=lambda: np.eye(4), init=False, repr=False)
 
     def reference(self, terms: ModelTerms, setpoint: ControlSetpoint) -> LieReference:
         """eqs. 17–22 at the nominal state."""
         T0, lam_des = lie_target(setpoint, self.project)
+        if T0 is not self._T0:
+            self._T0, self._T0_inv = T0, se3.inverse(T0)
         rho = setpoint.constraint.rho if setpoint.constraint is not None else se3.DEFAULT_RHO
         return lie_reference(
-            T0, lam_des, terms.T_base_tcp, terms.twist_tcp, self.Kp, self.Kv, self.max_error, rho
+            self._T0_inv, lam_des, terms.T_base_tcp, terms.twist_tcp, self.Kp, self.Kv,
+            self.max_error, rho,
         )
 
     def torque(self, terms: ModelTerms, setpoint: ControlSetpoint, dt: float) -> LawOutput:
@@ -115,4 +126,5 @@ class LieSetpointControl:
         return LawOutput(tau, inv.damped, inv.manipulability)
 
     def reset(self) -> None:
-        """Stateless."""
+        """Forget the cached T0⁻¹."""
+        self._T0 = None

@@ -130,6 +130,14 @@ class ControllerNode(Node):
                 self.count("duplicate_states")
                 self.bus.publish(self._k_tau, self._last_answer)
                 return
+            if k == 0 and self._last_k > 0:
+                log.warning("state seq 0 after %d: the robot restarted; controller restarts",
+                            self._last_k)
+                self.count("robot_restarts")
+                self.core.reset()
+                self._last_k, self._last_answer, self._tcp_published = -1, None, -1
+                self._pending, self._setpoints = None, {}
+                self._wrenches = {s: w for s, w in self._wrenches.items() if s == 0}
             if k <= self._last_k:
                 self.count("old_states")
                 return

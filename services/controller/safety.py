@@ -47,15 +47,22 @@ class JointGuard:
     velocity_fraction: float = 0.8
     velocity_damping: float = 100.0  # [1/s] × m_ii
 
-    def torque(self, q: Array, dq: Array, m_diag: Array) -> tuple[Array, bool]:
+    def torque(self, q: Array, dq: Array, M: Array) -> tuple[Array, bool]:
         """(guard torque (6,) [Nm], active)."""
+        vmax = self.velocity_fraction * self.velocity_limit
+        if (
+            np.all(q > self.lower + self.margin)
+            and np.all(q < self.upper - self.margin)
+            and np.all(np.abs(dq) <= vmax)
+        ):
+            return np.zeros(6), False
         depth_lo = np.maximum(0.0, (self.lower + self.margin) - q)
         depth_hi = np.maximum(0.0, q - (self.upper - self.margin))
         toward = np.where(depth_hi > 0, np.maximum(dq, 0.0), 0.0) + np.where(
             depth_lo > 0, np.minimum(dq, 0.0), 0.0
         )
+        m_diag = np.diag(M)
         tau = m_diag * (self.stiffness * (depth_lo - depth_hi) - self.damping * toward)
-        vmax = self.velocity_fraction * self.velocity_limit
         excess = np.sign(dq) * np.maximum(0.0, np.abs(dq) - vmax)
         tau = tau - m_diag * self.velocity_damping * excess
         active = bool(np.any(depth_lo > 0) or np.any(depth_hi > 0) or np.any(excess != 0))

@@ -54,46 +54,61 @@ class VirtualFixture:
     D_vf: Array  # (6,) [Ns/m ×3, Nms/rad ×3]
     search_period: int = DEFAULT_SEARCH_PERIOD
     _alpha: float | None = field(default=None, init=False)
+    _point: FixturePoint | None = field(default=None, init=False)
     _line: se3.ConstraintLine | None = field(default=None, init=False)
     _steps: int = field(default=0, init=False)
 
     def closest(self, line: se3.ConstraintLine, T_base_tcp: Array) -> FixturePoint:
         """Tracked path point closest to the tcp position (module docstring)."""
         p = T_base_tcp[:3, 3]
-        if self._line is not line or self._alpha is None:
+        if self._line is not None and self._line is not line and _same_path(self._line, line):
+            self._line = line  # the same constraint re-sent (a new object per setpoint)
+        if self._line is not line or self._alpha is None or self._point is None:
             guess = float(line.alpha_of(line.lambda_of_pose(T_base_tcp)))
             self._alpha = line.closest_alpha(p, guess, FIRST_HALF_WIDTH)
             self._line, self._steps = line, 0
         elif self._steps >= self.search_period:
             self._alpha = line.closest_alpha(p, self._alpha, TRACK_HALF_WIDTH)
             self._steps = 0
-        else:
-            pt = path_point(line, self._alpha)
+        else:  # one Gauss-Newton step from the previous step's point
+            pt = self._point
             dp = pt.T_base_path[:3, :3] @ pt.tangent_body[:3]
             denom = float(dp @ dp)
             if denom > 1e-12:
                 step = float(dp @ (p - pt.T_base_path[:3, 3])) / denom
                 self._alpha += float(np.clip(step, -TRACK_HALF_WIDTH, TRACK_HALF_WIDTH))
         self._steps += 1
-        return path_point(line, self._alpha)
+        self._point = path_point(line, self._alpha)
+        return self._point
+
+    def wrench(self, line: se3.ConstraintLine, T_base_tcp: Array, twist_tcp: Array) -> Array:
+        """Body wrench F_vf = K_vf e_vf − D_vf V_⊥ (6,) at the tcp, tcp axes (eq. 25 gains)."""
+        pt = self.closest(line, T_base_tcp)
+        e = pose_error_body(T_base_tcp, pt.T_base_path)
+        t = se3.Ad(se3.inverse(T_base_tcp) @ pt.T_base_path) @ pt.tangent_body
+        w = line._w
+        tw = float(t @ (w * t))
+        V = twist_tcp
+        V_perp = V - t * (float(t @ (w * V)) / tw) if tw > 1e-12 else V
+        return np.asarray(self.K_vf * e - self.D_vf * V_perp, dtype=np.float64)
 
     def torque(self, terms: ModelTerms, setpoint: ControlSetpoint, dt: float) -> LawOutput:
-        """τ_vf = Jᵀ (K_vf e_vf − D_vf V_⊥) (eq. 25 gains)."""
+        """τ_vf = Jᵀ F_vf; zero without a constraint."""
         line = setpoint.constraint
         if line is None:
             return LawOutput(np.zeros(6))
-        T = terms.T_base_tcp
-        pt = self.closest(line, T)
-        e = pose_error_body(T, pt.T_base_path)
-        t = se3.Ad(se3.inverse(T) @ pt.T_base_path) @ pt.tangent_body
-        w = se3.metric(line.rho)
-        V = terms.twist_tcp
-        tw = float(t @ (w * t))
-        V_perp = V - t * (float(t @ (w * V)) / tw) if tw > 1e-12 else V
-        wrench = self.K_vf * e - self.D_vf * V_perp
-        return LawOutput(terms.J_tcp.T @ wrench)
+        return LawOutput(terms.J_tcp.T @ self.wrench(line, terms.T_base_tcp, terms.twist_tcp))
 
     def reset(self) -> None:
         """Forget the tracked α (the next step searches the wide bracket)."""
-        self._alpha, self._line, self._steps = None, None, 0
+        self._alpha, self._line, self._steps, self._point = None, None, 0, None
 
+
+def _same_path(a: se3.ConstraintLine, b: se3.ConstraintLine) -> bool:
+    """True when two lines describe the same path (the same T0, l, λ̄ and ρ)."""
+    return (
+        a.rho == b.rho
+        and np.array_equal(a.T0, b.T0)
+        and np.array_equal(a.line, b.line)
+        and np.array_equal(a.lambda_bar, b.lambda_bar)
+    )

@@ -1,8 +1,7 @@
 """Closed-loop harness for the controller tests: the REAL simulator core + the controller core.
 
-Ground-truth constraint paths are built from the fixture spec with the one path function
-(se3.ConstraintLine): the screw S_space = (−S × q + h S, S) (prismatic: (S, 0)) through the
-handle pose T0 at fixture coordinate 0 is the line l = Ad_{T0⁻¹} S_space, λ̄ = 0.
+Ground-truth constraint paths and deviations come from services.metrics (defined once):
+the fixture's screw through the handle pose T0 at fixture coordinate 0.
 """
 
 from __future__ import annotations
@@ -14,6 +13,7 @@ import numpy as np
 
 import se3
 from services.controller import Controller, ControlSetpoint, RobotSample
+from services.metrics import constraint_line_from_screw, track_closest_alphas
 from services.simulator.core import SimConfig, Simulator
 from services.simulator.fixtures import FixtureKind, FixtureSpec
 from services.simulator.mismatch import DEFAULT, ModelMismatch
@@ -22,15 +22,9 @@ Array = np.ndarray
 
 
 def ground_truth_line(fx: FixtureSpec, rho: float = se3.DEFAULT_RHO) -> se3.ConstraintLine:
-    """The fixture's path {T0 exp(α l)} (module docstring)."""
-    S = np.asarray(fx.axis, float)
-    if fx.kind is FixtureKind.PRISMATIC:
-        screw = np.concatenate([S, np.zeros(3)])
-    else:
-        q = np.asarray(fx.point, float)
-        screw = np.concatenate([-np.cross(S, q) + fx.pitch * S, S])
-    T0 = fx.T_base_handle0
-    return se3.ConstraintLine(T0, se3.Ad(se3.inverse(T0)) @ screw, np.zeros(6), rho)
+    """The fixture's ground-truth path as a ConstraintLine (services.metrics)."""
+    point = None if fx.kind is FixtureKind.PRISMATIC else fx.point
+    return constraint_line_from_screw(fx.T_base_handle0, fx.axis, point, fx.pitch, rho)
 
 
 @dataclass
@@ -92,10 +86,5 @@ def run_loop(
 
 
 def path_deviation(line: se3.ConstraintLine, p: Array, every: int = 10) -> Array:
-    """Distance [m] of positions p (n, 3) to the path, bracket tracked along the run."""
-    alpha = 0.0
-    out = []
-    for x in p[::every]:
-        d, alpha = line.distance(x, alpha, 0.3)
-        out.append(d)
-    return np.array(out)
+    """Distance [m] of every ``every``-th position (n, 3) to the path (services.metrics)."""
+    return track_closest_alphas(line, p[::every])[0]

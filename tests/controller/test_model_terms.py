@@ -60,7 +60,7 @@ def test_eq19_lambda_dot_matches_fd(ev: ModelEvaluator) -> None:
     for q, dq in _states(10, 2):
         T0 = _fk(ev, q) @ se3.exp(rng.normal(size=6) * 0.3)
         terms = ev.terms(q, dq)
-        ref = lie_reference(T0, np.zeros(6), terms.T_base_tcp, terms.twist_tcp,
+        ref = lie_reference(se3.inverse(T0), np.zeros(6), terms.T_base_tcp, terms.twist_tcp,
                             np.zeros(6), np.zeros(6))
         lam_p = se3.log(se3.inverse(T0) @ _fk(ev, q + h * dq))
         lam_m = se3.log(se3.inverse(T0) @ _fk(ev, q - h * dq))
@@ -97,7 +97,8 @@ def test_lie_reference_pd_is_along_the_line() -> None:
     for a_cur, a_des, a_dot in [(0.1, 0.4, 0.2), (0.0, 3.0, -1.0), (-0.5, -0.45, 0.0)]:
         T_cur = T0 @ se3.exp(a_cur * l)
         V = se3.dexp(-a_cur * l) @ (a_dot * l)
-        ref = lie_reference(T0, a_des * l, T_cur, V, np.full(6, 45.0), np.full(6, 45.0))
+        gains = np.full(6, 45.0)
+        ref = lie_reference(se3.inverse(T0), a_des * l, T_cur, V, gains, gains)
         cross = ref.lambda_ddot_ref - l * (ref.lambda_ddot_ref @ l) / (l @ l)
         np.testing.assert_allclose(cross, 0.0, atol=1e-9)
         np.testing.assert_allclose(ref.lambda_dot_cur, a_dot * l, atol=1e-9)
