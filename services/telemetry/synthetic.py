@@ -6,8 +6,9 @@ Used by the tests and to measure recording sizes without the stack:
 
 The door turns about a vertical hinge; the TCP runs `offset_m` radially outside the true
 circle (so the recorded deviation must read offset_m), one wrench sample carries a spike
-(so the decimated force peak must keep it), and a ConstraintEstimate of the true line is
-published part-way through. Receive times equal stamps plus a fixed per-stream delay.
+(so the decimated force peak must keep it; with a safety event and a haptic request), and a
+ConstraintEstimate of the true line is published part-way through. Every message type of the
+key table appears. Receive times equal stamps plus a fixed per-stream delay.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from schemas import (
     Buttons,
     ConstraintEstimate,
     ControllerMode,
+    HapticFeedback,
     JointState,
     Message,
     NodeStats,
@@ -120,6 +122,7 @@ def door_messages(session: DoorSession = DoorSession()) -> Iterator[tuple[str, M
     k_truth, k_cmd = key_for(SimGroundTruth, robot), key_for(OperatorCommand, robot)
     k_set, k_con = key_for(Setpoint, robot), key_for(ConstraintEstimate, robot)
     k_mode, k_safety = key_for(ControllerMode, robot), key_for(SafetyEvent, robot)
+    k_haptic = key_for(HapticFeedback, robot)
     k_stats = key_for(NodeStats, robot, "controller")
     line = door_line(session)
     screw = se3.twist_from_screw([0.0, 0.0, 1.0], session.hinge, 0.0)
@@ -156,6 +159,8 @@ def door_messages(session: DoorSession = DoorSession()) -> Iterator[tuple[str, M
                 seq=0, stamp=t, kind="haptic_warning", source="controller",
                 detail="force above the vibration threshold",
                 values={"force_norm_N": force}), t + session.torque_delay_s
+            yield k_haptic, HapticFeedback(seq=0, stamp=t, strength=0.8, duration_s=0.5,
+                                           reason="wrench_warning"), t + session.torque_delay_s
         if k == constraint_step:
             yield k_con, _estimate(session, line, 0, t), t
             published = True

@@ -22,7 +22,16 @@ import pytest
 import rerun.chunk as rrc
 
 import se3
-from schemas import ConstraintEstimate, JointState, Message, Pose, Uncertainty, key_for
+from schemas import (
+    KEYS,
+    ConstraintEstimate,
+    JointState,
+    Message,
+    Pose,
+    Uncertainty,
+    key_for,
+    type_name,
+)
 from schemas.constraint import ConstraintKind
 from screwrail.bus import InMemoryBus, ZenohBus, open_router
 from screwrail.runtime.config import NodeConfig
@@ -113,7 +122,8 @@ def test_recording_has_every_stream_and_timeline(recording: tuple[Path, Telemetr
     assert sum(p.endswith("/VisibleTimeRanges") for p in layout) == 1  # the 3-D trail window
     handled = telemetry.counts().handled
     assert sum(handled.values()) == len(messages)
-    assert set(handled) == {m.type for _, m, _ in messages}
+    assert set(handled) == {type_name(spec.message) for spec in KEYS}  # every key's type
+    assert paths.OPERATOR_HAPTIC in {p.lstrip("/") for p in schema.entity_paths()}
 
 
 def test_time_range_and_decimation(recording: tuple[Path, Telemetry, list[
@@ -396,3 +406,23 @@ def test_undrawable_estimate_is_reported_not_raised(tmp_path: Path) -> None:
     points, telemetry = _drawn_path(tmp_path, msg)
     assert points.shape == (0, 3)
     assert telemetry.counts().invalid_constraints == 1
+
+
+def test_reference_deviation_and_status_changes(tmp_path: Path) -> None:
+    session = replace(SESSION, duration_s=0.3)
+    path = tmp_path / "ref.rrd"
+    messages = list(door_messages(session))
+    with Telemetry(open_recording(record=path), reference=door_line(session)) as telemetry:
+        for key, msg, receive_time in messages:
+            if isinstance(msg, JointState) and 100 <= msg.seq < 150:
+                msg = msg.model_copy(update={"status": "safe_hold"})
+            telemetry.handle(key, msg, receive_time)
+    _, chunks = read(path)
+    ref = scalars(chunks, paths.DEVIATION_REFERENCE_MM)
+    # known from the start (no estimate needed), on every logged TCP sample
+    assert len(ref.times) == math.ceil(session.steps / TelemetryConfig().decimation)
+    assert np.allclose(ref.values, 1e3 * session.offset_m, atol=1e-3)
+    status = column(chunks, paths.ROBOT_STATUS, "TextLog:text")
+    assert [v[0] for v in status.values] == [
+        "robot status: ok", "robot status: safe_hold", "robot status: ok"]
+    assert status.times.tolist() == pytest.approx([0.0, 0.1, 0.15])
