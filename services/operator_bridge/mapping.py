@@ -23,6 +23,7 @@ pose measured when the first frame arrived).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Final
@@ -218,18 +219,20 @@ class ClutchMapper:
         return self._command(t, frame.seq, pose, stale=False, requests=requests)
 
     def poll(self, t: float) -> BridgeCommand | None:
-        """At time t [s]: a stale hold command if no frame for `stale_after`, else None."""
+        """At time t [s]: a stale hold command if no frame for `stale_after` (or the client
+        is gone), else None. Nothing before the first frame: no command exists yet."""
         if self._last_rx is None or t - self._last_rx <= self.config.stale_after:
             return None
         return self._stale(t)
 
     def disconnect(self, t: float) -> BridgeCommand | None:
-        """The client went away at t [s]: disengage, forget edges, emit a stale hold."""
+        """The client went away at t [s]: disengage, forget edges, emit a stale hold (and
+        `poll` keeps emitting them until frames arrive again)."""
         self._prev_buttons = None
         self._buttons = Buttons()
         if self._last_rx is None:
             return None
-        self._last_rx = None
+        self._last_rx = -math.inf
         return self._stale(t)
 
     def _stale(self, t: float) -> BridgeCommand | None:

@@ -87,7 +87,9 @@ def test_emulated_operator_drives_the_real_bridge_and_replays(wait_until) -> Non
     live = list(collect.commands)
     fresh = [c for c in live if not c.stale]
     assert [c.device_seq for c in fresh] == list(range(stats.frames_sent))
-    assert all(c.engaged for c in fresh) and live[-1].stale  # disconnect -> stale hold
+    assert all(c.engaged for c in fresh)
+    disconnect = live[len(fresh)]  # the disconnect's stale hold (tick heartbeats may follow)
+    assert live[: len(fresh)] == fresh and all(c.stale for c in live[len(fresh):])
     # the bridge reproduces the operator's desired base-frame poses
     np.testing.assert_array_equal(client.samples[0].T_base_tcp, T0)  # clutch-in at T_start
     for c in fresh:
@@ -107,11 +109,10 @@ def test_emulated_operator_drives_the_real_bridge_and_replays(wait_until) -> Non
     dev_file.seek(0)
     _, records = read_device_frames(dev_file)
     replayed = replay_device_frames(records, MAPPING)
-    assert [c.device_seq for c in replayed] == [c.device_seq for c in live if
-                                                 not c.stale or c is live[-1]]
-    for a, b in zip([c for c in live if not c.stale] + [live[-1]], replayed, strict=True):
+    for a, b in zip([*fresh, disconnect], replayed, strict=True):
         np.testing.assert_allclose(b.T_base_tcp, a.T_base_tcp, atol=1e-12)
-        assert (a.t, a.engaged, a.stale, a.buttons) == (b.t, b.engaged, b.stale, b.buttons)
+        assert (a.t, a.device_seq, a.engaged, a.stale, a.buttons) == (
+            b.t, b.device_seq, b.engaged, b.stale, b.buttons)
 
 
 def test_haptic_from_bridge_stops_the_operator(wait_until) -> None:

@@ -233,4 +233,9 @@ def test_disconnect_emits_stale_hold_with_buttons_released() -> None:
     m.on_frame(frame_of(np.eye(4), 0, 0.0, enable=True), 0.0)
     c = m.disconnect(0.1)
     assert c is not None and c.stale and not c.engaged and c.buttons == Buttons()
-    assert m.poll(10.0) is None  # stale already reported at disconnect
+    again = m.poll(0.12)  # no client: stale holds continue (a heartbeat), buttons released
+    assert again is not None and again.stale and again.buttons == Buttons()
+    np.testing.assert_array_equal(again.T_base_tcp, c.T_base_tcp)
+    c2 = m.on_frame(frame_of(np.eye(4), 0, 0.0, enable=True), 0.2)  # a new client, seq 0
+    assert c2 is not None and c2.engaged and not c2.stale
+    assert m.poll(0.21) is None

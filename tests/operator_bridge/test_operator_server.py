@@ -77,14 +77,16 @@ def test_disconnect_goes_stale_and_reconnect_works_without_restart(make_server) 
     a.send_raw(fr(0, 5.0, enable=True) + fr(1, 5.02, x=0.1, enable=True))
     sink.wait_for(lambda c: len(c) == 2, "2 commands")
     a.close()
-    sink.wait_for(lambda c: len(c) == 3 and c[-1].stale, "stale command at disconnect")
-    assert not sink.snapshot()[-1].engaged
+    sink.wait_for(lambda c: len(c) >= 3, "stale command at disconnect")
+    after = sink.snapshot()[2:]
+    assert all(x.stale and not x.engaged and x.buttons == Buttons() for x in after)
+    sink.wait_for(lambda c: len(c) >= 5, "stale holds continuing without a client")
     b = LineClient(server.address)  # same seq/time numbers again: a new session
     assert isinstance(b.recv_message(), Hello)
     b.send_raw(fr(0, 0.0, enable=True))
-    sink.wait_for(lambda c: len(c) == 4, "command after reconnect")
+    sink.wait_for(lambda c: not c[-1].stale, "command after reconnect")
     last = sink.snapshot()[-1]
-    assert last.engaged and not last.stale
+    assert last.engaged and last.device_seq == 0
     c = server.counters()
     assert c.connections == 2 and c.disconnects == 1 and c.refusals == 0 and c.rejected == {}
     b.close()
