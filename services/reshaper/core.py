@@ -12,14 +12,18 @@ Modes of the output (`ReshapedSetpoint` flags):
 - holding: no fresh command (none newer than `stale_after`, or the bridge flagged it stale:
   also `stale`), or enable released: the last setpoint is repeated.
 - blending: a hand-over (handover.py) is in progress: the setpoint is moving from where it
-  was to the new target at bounded extra speed; it is not on the line yet.
+  was to the new target at bounded extra speed. After a constraint arrives or changes, the
+  mode switches or commands resume, it is not on the line yet (on_line False); after a
+  re-anchor it moves along the line (on_line True, alpha not yet the command's).
 
 Branch of log (ARCHITECTURE.md): lam_cmd = log(T0^-1 T_cmd) is taken relative to the anchor
 in force. Whenever the projected path point's rotation from the anchor passes
 `reanchor_angle`, the anchor moves to that point (ConstraintLine.reanchored) and the path
 parameter offset accumulates, so `alpha` is continuous over any number of turns while every
-log stays far from rotation pi. Re-anchoring a line with lam_perp != 0 moves the path by
-O(|lam_perp| |alpha l|) (BCH); any such step is blended like a hand-over.
+log stays far from rotation pi. The projection of an off-path command depends on the anchor
+(log is not linear), so the new anchor's target differs a little from the old one's: that
+step is blended along the line (PathHandover), so the setpoint never leaves it. (Re-anchoring
+a line with lam_perp != 0 also moves the path itself by O(|lam_perp| |alpha l|), BCH.)
 
 A new constraint is first used from its own T0, on the principal branch: if the current
 command is more than pi of rotation away from that T0 along the path, the turn count is
@@ -39,7 +43,12 @@ from numpy.typing import ArrayLike, NDArray
 
 import se3
 from services.reshaper.config import ReshaperConfig
-from services.reshaper.handover import Handover, start_handover
+from services.reshaper.handover import (
+    Handover,
+    PathHandover,
+    start_handover,
+    start_path_handover,
+)
 
 Array = NDArray[np.float64]
 
@@ -84,6 +93,7 @@ class ReshapedSetpoint:
     holding: bool  # the last setpoint is repeated (enable released or no fresh command)
     stale: bool  # holding because the operator commands stopped or were flagged stale
     blending: bool  # a hand-over toward the target is in progress
+    on_line: bool  # constrained and exactly on `line`: lambda_des = line.lambda_at(alpha_local)
     anchor_changed: bool  # T0 differs from the previous setpoint's T0 (re-anchor / switch)
     answers_seq: int  # seq of the operator command this setpoint answers (-1: none yet)
 
@@ -127,7 +137,8 @@ class Reshaper:
         self._alpha_offset = 0.0  # alpha of _anchored's T0 on the source line
         self._pass_T0: Array | None = None
         self._mode: Mode | None = None  # mode of the last active (non-holding) output
-        self._handover: Handover | None = None
+        self._handover: Handover | None = None  # group blend (may leave the line)
+        self._path_handover: PathHandover | None = None  # along-line blend (re-anchoring)
         self._holding = True
 
     # --- public -------------------------------------------------------------------------
@@ -142,10 +153,12 @@ class Reshaper:
         self._mode = Mode.PASSTHROUGH
         self._pass_T0 = T
         self._handover = None
+        self._path_handover = None
         self._holding = True
         self._last = ReshapedSetpoint(
             t, T, T, np.zeros(6), np.zeros(6), None, 0.0, 0.0, Mode.PASSTHROUGH,
-            holding=True, stale=False, blending=False, anchor_changed=True, answers_seq=-1,
+            holding=True, stale=False, blending=False, on_line=False, anchor_changed=True,
+            answers_seq=-1,
         )
         return self._last
 
@@ -184,7 +197,7 @@ class Reshaper:
         self._last = replace(
             self._last, t=t, lambda_dot_des=np.zeros(6), holding=True, stale=stale,
             blending=False, anchor_changed=False,
-        )
+        )  # on_line kept: the held setpoint is where it was
         return self._last
 
     def _active(self, t: float, cmd: OperatorInput) -> ReshapedSetpoint:
@@ -199,13 +212,28 @@ class Reshaper:
             T_from = self._last.T_des if self._holding else self._old_output(cmd.T_cmd, t)
         prev_T0 = None if self._last is None else self._last.T0
 
+        if switching:
+            self._path_handover = None  # a group hand-over from the old output takes over
         if mode is Mode.CONSTRAINED:
             if new_line:
                 self._anchor_new()
-            T_target, alpha_local, T_before = self._project_tracked(cmd.T_cmd)
-            if T_from is None and T_before is not None and self._last is not None:
-                # Re-anchoring moved the target (lam_perp != 0): blend that step too.
-                T_from = self._blend(T_before, t)
+            first_line = self._anchored
+            assert first_line is not None
+            old_offset = self._path_offset(t)
+            alpha_target, alpha_first = self._project_tracked(cmd.T_cmd)
+            anchored = self._anchored
+            assert anchored is not None
+            if anchored is not first_line and not switching and self._last is not None:
+                # Re-anchored: continue from the old path point, along the line.
+                T_old = first_line.pose_at(alpha_first + old_offset)
+                alpha_from = float(anchored.alpha_of(anchored.lambda_of_pose(T_old)))
+                self._path_handover = start_path_handover(
+                    alpha_from - alpha_target, T_old, anchored.pose_at(alpha_target), t,
+                    cfg.handover_min_time, cfg.handover_linear_speed,
+                    cfg.handover_angular_speed,
+                )
+            alpha_local = alpha_target + self._path_offset(t)
+            T_target = anchored.pose_at(alpha_local)
         else:
             lam_cmd = np.zeros(6)
             if self._mode is Mode.PASSTHROUGH and self._pass_T0 is not None:
@@ -222,7 +250,8 @@ class Reshaper:
                 cfg.handover_linear_speed, cfg.handover_angular_speed,
             )
         T_des = self._blend(T_target, t)
-        blending = self._handover is not None
+        off_line = self._handover is not None
+        blending = off_line or self._path_handover is not None
 
         if mode is Mode.CONSTRAINED:
             assert self._anchored is not None
@@ -230,14 +259,14 @@ class Reshaper:
             T0 = self._anchored.T0
             lam = (
                 self._anchored.lambda_of_pose(T_des)
-                if blending
+                if off_line
                 else self._anchored.lambda_at(alpha_local)
             )
             alpha = self._alpha_offset + alpha_local
         else:
             assert self._pass_T0 is not None
             line, T0, alpha = None, self._pass_T0, 0.0
-            lam = se3.log(se3.inverse(T0) @ T_des) if blending else lam_cmd
+            lam = se3.log(se3.inverse(T0) @ T_des) if off_line else lam_cmd
 
         lam = np.asarray(lam, dtype=np.float64)
         anchor_changed = prev_T0 is None or not np.array_equal(prev_T0, T0)
@@ -254,7 +283,8 @@ class Reshaper:
         self._last = ReshapedSetpoint(
             t, T_des, T0, lam, lam_dot, line, float(alpha),
             float(alpha_local), mode, holding=False, stale=False, blending=blending,
-            anchor_changed=anchor_changed, answers_seq=cmd.seq,
+            on_line=mode is Mode.CONSTRAINED and not off_line, anchor_changed=anchor_changed,
+            answers_seq=cmd.seq,
         )
         return self._last
 
@@ -270,12 +300,23 @@ class Reshaper:
     def _old_output(self, T_cmd: Array, t: float) -> Array:
         """What the previous (active) state would output now for T_cmd: the blend's start."""
         if self._mode is Mode.CONSTRAINED and self._anchored is not None:
-            T = self._anchored.project_pose(T_cmd)
+            line = self._anchored
+            alpha = float(line.alpha_of(line.lambda_of_pose(T_cmd))) + self._path_offset(t)
+            T = line.pose_at(alpha)
         else:
             T = T_cmd
         if self._handover is not None and not self._handover.done(t):
             return self._handover.apply(T, t)
         return T
+
+    def _path_offset(self, t: float) -> float:
+        """The along-line hand-over's offset at t (0 when none; dropped when done)."""
+        if self._path_handover is None:
+            return 0.0
+        if self._path_handover.done(t):
+            self._path_handover = None
+            return 0.0
+        return self._path_handover.offset(t)
 
     def _anchor_new(self) -> None:
         """Take a new constraint into force (anchored near the command by the next projection)."""
@@ -284,33 +325,27 @@ class Reshaper:
         self._anchored = self._source
         self._alpha_offset = 0.0
 
-    def _project_tracked(self, T_cmd: Array) -> tuple[Array, float, Array | None]:
-        """(T_proj (eqs. 14-16), alpha on the anchored line, target before a re-anchor).
+    def _project_tracked(self, T_cmd: Array) -> tuple[float, float]:
+        """(alpha of T_proj on the anchored line (eqs. 14-16), alpha on the line before).
 
         While the projected point's rotation from the anchor exceeds reanchor_angle, the
         anchor moves to that point (ConstraintLine.reanchored) and the command is projected
         again from there (up to REANCHOR_ITERATIONS times; a command still beyond is taken to
-        the last such point itself, lam_des = 0). The third item is the target the first
-        anchor gave when re-anchoring moved it (off-path commands, lam_perp != 0).
+        the last such point itself, alpha = 0). The second item is the alpha the line in
+        force before this call gave (equal to the first when nothing moved).
         """
         line = self._anchored
         assert line is not None
-        alpha = float(line.alpha_of(line.lambda_of_pose(T_cmd)))
-        T_first: Array | None = None
+        alpha = alpha_first = float(line.alpha_of(line.lambda_of_pose(T_cmd)))
         for k in range(REANCHOR_ITERATIONS + 1):
             if float(line.rotation_at(alpha)) <= self.config.reanchor_angle:
                 break
-            if T_first is None:
-                T_first = line.pose_at(alpha)
             line = line.reanchored(alpha)
             self._alpha_offset += alpha
             alpha = 0.0 if k == REANCHOR_ITERATIONS else float(
                 line.alpha_of(line.lambda_of_pose(T_cmd)))
         self._anchored = line
-        T_proj = line.pose_at(alpha)
-        if T_first is not None and np.allclose(T_first, T_proj, rtol=0.0, atol=1e-12):
-            T_first = None
-        return T_proj, alpha, T_first
+        return alpha, alpha_first
 
     def _check_time(self, t: float) -> None:
         if not math.isfinite(t):

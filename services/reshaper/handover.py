@@ -19,6 +19,9 @@ bi-invariant). With max |dg/dt| = 1.5 / duration for the smoothstep, choosing
     duration = max(min_time, 1.5 |dp| / v_max, 1.5 |dtheta| / w_max)
 
 bounds the extra speed by v_max and w_max.
+
+`PathHandover` is the same blend on the path parameter alone, for re-anchoring, where the
+previous setpoint and the new target are points of the same line.
 """
 
 from __future__ import annotations
@@ -71,6 +74,49 @@ class Handover:
         return out
 
 
+@dataclass(frozen=True)
+class PathHandover:
+    """A path-parameter offset dalpha decaying to 0 (same profile as `Handover`).
+
+    Used when the anchor moves along the line (re-anchoring): the previous setpoint and the
+    new target are then both points of the line in force, so the blend runs along the line,
+    alpha_out = alpha_target + g dalpha, and the setpoint never leaves it.
+    """
+
+    t_start: float  # [s]
+    duration: float  # [s]
+    dalpha: float  # alpha_from - alpha_target at t_start (alpha units of the line)
+
+    def weight(self, t: float) -> float:
+        if self.duration <= 0:
+            return 0.0
+        return 1.0 - smoothstep((t - self.t_start) / self.duration)
+
+    def done(self, t: float) -> bool:
+        return t >= self.t_start + self.duration
+
+    def offset(self, t: float) -> float:
+        """g(t) dalpha: the share of the path offset still applied at t."""
+        return self.weight(t) * self.dalpha
+
+
+def _duration(
+    dist: float, angle: float, min_time: float, linear_speed: float, angular_speed: float
+) -> float:
+    """Blend time so the smoothstep adds at most linear_speed / angular_speed (see module)."""
+    return max(
+        min_time,
+        SMOOTHSTEP_MAX_SLOPE * dist / linear_speed,
+        SMOOTHSTEP_MAX_SLOPE * angle / angular_speed,
+    )
+
+
+def _gap(T_from: Array, T_target: Array) -> tuple[Array, Array]:
+    dp = T_from[:3, 3] - T_target[:3, 3]
+    dtheta = se3.so3_log(T_target[:3, :3].T @ T_from[:3, :3])
+    return dp, dtheta
+
+
 def start_handover(
     T_from: Array,
     T_target: Array,
@@ -80,14 +126,30 @@ def start_handover(
     angular_speed: float,
 ) -> Handover | None:
     """The hand-over from T_from (previous setpoint) to T_target at time t; None if they agree."""
-    dp = T_from[:3, 3] - T_target[:3, 3]
-    dtheta = se3.so3_log(T_target[:3, :3].T @ T_from[:3, :3])
+    dp, dtheta = _gap(T_from, T_target)
     dist, angle = float(np.linalg.norm(dp)), float(np.linalg.norm(dtheta))
     if dist < NEGLIGIBLE_OFFSET and angle < NEGLIGIBLE_OFFSET:
         return None
-    duration = max(
-        min_time,
-        SMOOTHSTEP_MAX_SLOPE * dist / linear_speed,
-        SMOOTHSTEP_MAX_SLOPE * angle / angular_speed,
-    )
-    return Handover(t, duration, dp, dtheta)
+    return Handover(t, _duration(dist, angle, min_time, linear_speed, angular_speed), dp, dtheta)
+
+
+def start_path_handover(
+    dalpha: float,
+    T_from: Array,
+    T_target: Array,
+    t: float,
+    min_time: float,
+    linear_speed: float,
+    angular_speed: float,
+) -> PathHandover | None:
+    """The along-line hand-over of dalpha between two path points; None if negligible.
+
+    The duration uses the chord between the two poses (the arc is longer only by the path's
+    curvature over one re-anchor step, which is small for the blends this is used for).
+    """
+    if abs(dalpha) < NEGLIGIBLE_OFFSET:
+        return None
+    dp, dtheta = _gap(T_from, T_target)
+    duration = _duration(float(np.linalg.norm(dp)), float(np.linalg.norm(dtheta)), min_time,
+                         linear_speed, angular_speed)
+    return PathHandover(t, duration, dalpha)

@@ -186,19 +186,37 @@ def test_turning_beyond_half_a_turn_off_the_path(
     # (a branch flip would put it ~360 degrees or the far end of the turn away).
     err = np.abs(alphas - alphas_true) * speed
     assert err.max() < np.deg2rad(25)
-    on_line = [o for o in outs if not o.blending]
-    assert len(on_line) > len(outs) // 2
-    for out in on_line:
+    # Off-path commands project slightly differently from a new anchor: that step is blended
+    # along the line (some updates are blending), so the setpoint never leaves the path.
+    assert 0 < sum(o.blending for o in outs) < len(outs) // 2
+    for out in outs:
+        assert out.on_line
         # Exactly on the ground-truth path at the continuous alpha (the source line).
         np.testing.assert_allclose(out.T_des, turning_line.pose_at(out.alpha), atol=1e-9)
-    for out in outs:
         assert np.linalg.norm(out.lambda_des[3:]) <= ReshaperConfig().reanchor_angle + 0.1
-    # Off-path commands project slightly differently from a new anchor: that step is blended
-    # (hand-over), during which the setpoint is near, not on, the path.
     positions = np.array([o.T_des[:3, 3] for o in outs])
-    deviation = path_deviation(turning_line, positions)
-    assert deviation.max_mm < 10.0
-    assert np.all(deviation.distances_mm[[not o.blending for o in outs]] < 1e-6)
+    assert path_deviation(turning_line, positions).max_mm < 1e-6
+
+
+def _step(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    return (float(np.linalg.norm(b[:3, 3] - a[:3, 3])),
+            float(se3.rotation_angle(a[:3, :3].T @ b[:3, :3])))
+
+
+@pytest.mark.parametrize("name", ["door_r30", "valve_r77_h3", "identified_valve"])
+def test_reanchor_blend_adds_bounded_speed(lines: dict[str, se3.ConstraintLine],
+                                           name: str) -> None:
+    """Each step is at most the projected command's own step (on the anchor in force before
+    or after) plus the hand-over speed limit (5 % slack: the blend is timed on the chord)."""
+    cfg = ReshaperConfig()
+    outs, _, cmds = _turn(lines[name], 720.0, off_path=True)
+    assert sum(o.blending for o in outs) > 10
+    for a, b, ca, cb in zip(outs, outs[1:], cmds, cmds[1:], strict=False):
+        assert a.line is not None and b.line is not None
+        own = [_step(L.project_pose(ca), L.project_pose(cb)) for L in (a.line, b.line)]
+        dp, dth = _step(a.T_des, b.T_des)
+        assert dp <= max(o[0] for o in own) + 1.05 * cfg.handover_linear_speed * DT + 1e-9
+        assert dth <= max(o[1] for o in own) + 1.05 * cfg.handover_angular_speed * DT + 1e-9
 
 
 def test_identified_line_with_offset_turns_twice_without_jumps(
@@ -216,6 +234,7 @@ def test_identified_line_with_offset_turns_twice_without_jumps(
     # valve (pitch 3 cm/rad) would jump ~19 cm.
     assert max(steps) < 0.05
     for out in outs:
+        assert out.on_line  # re-anchoring blends along the line, even with lam_perp != 0
         assert np.linalg.norm(out.lambda_des[3:]) < np.pi - 0.5
 
 
@@ -261,12 +280,17 @@ def test_random_session_keeps_every_invariant(lines: dict[str, se3.ConstraintLin
             np.testing.assert_array_equal(out.T_des, prev.T_des)
         elif out.blending:
             counts["blending"] += 1
+            if out.on_line:
+                assert out.line is not None
+                np.testing.assert_allclose(out.lambda_des,
+                                           out.line.lambda_at(out.alpha_local), atol=1e-12)
         elif out.mode is Mode.PASSTHROUGH:
             counts["passthrough"] += 1
             assert T_in_force is not None
             np.testing.assert_allclose(out.T_des, T_in_force, atol=1e-12)
         else:
             counts["on_line"] += 1
+            assert out.on_line
             used = out.line
             assert used is not None and T_in_force is not None
             np.testing.assert_allclose(out.lambda_des, used.lambda_at(out.alpha_local),
