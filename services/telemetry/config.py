@@ -24,6 +24,8 @@ class TelemetryConfig:
     flush_tick_s: Rerun batches rows into one chunk per entity for this long [s] before
         writing; each chunk costs ~0.7 kB of framing, so 1 s instead of Rerun's 0.2 s keeps
         real-time files several MB/min smaller (live viewers lag by up to this much).
+    counter_batch_s: NodeStats and telemetry's own counters are buffered and written as one
+        chunk per counter every this many seconds of receive time [s] (and at close).
     """
 
     decimation: int = 10
@@ -35,6 +37,7 @@ class TelemetryConfig:
     deviation_half_width: float = 1.0
     answer_window: int = 4096
     flush_tick_s: float = 1.0
+    counter_batch_s: float = 10.0
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
@@ -44,7 +47,7 @@ class TelemetryConfig:
         if self.answer_window < 1:
             raise ValueError(f"answer_window must be >= 1, got {self.answer_window}")
         for name in ("trail_s", "min_path_span", "axis_length_m", "deviation_half_width",
-                     "flush_tick_s"):
+                     "flush_tick_s", "counter_batch_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.path_margin < 0:

@@ -110,6 +110,36 @@ class _Peak:
         return v
 
 
+class _CounterRows:
+    """Counter samples buffered per entity and sent as one chunk each (rr.send_columns).
+
+    A node publishes ~20 counters per second; logged row by row, each would cost one chunk
+    (~0.7 kB of framing) per counter per batcher flush, several times the data itself.
+    """
+
+    def __init__(self) -> None:
+        self._rows: dict[str, list[tuple[float, float, float]]] = {}
+        self.since: float | None = None
+
+    def add(self, path: str, sim_t: float, receive_t: float, value: float) -> None:
+        if self.since is None:
+            self.since = receive_t
+        self._rows.setdefault(path, []).append((sim_t, receive_t, value))
+
+    def send(self, stream: rr.RecordingStream) -> None:
+        """Send every buffered entity as one chunk (no log_time: these rows have none)."""
+        for path, rows in self._rows.items():
+            sim_t, receive_t, values = zip(*rows, strict=True)
+            stream.send_columns(
+                path,
+                indexes=[rr.TimeColumn(paths.SIM_TIME, duration=sim_t),
+                         rr.TimeColumn(paths.RECEIVE_TIME, duration=receive_t)],
+                columns=rr.Scalars.columns(scalars=values),
+            )
+        self._rows.clear()
+        self.since = None
+
+
 def _position(pose: Pose) -> list[float]:
     return list(pose.position)
 
@@ -188,6 +218,7 @@ class Telemetry:
         self._command_rx = _AnswerClock(config.answer_window)
         self._peaks: dict[str, _Peak] = {}
         self._deviation: _Deviation | None = None
+        self._counter_rows = _CounterRows()
         self._reference = (
             _Deviation(reference, config.deviation_half_width) if reference else None
         )
@@ -229,10 +260,14 @@ class Telemetry:
                         rr.Scalars(float(self._rejected[reason])))
 
     def log_counters(self, counters: Mapping[str, int], receive_time: float) -> None:
-        """Log this recording's own counters (e.g. its bus's BusStats) as telemetry/<name>."""
-        self._at(self._last_stamp, receive_time)
-        for name, value in sorted(counters.items()):
-            self.stream.log(self._counter_path(paths.TELEMETRY, name), rr.Scalars(float(value)))
+        """Log this recording's own counters (e.g. its bus's BusStats) as telemetry/<name>.
+
+        Buffered like NodeStats (`TelemetryConfig.counter_batch_s`)."""
+        self._add_counters(paths.TELEMETRY, counters, receive_time)
+
+    def flush_counters(self) -> None:
+        """Send the buffered counter rows now (`close` does it too)."""
+        self._counter_rows.send(self.stream)
 
     def counts(self) -> TelemetryCounts:
         """A snapshot of what was handled, logged and rejected."""
@@ -241,6 +276,7 @@ class Telemetry:
 
     def close(self) -> None:
         """Flush the stream to its sinks and disconnect them (the file is complete after)."""
+        self.flush_counters()
         self.stream.flush()
         self.stream.disconnect()
 
@@ -448,11 +484,10 @@ class Telemetry:
 
         Nodes stamp NodeStats with their own wall clock (screwrail.runtime.node), not sim
         time, so on sim_time they are placed at the latest stamp of the other streams.
+        Rows are buffered and sent every `TelemetryConfig.counter_batch_s` of receive time.
         """
-        self._at(self._last_stamp, receive_time)
         prefix = f"{paths.STATS}/{rr.escape_entity_path_part(msg.service)}"
-        for name, value in sorted(msg.counters.items()):
-            self.stream.log(self._counter_path(prefix, name), rr.Scalars(float(value)))
+        self._add_counters(prefix, msg.counters, receive_time)
         self._logged[msg.type] += 1
 
     # ---- helpers -----------------------------------------------------------------------
@@ -463,6 +498,18 @@ class Telemetry:
             self._t_first = receive_time
         self.stream.set_time(paths.SIM_TIME, duration=stamp)
         self.stream.set_time(paths.RECEIVE_TIME, duration=receive_time - self._t_first)
+
+    def _add_counters(self, prefix: str, counters: Mapping[str, int], receive_time: float
+                      ) -> None:
+        if self._t_first is None:
+            self._t_first = receive_time
+        rel = receive_time - self._t_first
+        for name, value in sorted(counters.items()):
+            self._counter_rows.add(self._counter_path(prefix, name), self._last_stamp, rel,
+                                   float(value))
+        since = self._counter_rows.since
+        if since is not None and rel - since >= self.config.counter_batch_s:
+            self.flush_counters()
 
     def _keep(self, stream_key: str) -> bool:
         """True for the 1st, (N+1)th, ... message of a decimated stream."""

@@ -27,6 +27,7 @@ from schemas import (
     ConstraintEstimate,
     JointState,
     Message,
+    NodeStats,
     Pose,
     Uncertainty,
     key_for,
@@ -426,3 +427,23 @@ def test_reference_deviation_and_status_changes(tmp_path: Path) -> None:
     assert [v[0] for v in status.values] == [
         "robot status: ok", "robot status: safe_hold", "robot status: ok"]
     assert status.times.tolist() == pytest.approx([0.0, 0.1, 0.15])
+
+
+def test_node_counters_are_batched_into_few_chunks(tmp_path: Path) -> None:
+    path = tmp_path / "stats.rrd"
+    config = TelemetryConfig(counter_batch_s=2.5)
+    key = key_for(NodeStats, "indy7", "controller")
+    with Telemetry(open_recording(record=path, config=config), config) as telemetry:
+        telemetry.handle(*next(iter(door_messages(SESSION)))[:2], 0.0)  # sim stamp 0
+        for i in range(10):
+            msg = NodeStats(seq=i, stamp=1e6 + i, service="controller",
+                            counters={"late_commands": i, "bus.received": 100 * i})
+            telemetry.handle(key, msg, float(i))
+    _, chunks = read(path)
+    late = [c for c in chunks if c.entity_path == f"/{paths.STATS}/controller/late_commands"]
+    assert [c.num_rows for c in late] == [4, 4, 2]  # flushed at 3 s and 7 s, rest at close
+    col = scalars(chunks, f"{paths.STATS}/controller/late_commands")
+    assert col.values == [float(i) for i in range(10)]
+    assert col.times.tolist() == [0.0] * 10  # wall-clock stamps kept off sim_time
+    received = scalars(chunks, f"{paths.STATS}/controller/bus.received")
+    assert received.values == [100.0 * i for i in range(10)]
