@@ -29,18 +29,19 @@ SERVICE_MODULES: dict[str, str] = {
 
 
 def register(subparsers: Any) -> None:
-    """Add ``run`` and ``up`` to the `screwrail` CLI."""
-    run_p = subparsers.add_parser("run", help="run one service (or the Zenoh router)")
-    run_sub = run_p.add_subparsers(dest="service", required=True)
-    for name, module in SERVICE_MODULES.items():
-        p = run_sub.add_parser(name, help=f"run the {name} ({module})")
-        p.set_defaults(handler=_make_run(name, module), service_module=module)
-        try:
-            mod = importlib.import_module(module)
-        except ImportError as exc:  # a node not written yet must not break the whole CLI
-            p.set_defaults(import_error=str(exc))
-            continue
-        mod.add_arguments(p)
+    """Add ``run`` and ``up`` to the `screwrail` CLI.
+
+    ``run <service> [flags]`` imports only that service's module (a router must not pay for
+    MuJoCo and Pinocchio imports); the service's own flags are parsed by its module.
+    """
+    run_p = subparsers.add_parser(
+        "run", help="run one service (or the Zenoh router)",
+        description="services: " + ", ".join(SERVICE_MODULES),
+    )
+    run_p.add_argument("service", choices=tuple(SERVICE_MODULES))
+    run_p.add_argument("service_args", nargs=argparse.REMAINDER,
+                       help="the service's own flags (see run <service> --help)")
+    run_p.set_defaults(handler=run_service)
 
     from screwrail.runtime import launcher
 
@@ -49,15 +50,19 @@ def register(subparsers: Any) -> None:
     up.set_defaults(handler=launcher.run)
 
 
-def _make_run(name: str, module: str) -> Any:
-    def handler(args: argparse.Namespace) -> int:
-        err = getattr(args, "import_error", None)
-        if err:
-            logging.getLogger(__name__).error("cannot run %s: %s", name, err)
-            return 2
-        return int(importlib.import_module(module).run(args) or 0)
+def service_parser(name: str) -> argparse.ArgumentParser:
+    """The argument parser of `screwrail run <name>` (imports the service's module)."""
+    module = importlib.import_module(SERVICE_MODULES[name])
+    parser = argparse.ArgumentParser(prog=f"screwrail run {name}", description=module.__doc__)
+    module.add_arguments(parser)
+    return parser
 
-    return handler
+
+def run_service(args: argparse.Namespace) -> int:
+    """Handler of ``run``: parse the service's flags and run it."""
+    name = args.service
+    sargs = service_parser(name).parse_args(args.service_args)
+    return int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,12 +1,139 @@
-"""`screwrail up`: placeholder, replaced below."""
+"""`screwrail up`: the whole stack as local processes on loopback, supervised.
+
+The service list, commands, environment and restart policies come from docker-compose.yml
+(`screwrail.runtime.compose`); the launcher only sets the variables the file interpolates,
+pointing every endpoint at loopback on free ports:
+
+    ZENOH_LISTEN / ZENOH_CONNECT = tcp/127.0.0.1:<port>   OPERATOR_HOST = 127.0.0.1
+    OPERATOR_BRIDGE_HOST = 127.0.0.1   OPERATOR_PORT = <port>   SCREWRAIL_CLOCK / _SCENARIO /
+    _SEED / SIM_MAX_STEPS from the flags; TELEMETRY_RECORD + profile "telemetry" with --record.
+
+A ``screwrail ...`` command runs as ``<this python> -m <cli module> ...`` (the same entry
+point the console script calls), so a development checkout needs no installed script.
+"""
+
 from __future__ import annotations
 
 import argparse
+import logging
+import socket
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, ServiceSpec, services
+from screwrail.runtime.config import CLOCK_MODES
+from screwrail.runtime.node import stop_on_signals
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS
+from screwrail.runtime.supervisor import ProcessSpec, Supervisor, SupervisorReport
+
+log = logging.getLogger(__name__)
+
+ROUTER = "router"
+
+
+def cli_module() -> str:
+    """The module whose main() the ``screwrail`` console script runs with `run` wired in."""
+    try:
+        from screwrail.cli import COMMAND_MODULES
+    except ImportError:
+        return "screwrail.runtime.cli"
+    return "screwrail.cli" if "screwrail.runtime.cli" in COMMAND_MODULES else (
+        "screwrail.runtime.cli"
+    )
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(SCENARIOS))
+    parser.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="write a Rerun recording (starts the telemetry service)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop everything after this many seconds of wall time")
+    parser.add_argument("--steps", type=int, default=0,
+                        help="stop the stack when the simulator has done this many steps")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mode", default=None, help="controller configuration (N1..C4)")
+    parser.add_argument("--port", type=int, default=0,
+                        help="Zenoh router port on loopback (0 = a free one)")
+    parser.add_argument("--operator-port", type=int, default=0,
+                        help="operator bridge TCP port on loopback (0 = a free one)")
+    parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE)
+    parser.add_argument("--without", action="append", default=[],
+                        help="do not start this service (repeatable), e.g. emulated_operator")
+
+
+def stack_variables(args: argparse.Namespace) -> dict[str, str]:
+    """The compose variables `screwrail up` sets (module docstring)."""
+    zport = args.port or free_port()
+    oport = args.operator_port or free_port()
+    endpoint = f"tcp/127.0.0.1:{zport}"
+    out = {
+        "ZENOH_LISTEN": endpoint,
+        "ZENOH_CONNECT": endpoint,
+        "OPERATOR_HOST": "127.0.0.1",
+        "OPERATOR_BRIDGE_HOST": "127.0.0.1",
+        "OPERATOR_PORT": str(oport),
+        "SCREWRAIL_CLOCK": args.clock,
+        "SCREWRAIL_SCENARIO": args.scenario,
+        "SCREWRAIL_SEED": str(args.seed),
+    }
+    if args.mode:
+        out["SCREWRAIL_MODE"] = args.mode
+    if args.record is not None:
+        out["TELEMETRY_RECORD"] = str(args.record.resolve())
+    if args.steps:
+        out["SIM_MAX_STEPS"] = str(args.steps)
+    return out
+
+
+def process_specs(
+    specs: list[ServiceSpec], extra_env: Mapping[str, str], skip: tuple[str, ...] = ()
+) -> list[ProcessSpec]:
+    """Compose services -> processes (``screwrail`` -> this interpreter + the CLI module)."""
+    module = cli_module()
+    out = []
+    for s in specs:
+        if s.name in skip:
+            continue
+        cmd = s.command
+        argv = (sys.executable, "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd
+        env = {**s.environment, **{k: v for k, v in extra_env.items() if k == "SIM_MAX_STEPS"}}
+        ready = None
+        if s.name == ROUTER:
+            ready = int(env["ZENOH_LISTEN"].rsplit(":", 1)[1])
+        out.append(ProcessSpec(s.name, tuple(argv), env, s.restart, ready))
+    return out
+
+
+def build(args: argparse.Namespace) -> tuple[list[ProcessSpec], dict[str, str]]:
+    variables = stack_variables(args)
+    profiles = ("telemetry",) if args.record is not None else ()
+    specs = services(variables, profiles, path=args.compose_file)
+    return process_specs(specs, variables, tuple(args.without)), variables
 
 
 def run(args: argparse.Namespace) -> int:
-    return 2
+    """Run the stack until Ctrl-C / SIGTERM, --duration or --steps."""
+    procs, variables = build(args)
+    log.info("screwrail up: %s, clock %s, zenoh %s, operator port %s; services: %s",
+             args.scenario, args.clock, variables["ZENOH_CONNECT"], variables["OPERATOR_PORT"],
+             ", ".join(p.name for p in procs))
+    sup = Supervisor(procs, exit_with=("simulator",) if args.steps else (), cwd=str(REPO_ROOT))
+    with stop_on_signals(lambda: sup.stop("signal")):
+        report = sup.run(duration=args.duration)
+    _log_report(report)
+    return 1 if report.gave_up else 0
+
+
+def _log_report(report: SupervisorReport) -> None:
+    for name, codes in report.exit_codes.items():
+        log.info("  %-18s restarts %d, exit codes %s", name, report.restarts[name], codes)
+    if report.gave_up:
+        log.error("gave up on: %s", ", ".join(report.gave_up))

@@ -110,6 +110,7 @@ class BridgeNode(Node):
         self.lockstep = cfg.clock == "lockstep"
         self._sim_t = 0.0
         self._clocked_tick = -1
+        self._tick_command: OperatorCommand | None = None  # the command answering _clocked_tick
         self._tick_lock = threading.Lock()
         self._needs_re_enable = False
         self._enable_prev = False
@@ -142,9 +143,17 @@ class BridgeNode(Node):
         with self._tick_lock:
             if j < self._clocked_tick:
                 return
+            if j == self._clocked_tick and self._tick_command is not None:
+                # the simulator re-published its state: replay this tick's command (the
+                # first may have been published before a subscriber joined); never re-map
+                self.bus.publish(self._k_cmd, self._tick_command)
+                self.count("command_replayed")
+                return
             if self.server.send_line(clock_line(j, k * DT)):
                 if j == self._clocked_tick:
                     self.count("clock_resent")
+                else:
+                    self._tick_command = None
                 self._clocked_tick = j
                 self.count("clock_ticks")
             else:
@@ -170,9 +179,7 @@ class BridgeNode(Node):
     # ---- output ------------------------------------------------------------------
     def _on_command(self, cmd: BridgeCommand) -> None:
         b = cmd.buttons
-        self.bus.publish(
-            self._k_cmd,
-            OperatorCommand(
+        msg = OperatorCommand(
                 seq=self.next_seq(self._k_cmd),
                 stamp=cmd.t,
                 pose=pose_msg(cmd.T_base_tcp),
@@ -184,8 +191,11 @@ class BridgeNode(Node):
                 ),
                 stale=cmd.stale,
                 device_seq=cmd.device_seq if cmd.device_seq is not None else 0,
-            ),
-        )
+            )
+        if self.lockstep:
+            with self._tick_lock:
+                self._tick_command = msg
+        self.bus.publish(self._k_cmd, msg)
         self.count("stale_commands" if cmd.stale else "commands")
         if b.enable and not self._enable_prev and self._needs_re_enable:
             self._request_re_enable(cmd.t)

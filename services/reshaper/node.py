@@ -63,6 +63,8 @@ class ReshaperNode(Node):
         self._lock_core = threading.Lock()
         self._line: ConstraintLine | None = None
         self._t_last = -float("inf")
+        self._last_cmd_seq = -1
+        self._last_setpoint: Setpoint | None = None
         self._k = self.key(Setpoint)
         self.subscribe(OperatorCommand, self._on_command)
         self.subscribe(ConstraintEstimate, self._on_constraint)
@@ -79,6 +81,15 @@ class ReshaperNode(Node):
         self.count("constraints")
 
     def _on_command(self, msg: OperatorCommand) -> None:
+        with self._lock_core:
+            replay = msg.seq == self._last_cmd_seq and self._last_setpoint is not None
+            if replay:
+                # a replayed command (lock-step start-up): replay its setpoint, never re-run
+                self.bus.publish(self._k, self._last_setpoint)  # type: ignore[arg-type]
+            self._last_cmd_seq = max(self._last_cmd_seq, msg.seq)
+        if replay:
+            self.count("setpoint_replayed")
+            return
         t = msg.stamp if self.lockstep else time.monotonic()
         self._update(t, operator_input(msg), msg.stamp)
 
@@ -97,7 +108,9 @@ class ReshaperNode(Node):
             if out is None:
                 self.count("no_setpoint_yet")
                 return
-            self.bus.publish(self._k, setpoint_msg(out, self.next_seq(self._k), stamp))
+            sp = setpoint_msg(out, self.next_seq(self._k), stamp)
+            self._last_setpoint = sp
+            self.bus.publish(self._k, sp)
         self.count("holding" if out.holding else "setpoints")
         if out.stale:
             self.count("stale_holds")

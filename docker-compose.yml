@@ -1,0 +1,91 @@
+# screwrail stack: one container per service, every service a client of the Zenoh router.
+#
+#   docker compose up                       # paced lock-step, scenario door_short
+#   SCREWRAIL_CLOCK=realtime docker compose up
+#   docker compose --profile telemetry up   # + Rerun recording to ./out/stack.rrd
+#
+# `screwrail up` reads THIS file (services, commands, environment, profiles) and runs the same
+# topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
+# Only the operator bridge's TCP port is published, and only on the host's loopback.
+
+x-stack-env: &stack-env
+  ZENOH_CONNECT: ${ZENOH_CONNECT:-tcp/router:7447}
+  ROBOT_ID: ${ROBOT_ID:-indy7}
+  SCREWRAIL_CLOCK: ${SCREWRAIL_CLOCK:-lockstep}
+  SCREWRAIL_SCENARIO: ${SCREWRAIL_SCENARIO:-door_short}
+  SCREWRAIL_SEED: ${SCREWRAIL_SEED:-0}
+  SCREWRAIL_TICK_EVERY: ${SCREWRAIL_TICK_EVERY:-20}
+
+x-service: &service
+  image: screwrail:latest
+  restart: on-failure
+  depends_on:
+    - router
+
+services:
+  router:
+    build: .
+    image: screwrail:latest
+    restart: on-failure
+    command: ["screwrail", "run", "router"]
+    environment:
+      # inside the compose network the router must listen on the container's interface;
+      # `screwrail up` sets loopback. Not published to the host.
+      ZENOH_LISTEN: ${ZENOH_LISTEN:-tcp/0.0.0.0:7447}
+      ZENOH_CONFIG: ${ZENOH_CONFIG:-}
+
+  simulator:
+    <<: *service
+    command: ["screwrail", "run", "simulator"]
+    environment:
+      <<: *stack-env
+
+  controller:
+    <<: *service
+    command: ["screwrail", "run", "controller"]
+    environment:
+      <<: *stack-env
+      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-N1}
+
+  reshaper:
+    <<: *service
+    command: ["screwrail", "run", "reshaper"]
+    environment:
+      <<: *stack-env
+
+  identifier:
+    <<: *service
+    command: ["screwrail", "run", "identifier"]
+    environment:
+      <<: *stack-env
+
+  operator_bridge:
+    <<: *service
+    command: ["screwrail", "run", "operator_bridge"]
+    environment:
+      <<: *stack-env
+      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-N1}
+      OPERATOR_HOST: ${OPERATOR_HOST:-0.0.0.0}
+      OPERATOR_PORT: ${OPERATOR_PORT:-7450}
+    ports:
+      - "127.0.0.1:7450:7450"
+
+  emulated_operator:
+    <<: *service
+    command: ["screwrail", "run", "emulated_operator"]
+    environment:
+      <<: *stack-env
+      OPERATOR_BRIDGE_HOST: ${OPERATOR_BRIDGE_HOST:-operator_bridge}
+      OPERATOR_PORT: ${OPERATOR_PORT:-7450}
+    depends_on:
+      - operator_bridge
+
+  telemetry:
+    <<: *service
+    profiles: ["telemetry"]
+    command: ["screwrail", "run", "telemetry"]
+    environment:
+      <<: *stack-env
+      TELEMETRY_RECORD: ${TELEMETRY_RECORD:-/out/stack.rrd}
+    volumes:
+      - ./out:/out

@@ -1,0 +1,132 @@
+"""Read docker-compose.yml as the launcher's service list (one source for both).
+
+Supports what our compose file uses: services with ``command`` (list), ``environment``
+(mapping), ``depends_on`` (list), ``restart``, ``profiles``; YAML anchors/merge keys; and the
+compose interpolation forms ``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``, ``$VAR``,
+``$$`` (a literal ``$``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+COMPOSE_FILE = REPO_ROOT / "docker-compose.yml"
+
+_VAR = re.compile(
+    r"\$(?:(\$)|\{([A-Za-z_][A-Za-z0-9_]*)(?:(:?-)([^}]*))?\}|([A-Za-z_][A-Za-z0-9_]*))"
+)
+
+
+class ComposeError(ValueError):
+    """The compose file is not what the launcher can run."""
+
+
+def interpolate(text: str, variables: Mapping[str, str]) -> str:
+    """Compose variable interpolation of one string."""
+
+    def sub(m: re.Match[str]) -> str:
+        if m.group(1):
+            return "$"
+        name = m.group(2) or m.group(5)
+        op, default = m.group(3), m.group(4) or ""
+        value = variables.get(name)
+        if op == ":-":
+            return value if value else default
+        if op == "-":
+            return value if value is not None else default
+        return value or ""
+
+    return _VAR.sub(sub, text)
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    """One service as the launcher runs it."""
+
+    name: str
+    command: tuple[str, ...]
+    environment: dict[str, str]
+    depends_on: tuple[str, ...]
+    restart: str
+    profiles: tuple[str, ...]
+
+
+def load_compose(path: Path = COMPOSE_FILE) -> dict[str, Any]:
+    """The parsed compose document (anchors and merge keys resolved)."""
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ComposeError(f"cannot read {path}: {exc}") from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict):
+        raise ComposeError(f"{path}: no services mapping")
+    return doc
+
+
+def _depends(value: Any) -> tuple[str, ...]:
+    if value is None:
+        return ()
+    if isinstance(value, dict):
+        return tuple(value)
+    return tuple(str(v) for v in value)
+
+
+def services(
+    variables: Mapping[str, str],
+    profiles: tuple[str, ...] = (),
+    path: Path = COMPOSE_FILE,
+) -> list[ServiceSpec]:
+    """The services of the compose file active under `profiles`, interpolated with
+    `variables`, in dependency order (a service after everything it depends on)."""
+    doc = load_compose(path)
+    specs: dict[str, ServiceSpec] = {}
+    for name, svc in doc["services"].items():
+        svc_profiles = tuple(svc.get("profiles", ()))
+        if svc_profiles and not set(svc_profiles) & set(profiles):
+            continue
+        cmd = svc.get("command")
+        if not isinstance(cmd, list) or not cmd:
+            raise ComposeError(f"service {name}: command must be a non-empty list")
+        env_raw = svc.get("environment") or {}
+        if not isinstance(env_raw, dict):
+            raise ComposeError(f"service {name}: environment must be a mapping")
+        specs[name] = ServiceSpec(
+            name=name,
+            command=tuple(interpolate(str(c), variables) for c in cmd),
+            environment={
+                str(k): interpolate("" if v is None else str(v), variables)
+                for k, v in env_raw.items()
+            },
+            depends_on=_depends(svc.get("depends_on")),
+            restart=str(svc.get("restart", "no")),
+            profiles=svc_profiles,
+        )
+    return _ordered(specs)
+
+
+def _ordered(specs: dict[str, ServiceSpec]) -> list[ServiceSpec]:
+    out: list[ServiceSpec] = []
+    state: dict[str, int] = {}
+
+    def visit(name: str, chain: tuple[str, ...]) -> None:
+        if state.get(name) == 2:
+            return
+        if state.get(name) == 1:
+            raise ComposeError(f"depends_on cycle: {' -> '.join((*chain, name))}")
+        if name not in specs:
+            raise ComposeError(f"{chain[-1] if chain else '?'} depends on unknown service {name}")
+        state[name] = 1
+        for dep in specs[name].depends_on:
+            visit(dep, (*chain, name))
+        state[name] = 2
+        out.append(specs[name])
+
+    for name in specs:
+        visit(name, ())
+    return out
