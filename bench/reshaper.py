@@ -58,6 +58,25 @@ def _update_loop(
     return time_call(step)
 
 
+def _turning_loop() -> dict[str, float]:
+    """Constrained updates while the door turns on and on, 2 deg per update, commands 2 mm /
+    1 deg off the path: re-anchoring every 45 updates and its along-line hand-over included."""
+    rng = np.random.default_rng(1)
+    door = _door()
+    per_deg = np.deg2rad(1.0) / float(np.linalg.norm(door.line[3:]))
+    noise = [se3.exp(np.concatenate([rng.normal(scale=0.002, size=3),
+                                     rng.normal(scale=0.017, size=3)])) for _ in range(256)]
+    r = Reshaper()
+    counter = itertools.count(1)
+
+    def step() -> None:
+        k = next(counter)
+        T_cmd = door.pose_at(2 * k * per_deg) @ noise[k % 256]
+        r.update(k * DT, OperatorInput(T_cmd, True, True, k), door)
+
+    return time_call(step)
+
+
 def main() -> None:
     door = _door()
     default = ReshaperConfig()
@@ -72,6 +91,7 @@ def main() -> None:
             "passthrough_no_constraint": _update_loop(None, True, default),
             "constrained": _update_loop(door, True, default),
             "constrained_blending": _update_loop(door, True, endless, seed=True),
+            "constrained_turning_with_reanchoring": _turning_loop(),
         },
     }
     p = door.pose_at(0.5)[:3, 3] + 0.003

@@ -85,7 +85,8 @@ class ReshapedSetpoint:
     T0: Array  # (4, 4) anchor of lam_des, base frame (the line's T0 when constrained)
     lambda_des: Array  # (6,) log(T0^-1 T_des) (v [m], w [rad]), T0 body frame (eq. 18)
     lambda_dot_des: Array  # (6,) [1/s] backward difference of lambda_des over the last update,
-    #   the previous setpoint re-expressed in this T0 (no spike at a re-anchor); 0 if holding
+    #   the previous setpoint re-expressed in this T0 (no spike at a re-anchor); 0 if holding.
+    #   The paper's setpoint control uses 0 (eq. 20); this is for an optional feed-forward.
     line: se3.ConstraintLine | None  # the constraint line in force (T0 = line.T0); None if not
     alpha: float  # continuous path parameter from the source constraint's T0; 0 if not
     alpha_local: float  # path parameter on `line` (line.alpha_of(lambda_des) when on it)
