@@ -14,7 +14,9 @@ Parsimony: the simplest model that the data do not reject, each test at level
 5. rotating: helical iff |h| > z(1 - significance/2) sigma_h AND |h| >= min_pitch; otherwise
    revolute (h consistent with 0 -> the line is snapped to h = 0: no spurious pitch).
    A small pitch is kept whenever the data resolve it: the test is on |h|/sigma_h, not on |h|.
-6. unknown "too noisy": the 95 % axis interval of the chosen kind exceeds max_axis_uncertainty.
+6. unknown "too noisy": the 95 % axis interval exceeds max_axis_uncertainty (10 deg), or, when
+   rotating, the 95 % pitch interval exceeds max_pitch_uncertainty (+-25 mm/rad): revolute
+   and a helix of large pitch cannot be told apart.
 """
 
 from __future__ import annotations

@@ -28,19 +28,21 @@ class IdentifierConfig:
     # --- online fit (Algorithm 1) ---------------------------------------------------------
     refit_translation: float = 0.10  # [m] TCP displacement since the last fit -> re-fit
     refit_rotation: float = np.deg2rad(10.0)  # [rad] rotation since the last fit that triggers one
+    travel_window: int = 10  # travel is measured between means of this many recent poses
     samples_per_fit: int = 100  # N: evenly spaced (by index) over all samples since T0
 
     # --- type decision --------------------------------------------------------------------
     min_samples: int = 10
     min_translation: float = 0.03  # [m] extent below this ...
     min_rotation: float = np.deg2rad(5.0)  # [rad] ... and rotation extent below this -> too short
-    motion_f_min: float = 10.0  # variance along l / noise variance along l below this -> no motion
+    motion_f_min: float = 4.0  # variance along l / noise variance along l below this -> no motion
     dimension_f_max: float = 3.0  # variance along v2 / noise variance along v2 above this ...
     dimension_ratio_floor: float = 0.05  # ... and sigma2/sigma1 above this -> not one-dimensional
     significance: float = 1e-3  # test level of "rotation present" and "pitch present"
     min_line_rotation: float = np.deg2rad(1.0)  # [rad] rotation along the line, practical floor
     min_pitch: float = 1e-4  # [m/rad] |h| below this is never called helical (practical floor)
     max_axis_uncertainty: float = 10.0  # [deg] 95 % axis interval above this -> too noisy
+    max_pitch_uncertainty: float = 0.025  # [m/rad] 95 % pitch half-width above this -> too noisy
     confidence: float = 0.95  # level of the reported uncertainty intervals
 
     def __post_init__(self) -> None:

@@ -117,12 +117,17 @@ def estimate_from_fit(
             f"|z| = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
             f"{pt.critical:.2f}"
         )
-    too_noisy = screw.uncertainty.axis_deg > config.max_axis_uncertainty
-    if kind is not ConstraintKind.UNKNOWN and too_noisy:
-        reason = (
-            f"too noisy: axis known to {screw.uncertainty.axis_deg:.1f} deg "
-            f"(limit {config.max_axis_uncertainty:.0f} deg) [{reason}]"
+    unc = screw.uncertainty
+    noisy = None
+    if unc.axis_deg > config.max_axis_uncertainty:
+        noisy = f"axis known to {unc.axis_deg:.1f} deg (limit {config.max_axis_uncertainty:.0f})"
+    elif unc.pitch_m_per_rad is not None and unc.pitch_m_per_rad > config.max_pitch_uncertainty:
+        noisy = (
+            f"pitch known to +-{unc.pitch_m_per_rad * 1e3:.0f} mm/rad "
+            f"(limit {config.max_pitch_uncertainty * 1e3:.0f})"
         )
+    if kind is not ConstraintKind.UNKNOWN and noisy is not None:
+        reason = f"too noisy: {noisy} [{reason}]"
         kind = ConstraintKind.UNKNOWN
     body, base = screw.body, screw.base
     if kind is ConstraintKind.REVOLUTE:

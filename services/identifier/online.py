@@ -3,8 +3,9 @@
 Each sample (t, T_base_tcp, wrench) is stored. A re-fit runs whenever the TCP has moved
 `refit_translation` (10 cm) or turned `refit_rotation` (10 deg) since the pose of the last
 fit (the first time: since T0), whichever comes first: the type is not known yet. Travel is
-measured as displacement from that pose, not as accumulated path length, so sensor noise
-(1-3 cm frame to frame for vision tracking) cannot trigger re-fits while the tool stands still.
+measured as the displacement between means of the last `travel_window` poses (at the last
+fit and now), not as accumulated path length, so sensor noise (1-3 cm and 2-3 deg frame to
+frame for vision tracking) cannot trigger re-fits while the tool stands still.
 
 Each re-fit uses N = `samples_per_fit` samples evenly spaced by index over ALL samples since
 T0 (deterministic), so a later fit always spans the whole demonstration so far.
@@ -29,7 +30,7 @@ import se3
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate
 from services.identifier.identify import estimate_from_fit, fit_samples
-from services.identifier.unwrap import AnchorTracker, _rotation_angles
+from services.identifier.unwrap import AnchorTracker, rotation_angles, window_anchor
 
 Array = NDArray[np.float64]
 
@@ -121,13 +122,21 @@ class OnlineIdentifier:
             )
             self._last_fit_pose = T
         self._tracker.push(self._poses, self._wrenches if self._has_wrench else None, i)
-        assert self._last_fit_pose is not None
-        moved = float(np.linalg.norm(T[:3, 3] - self._last_fit_pose[:3, 3]))
-        turned = float(_rotation_angles(self._last_fit_pose[:3, :3], T[None, :3, :3])[0])
-        if moved >= self.config.refit_translation or turned >= self.config.refit_rotation:
-            self._last_fit_pose = T
+        if self._travelled(T) and self._travelled(self._recent_mean()):
+            self._last_fit_pose = self._recent_mean()
             return self.refit()
         return None
+
+    def _recent_mean(self) -> Array:
+        lo = max(0, self._n - self.config.travel_window)
+        return window_anchor(self._poses[lo : self._n], np.ones(self._n - lo))
+
+    def _travelled(self, T: Array) -> bool:
+        """Has pose T moved or turned past a re-fit threshold since the last fit?"""
+        assert self._last_fit_pose is not None
+        moved = float(np.linalg.norm(T[:3, 3] - self._last_fit_pose[:3, 3]))
+        turned = float(rotation_angles(self._last_fit_pose[:3, :3], T[None, :3, :3])[0])
+        return moved >= self.config.refit_translation or turned >= self.config.refit_rotation
 
     def refit(self) -> ConstraintEstimate | None:
         """Re-fit now on N samples of all data since T0; returns the estimate if accepted."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 import se3
 
@@ -79,7 +79,7 @@ class Demonstration:
     excursion: NDArray[np.bool_]  # (n,) True inside excursion bursts
 
 
-def start_pose(position: Array = START_POSITION) -> Array:
+def start_pose(position: ArrayLike = START_POSITION) -> Array:
     roll, pitch, yaw = START_RPY
     R = (
         se3.so3_exp(np.array([0, 0, yaw]))
@@ -101,7 +101,7 @@ def _radial(axis: Array, angle: float) -> Array:
 
 def make_truth(
     kind: str,
-    axis: Array,
+    axis: ArrayLike,
     radius: float | None = None,
     pitch: float | None = None,
     travel: float = 0.2,

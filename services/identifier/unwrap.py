@@ -40,7 +40,7 @@ class AnchorPlan:
     segment: NDArray[np.int64]  # (n,) 0 = relative to the reference, k = relative to A_k
 
 
-def _rotation_angles(R_from: Array, R_to: Array) -> Array:
+def rotation_angles(R_from: Array, R_to: Array) -> Array:
     """Angle of R_from^T R_to [rad], stacks of R_to; via the trace (no log needed)."""
     cos = 0.5 * (np.einsum("ij,...ij->...", R_from, R_to) - 1.0)
     return np.arccos(np.clip(cos, -1.0, 1.0))
@@ -69,7 +69,7 @@ def plan_anchors(
     anchors: list[Array] = []
     current, start = T0, 0
     while start < n:
-        angles = _rotation_angles(current[:3, :3], poses[start:, :3, :3])
+        angles = rotation_angles(current[:3, :3], poses[start:, :3, :3])
         over = np.flatnonzero(angles > anchor_angle)
         if over.size == 0:
             segment[start:] = len(anchors)
@@ -102,7 +102,7 @@ class AnchorTracker:
 
     def push(self, poses: Array, wrenches: Array | None, i: int) -> None:
         """Register sample i, given all poses (and wrenches) so far; poses[i] is the new one."""
-        angle = float(_rotation_angles(self._current[:3, :3], poses[i : i + 1, :3, :3])[0])
+        angle = float(rotation_angles(self._current[:3, :3], poses[i : i + 1, :3, :3])[0])
         if angle > self._angle:
             lo = max(self._segment_start, i - self._window + 1)
             w = wrench_weights(

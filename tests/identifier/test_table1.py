@@ -20,6 +20,7 @@ from services.identifier.synthetic import BENCH_NOISE, GroundTruth, synthesize, 
 PAPER_AXIS_DEG = 0.50
 PAPER_RADIUS_M = 1.8e-3
 PAPER_PITCH_M_PER_RAD = 6.1e-3 / (2 * np.pi)
+PAPER_SPURIOUS_PITCH_M_PER_RAD = 12.1e-3 / (2 * np.pi)  # revolute rows: |h| <= 1.21 cm
 
 ROWS = [(unit, rid, truth) for unit in ("per_rev", "per_rad") for rid, truth in table1_truths(unit)]
 
@@ -40,7 +41,8 @@ def check(estimate, truth: GroundTruth, sigmas: float = 5.0) -> None:  # type: i
     dr = abs(estimate.base.radius - truth.radius)
     assert dr < PAPER_RADIUS_M and dr < sigmas * unc.radius_sigma, (dr, unc.radius_sigma)
     dh = abs(estimate.evidence.pitch_fit - truth.pitch)
-    assert dh < PAPER_PITCH_M_PER_RAD and dh < sigmas * unc.pitch_sigma, (dh, unc.pitch_sigma)
+    bound = PAPER_SPURIOUS_PITCH_M_PER_RAD if truth.kind == "revolute" else PAPER_PITCH_M_PER_RAD
+    assert dh < bound and dh < sigmas * unc.pitch_sigma, (dh, unc.pitch_sigma)
     # The reported point lies on the true axis.
     rel = estimate.base.point - truth.point
     off_axis = np.linalg.norm(rel - (rel @ truth.axis) * truth.axis)
