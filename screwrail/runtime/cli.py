@@ -43,6 +43,14 @@ def register(subparsers: Any) -> None:
                        help="the service's own flags (see run <service> --help)")
     run_p.set_defaults(handler=run_service)
 
+    en = subparsers.add_parser(
+        "enable", help="re-enable the robot after a trip (publishes ControllerMode enabled=true)"
+    )
+    from screwrail.runtime import enable
+
+    enable.add_arguments(en)
+    en.set_defaults(handler=enable.run)
+
     from screwrail.runtime import launcher
 
     up = subparsers.add_parser("up", help="start the whole stack locally, supervised")

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import threading
 import time
 from dataclasses import dataclass
 
@@ -106,6 +107,7 @@ class ControllerNode(Node):
         self._line: ConstraintLine | None = None
         self._mode: str | None = None
         self._haptic = False
+        self._work = threading.Event()
         self._k_tcp = self.key(TcpState)
         self._k_tau = self.key(TorqueCommand)
         self.subscribe(Wrench, self._on_wrench)
@@ -186,6 +188,27 @@ class ControllerNode(Node):
 
     # ---- the step ----------------------------------------------------------------
     def _try_pending(self) -> None:
+        """Lock-step: answer inline (deterministic). Real time: wake the worker, which takes
+        the NEWEST state (a state superseded while the worker was busy is never answered)."""
+        if self.cfg.clock == "realtime":
+            self._work.set()
+        else:
+            self._process_pending()
+
+    def _worker(self) -> None:
+        while not self.stop_event.is_set():
+            if not self._work.wait(0.1):
+                continue
+            self._work.clear()
+            with self._lock:
+                self._process_pending()
+
+    def run(self) -> None:
+        if self.cfg.clock == "realtime":
+            threading.Thread(target=self._worker, name="controller-step", daemon=True).start()
+        super().run()
+
+    def _process_pending(self) -> None:
         st = self._pending
         if st is None:
             return
