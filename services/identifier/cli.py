@@ -1,0 +1,130 @@
+"""`screwrail identify FILE.csv [--json]`: identify the constraint of a recorded demonstration.
+
+Runs the batch fit (identify.py) on every row of the file. Exit codes: 0 identified (the
+type may be "unknown"), 2 bad input (one line on stderr naming the problem and the line).
+Also runnable as `python -m services.identifier.cli identify FILE.csv [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import se3
+from services.identifier.config import IdentifierConfig
+from services.identifier.demonstration import DemonstrationError, read_demonstration
+from services.identifier.estimate import ConstraintEstimate, ConstraintKind
+from services.identifier.identify import IdentificationError, identify
+
+EXIT_BAD_INPUT = 2
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``identify`` command to the `screwrail` CLI."""
+    parser = subparsers.add_parser(
+        "identify",
+        help="identify a constraint (prismatic/revolute/helical) from a demonstration CSV",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "file", type=Path,
+        help="CSV with header: t,x,y,z,qx,qy,qz,qw required (base frame, m, quaternion x,y,z,w); "
+        "fx,fy,fz,mx,my,mz optional",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(handler=run)
+
+
+def _floats(a: np.ndarray | None) -> list[float] | None:
+    return None if a is None else [float(x) for x in a]
+
+
+def estimate_to_json(e: ConstraintEstimate) -> dict[str, Any]:
+    """The JSON object of `screwrail identify --json` (base frame; line, lambda_bar in T0's)."""
+    p0, q0 = se3.pq_from_pose(e.T0)
+    rotating = e.kind in (ConstraintKind.REVOLUTE, ConstraintKind.HELICAL)
+    u = e.uncertainty
+    return {
+        "type": e.kind.value,
+        "axis": _floats(e.base.axis),
+        "point": _floats(e.base.point) if rotating else None,
+        "pitch": e.base.pitch if rotating else None,
+        "lead": e.base.lead if rotating else None,
+        "radius": e.base.radius if rotating else None,
+        "T0": {"position": _floats(p0), "quaternion_xyzw": _floats(q0)},
+        "line": _floats(e.line),
+        "lambda_bar": _floats(e.lambda_bar),
+        "rho": e.rho,
+        "med": e.med,
+        "samples_used": e.samples_used,
+        "singular_value_ratio": e.singular_value_ratio,
+        "uncertainty": {
+            "confidence": u.confidence,
+            "axis_deg": u.axis_deg,
+            "radius_m": u.radius_m if rotating else None,
+            "pitch_m_per_rad": u.pitch_m_per_rad if rotating else None,
+        },
+        "reason": e.evidence.reason,
+    }
+
+
+def summary(e: ConstraintEstimate, path: str) -> str:
+    """A readable summary of an estimate."""
+    u = e.uncertainty
+    lines = [f"{path}: {e.kind.value} ({e.samples_used} samples)", f"  {e.evidence.reason}"]
+    ax = ", ".join(f"{x:+.4f}" for x in e.base.axis)
+    lines.append(f"  axis (base frame)  [{ax}]  +- {u.axis_deg:.3f} deg (95 %)")
+    if e.kind in (ConstraintKind.REVOLUTE, ConstraintKind.HELICAL):
+        assert e.base.point is not None and e.base.radius is not None
+        assert e.base.pitch is not None and e.base.lead is not None
+        assert u.radius_m is not None and u.pitch_m_per_rad is not None
+        pt = ", ".join(f"{x:+.4f}" for x in e.base.point)
+        lines.append(f"  point on axis      [{pt}] m")
+        lines.append(
+            f"  radius             {e.base.radius * 1e3:.2f} mm +- {u.radius_m * 1e3:.2f} mm"
+        )
+        lines.append(
+            f"  pitch              {e.base.pitch * 1e3:.3f} mm/rad (lead {e.base.lead * 1e3:.2f} "
+            f"mm/rev) +- {u.pitch_m_per_rad * 1e3:.3f} mm/rad"
+        )
+    travel_mm = e.evidence.extent_translation * 1e3
+    travel_deg = np.rad2deg(e.evidence.extent_rotation)
+    lines.append(
+        f"  MED {e.med:.2e}, sigma2/sigma1 {e.singular_value_ratio:.3f}, travel "
+        f"{travel_mm:.0f} mm / {travel_deg:.1f} deg"
+    )
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of `screwrail identify`."""
+    try:
+        demo = read_demonstration(args.file)
+        estimate = identify(demo.poses, demo.wrenches, IdentifierConfig(), t_last=float(demo.t[-1]))
+    except (DemonstrationError, IdentificationError) as exc:
+        sys.stderr.write(f"screwrail identify: error: {exc}\n")
+        return EXIT_BAD_INPUT
+    if args.json:
+        sys.stdout.write(json.dumps(estimate_to_json(estimate)) + "\n")
+    else:
+        sys.stdout.write(summary(estimate, str(args.file)))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry: `python -m services.identifier.cli identify FILE.csv [--json]`."""
+    parser = argparse.ArgumentParser(prog="screwrail")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return int(args.handler(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
