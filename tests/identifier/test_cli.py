@@ -6,6 +6,7 @@ import argparse
 import json
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ def door_rows(n: int = 200) -> list[list[float]]:
                                                                  strict=True)]
 
 
-def write(tmp_path: Path, rows: list[list[float]] | list[list[str]], header: str = HEADER) -> Path:
+def write(tmp_path: Path, rows: Sequence[Sequence[object]], header: str = HEADER) -> Path:
     path = tmp_path / "demo.csv"
     body = "\n".join(",".join(str(v) for v in r) for r in rows)
     path.write_text(header + "\n" + body + "\n", encoding="utf-8")
