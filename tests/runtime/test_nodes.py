@@ -1,0 +1,93 @@
+"""Node logic on the in-memory bus (real cores, no transport): freshness, replay, rejection."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from schemas import (
+    JointState,
+    Message,
+    Setpoint,
+    TcpState,
+    TorqueCommand,
+    Wrench,
+    encode,
+    key_for,
+)
+from screwrail.bus import InMemoryBus
+from screwrail.runtime.config import NodeConfig
+from screwrail.runtime.convert import pose_msg
+from screwrail.runtime.inprocess import run_inprocess
+from screwrail.runtime.scenarios import get_scenario
+from services.controller.node import ControllerNode, ControllerNodeConfig
+from services.simulator.node import SimNodeConfig, SimulatorNode
+
+R = "indy7"
+
+
+def collect(bus: InMemoryBus) -> list[Message]:
+    out: list[Message] = []
+    bus.subscribe(f"screwrail/{R}/**", lambda k, m: out.append(m))
+    return out
+
+
+def state(seq: int, q: tuple[float, ...]) -> tuple[Wrench, JointState]:
+    w = Wrench(seq=seq, stamp=seq * 1e-3, force=(0.0,) * 3, torque=(0.0,) * 3, state_seq=seq)
+    js = JointState(seq=seq, stamp=seq * 1e-3, q=q, dq=(0.0,) * 6, tau_measured=(0.0,) * 6,
+                    status="ok", sim_step=seq)
+    return w, js
+
+
+def setpoint(stamp: float, T: np.ndarray, seq: int = 0) -> Setpoint:
+    p = pose_msg(T)
+    return Setpoint(seq=seq, stamp=stamp, t0=p, lambda_des=(0.0,) * 6, pose_des=p,
+                    constrained=False, alpha=0.0, answers_command_seq=seq)
+
+
+def test_controller_waits_for_the_tick_setpoint_and_answers_each_state_once() -> None:
+    bus = InMemoryBus()
+    ControllerNode(NodeConfig("controller"), bus, ControllerNodeConfig(tick_every=20))
+    seen = collect(bus)
+    q0 = tuple(float(v) for v in get_scenario("hold").get_scene().start_q)
+    w, js = state(0, q0)
+    bus.publish(key_for(Wrench, R), w)
+    bus.publish(key_for(JointState, R), js)
+    tcp = [m for m in seen if isinstance(m, TcpState)]
+    assert [t.answers_state_seq for t in tcp] == [0]
+    assert not any(isinstance(m, TorqueCommand) for m in seen), "answered before the setpoint"
+    T = np.eye(4)
+    T[:3, 3] = tcp[0].pose.position
+    T[:3, :3] = np.diag([-1.0, 1.0, -1.0])
+    bus.publish(key_for(Setpoint, R), setpoint(0.0, T))
+    cmds = [m for m in seen if isinstance(m, TorqueCommand)]
+    assert [c.answers_state_seq for c in cmds] == [0]
+    bus.publish(key_for(JointState, R), js)  # re-published while the simulator waits
+    cmds2 = [m for m in seen if isinstance(m, TorqueCommand)]
+    assert cmds2[-1] == cmds[0] and len(cmds2) == 2  # the cached answer, not a second step
+    # a state without its wrench is not answered; one whose wrench arrives later is
+    w1, js1 = state(1, q0)
+    bus.publish(key_for(JointState, R), js1)
+    assert len([m for m in seen if isinstance(m, TorqueCommand)]) == 2
+    bus.publish(key_for(Wrench, R), w1)
+    assert [m for m in seen if isinstance(m, TorqueCommand)][-1].answers_state_seq == 1
+    # garbage on the state key is counted and answers nothing
+    bus.publish_raw(key_for(JointState, R), encode(js1).replace(b'"ok"', b'"bogus"'))
+    # counted per delivery: the controller's subscription and the test's collector
+    assert bus.stats.rejected() == {"invalid_value": 2}
+    assert len([m for m in seen if isinstance(m, TorqueCommand)]) == 3
+
+
+def test_nodes_on_the_in_memory_bus_equal_the_in_process_composition() -> None:
+    steps = 300
+    bus = InMemoryBus()
+    rec: dict[int, JointState] = {}
+    bus.subscribe(key_for(JointState, R),
+                  lambda k, m: rec.setdefault(m.seq, m))  # type: ignore[arg-type, union-attr]
+    ControllerNode(NodeConfig("controller"), bus, ControllerNodeConfig(tick_every=0))
+    sim = SimulatorNode(NodeConfig("simulator"), bus,
+                        SimNodeConfig(scenario="hold", max_steps=steps, pace=False))
+    sim.run_lockstep()
+    ref = run_inprocess("hold", steps, tick_every=0)
+    q = np.array([rec[k].q for k in range(steps + 1)])
+    assert np.array_equal(q, ref.q)
+    assert sim.counter("steps") == steps
