@@ -27,10 +27,11 @@ def stop(proc: subprocess.Popen[bytes]) -> None:
 
 def test_up_runs_the_compose_topology_until_the_simulator_is_done(tmp_path: Path) -> None:
     log = tmp_path / "up.log"
+    rrd = tmp_path / "stack.rrd"
     with open(log, "wb") as out:
         proc = subprocess.Popen(
             [sys.executable, "-m", "screwrail.runtime.cli", "up", "--steps", "600",
-             "--scenario", "door_short"],
+             "--scenario", "door_short", "--record", str(rrd)],
             cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
         )
         try:
@@ -42,10 +43,11 @@ def test_up_runs_the_compose_topology_until_the_simulator_is_done(tmp_path: Path
     assert "simulator stopped at step 600" in text
     assert "'lockstep_faults': 0" in text
     for name in ("router", "simulator", "controller", "reshaper", "identifier",
-                 "operator_bridge", "emulated_operator"):
+                 "operator_bridge", "emulated_operator", "telemetry"):
         assert f"started {name} " in text, name
         assert f"{name:<18s} restarts 0" in text, name
     assert "CRASHED" not in text
+    assert rrd.stat().st_size > 1000, "telemetry wrote no recording"
 
 
 def _script(tmp_path: Path, body: str) -> tuple[str, ...]:
