@@ -87,7 +87,11 @@ def fit_line(lambdas: Array, weights: Array, rho: float) -> LineFit:
     scale = np.concatenate([np.full(3, 1.0 / rho), np.ones(3)])
     lambda_bar = w @ lam
     zc = (lam - lambda_bar) * scale
-    _, s, vt = np.linalg.svd(np.sqrt(w)[:, None] * zc, full_matrices=False)
+    # Right singular vectors of Z = sqrt(w) zc (eq. 8) = eigenvectors of Z^T Z (6x6): same
+    # result, ~10x cheaper than the SVD of an (n, 6) matrix for n = 10,000.
+    mu_asc, v_asc = np.linalg.eigh((zc * w[:, None]).T @ zc)
+    s = np.sqrt(np.clip(mu_asc[::-1], 0.0, None))
+    vt = np.ascontiguousarray(v_asc[:, ::-1].T)
     proj = zc @ vt.T  # (n, 6) coordinates along each v_k
     a = proj[:, 0]
     far = int(np.argmax(np.abs(a - a[0])))

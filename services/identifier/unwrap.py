@@ -98,7 +98,8 @@ class AnchorTracker:
         self._floors = (force_floor, moment_floor)
         self._anchors: list[Array] = []
         self._segment_start = 0
-        self.segments: list[int] = []
+        self._segments = np.zeros(1024, dtype=np.int64)
+        self._n = 0
 
     def push(self, poses: Array, wrenches: Array | None, i: int) -> None:
         """Register sample i, given all poses (and wrenches) so far; poses[i] is the new one."""
@@ -111,11 +112,14 @@ class AnchorTracker:
             self._current = window_anchor(poses[lo : i + 1], w)
             self._anchors.append(self._current)
             self._segment_start = i
-        self.segments.append(len(self._anchors))
+        if self._n == len(self._segments):
+            self._segments = np.concatenate([self._segments, np.zeros_like(self._segments)])
+        self._segments[self._n] = len(self._anchors)
+        self._n += 1
 
     def plan(self) -> AnchorPlan:
         stack = np.array(self._anchors) if self._anchors else np.zeros((0, 4, 4))
-        return AnchorPlan(stack, np.array(self.segments, dtype=np.int64))
+        return AnchorPlan(stack, self._segments[: self._n].copy())
 
 
 def anchor_chain(T_ref: Array, plan: AnchorPlan) -> Array:
@@ -123,7 +127,9 @@ def anchor_chain(T_ref: Array, plan: AnchorPlan) -> Array:
     if not len(plan.anchors):
         return np.zeros((1, 6))
     refs = np.concatenate([T_ref[None], plan.anchors], axis=0)
-    steps = se3.log(se3.inverse(refs[:-1]) @ refs[1:])  # log(A_{k-1}^-1 A_k)
+    # log(A_{k-1}^-1 A_k), one element at a time: few anchors, and se3.log of a single
+    # pose is Pinocchio's (much cheaper than the stacked numpy path for small K).
+    steps = [se3.log(se3.inverse(refs[k - 1]) @ refs[k]) for k in range(1, len(refs))]
     return np.concatenate([np.zeros((1, 6)), np.cumsum(steps, axis=0)], axis=0)
 
 
@@ -131,9 +137,12 @@ def unwrapped_lambdas(
     T_ref: Array, poses: Array, plan: AnchorPlan, indices: NDArray[np.int64]
 ) -> Array:
     """lam_i for poses[indices] relative to T_ref, chained through the plan's anchors (n, 6)."""
-    refs = np.concatenate([T_ref[None], plan.anchors], axis=0)  # A_0 .. A_K
+    refs_inv = se3.inverse(np.concatenate([T_ref[None], plan.anchors], axis=0))  # A_k^-1
     chain = anchor_chain(T_ref, plan)
     seg = plan.segment[indices]
-    local = se3.log(se3.inverse(refs[seg]) @ poses[indices])
-    return chain[seg] + local
+    relative = np.empty((len(indices), 4, 4))
+    for k in np.unique(seg):
+        mask = seg == k
+        relative[mask] = refs_inv[k] @ poses[indices[mask]]
+    return chain[seg] + se3.log(relative)
 

@@ -60,7 +60,7 @@ def test_noise_free_line_is_exact_and_oriented_along_the_motion() -> None:
         np.testing.assert_allclose(fit.line, expected, atol=1e-10)
         np.testing.assert_allclose(fit.lambda_bar, lam.mean(axis=0), atol=1e-12)
         assert fit.med == pytest.approx(0.0, abs=1e-12)
-        assert fit.singular_value_ratio < 1e-10
+        assert fit.singular_value_ratio < 1e-7  # eigh of Z^T Z: sqrt(eps) floor
 
 
 def test_med_is_the_weighted_distance_to_the_one_path_function() -> None:

@@ -1,0 +1,191 @@
+"""Identification accuracy on the paper's Table I rows and re-fit timing (JSON).
+
+Run: .venv/bin/python bench/identify.py [--seeds 10]
+
+Noise model (services.identifier.synthetic.BENCH_NOISE): position sigma 0.5 mm (base frame),
+orientation sigma 0.2 deg per axis (tool frame), wrench noise 1 N / 0.1 Nm per axis, 10 % of
+samples in 8-sample bursts pushed up to 15 mm / 2 deg off the path (radially outward) with the
+environment's reaction wrench (2000 N/m, 300 Nm/rad). 600 samples over 6 s, minimum-jerk travel:
+prismatic 0.20 m, revolute 40 deg, helical 90 deg. Start pose in front of an Indy7-class arm.
+
+The paper prints h in cm without a unit of angle. Both readings are run: "per_rev" (h_gt is the
+lead per revolution; pitch = lead / 2 pi) and "per_rad". Errors are in mm/rad; the paper's
+bounds are converted with the same reading (per_rev: 6.1 mm/rev = 0.97 mm/rad).
+Revolute rows report the spurious pitch |h_fit| before snapping (the reported pitch is 0).
+Each row: median and max over seeds. The paper's numbers are one trial per row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))
+
+import se3  # noqa: E402
+from bench.timing import time_call  # noqa: E402
+from services.identifier import ConstraintEstimate, OnlineIdentifier, identify  # noqa: E402
+from services.identifier.synthetic import (  # noqa: E402
+    BENCH_NOISE,
+    GroundTruth,
+    make_truth,
+    synthesize,
+    table1_truths,
+)
+
+PAPER = {"axis_deg": 0.50, "radius_mm": 1.8, "pitch_mm": 6.1, "spurious_pitch_mm": 12.1}
+AIM_FACTOR = 5.0
+
+
+def errors(e: ConstraintEstimate, truth: GroundTruth) -> dict[str, float | bool]:
+    out: dict[str, float | bool] = {
+        "type_correct": e.kind.value == truth.kind,
+        "axis_deg": float(np.rad2deg(np.arccos(np.clip(e.base.axis @ truth.axis, -1, 1)))),
+    }
+    if truth.radius is not None and truth.pitch is not None and e.base.radius is not None:
+        h = e.evidence.pitch_fit
+        assert h is not None
+        out["radius_mm"] = abs(e.base.radius - truth.radius) * 1e3
+        out["pitch_mm_per_rad"] = abs(h - truth.pitch) * 1e3
+    return out
+
+
+def online(demo) -> ConstraintEstimate:  # type: ignore[no-untyped-def]
+    ident = OnlineIdentifier()
+    for t, T, F in zip(demo.t, demo.poses, demo.wrenches, strict=True):
+        ident.push(float(t), T, F)
+    assert ident.estimate is not None
+    return ident.estimate
+
+
+def row_stats(runs: list[dict[str, float | bool]]) -> dict[str, object]:
+    stats: dict[str, object] = {"type_correct": f"{sum(bool(r['type_correct']) for r in runs)}/"
+                                                f"{len(runs)}"}
+    for key in ("axis_deg", "radius_mm", "pitch_mm_per_rad"):
+        vals = [float(r[key]) for r in runs if key in r]
+        if vals:
+            stats[key] = {"median": float(np.median(vals)), "max": float(np.max(vals))}
+    return stats
+
+
+def accuracy(seeds: int) -> dict[str, object]:
+    result: dict[str, object] = {}
+    for unit in ("per_rev", "per_rad"):
+        per_angle = 1.0 if unit == "per_rad" else 2 * np.pi
+        rows = []
+        worst: dict[str, dict[str, float]] = {"batch": {}, "online": {}}
+        for rid, truth in table1_truths(unit):
+            runs: dict[str, list[dict[str, float | bool]]] = {"batch": [], "online": []}
+            for seed in range(seeds):
+                demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(1000 * rid + seed))
+                runs["batch"].append(errors(identify(demo.poses, demo.wrenches), truth))
+                runs["online"].append(errors(online(demo), truth))
+            entry: dict[str, object] = {
+                "row": rid,
+                "type": truth.kind,
+                "radius_m": truth.radius,
+                "pitch_m_per_rad": truth.pitch,
+                "travel": f"{truth.travel:.2f} m" if truth.kind == "prismatic"
+                else f"{np.rad2deg(truth.travel):.0f} deg",
+            }
+            for mode, r in runs.items():
+                stats = row_stats(r)
+                entry[mode] = stats
+                w = worst[mode]
+                for key, val in stats.items():
+                    if isinstance(val, dict):
+                        name = key
+                        if key == "pitch_mm_per_rad" and truth.kind == "revolute":
+                            name = "spurious_pitch_mm_per_rad"
+                        w[name] = max(w.get(name, 0.0), val["median"])
+                        w[name + "_max"] = max(w.get(name + "_max", 0.0), val["max"])
+                w["types_wrong"] = w.get("types_wrong", 0.0) + sum(
+                    not bool(x["type_correct"]) for x in r
+                )
+            rows.append(entry)
+        paper = {
+            "axis_deg": PAPER["axis_deg"],
+            "radius_mm": PAPER["radius_mm"],
+            "pitch_mm_per_rad": PAPER["pitch_mm"] / per_angle,
+            "spurious_pitch_mm_per_rad": PAPER["spurious_pitch_mm"] / per_angle,
+        }
+        result[unit] = {
+            "rows": rows,
+            "summary_worst_row_median": worst,
+            "paper_bound": paper,
+            "aim_5x": {k: v / AIM_FACTOR for k, v in paper.items()},
+        }
+    return result
+
+
+def timing() -> dict[str, object]:
+    truth = make_truth("helical", [0, 0, -1.0], 0.077, 4.8e-3, np.deg2rad(90))
+    demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(0), n=2000)
+    ident = OnlineIdentifier()
+    for t, T, F in zip(demo.t, demo.poses, demo.wrenches, strict=True):
+        ident.push(float(t), T, F)
+    Z = np.random.default_rng(1).normal(size=(100, 6))
+    refit = time_call(ident.refit, repeat=300, warmup=10)
+    svd100 = time_call(lambda: np.linalg.svd(Z, full_matrices=False), repeat=300, warmup=10)
+    push = time_call(lambda: None, repeat=10, warmup=0)  # placeholder, replaced below
+    ident2 = OnlineIdentifier()
+    samples = []
+    for k, (t, T, F) in enumerate(zip(demo.t, demo.poses, demo.wrenches, strict=True)):
+        t0 = time.perf_counter_ns()
+        ident2.push(float(t), T, F)
+        samples.append((time.perf_counter_ns() - t0) / 1e3)
+        del k
+    arr = np.array(samples)
+    push = {"p50_us": float(np.median(arr)), "p99_us": float(np.percentile(arr, 99)),
+            "max_us_including_refits": float(arr.max())}
+
+    big = synthesize(truth, BENCH_NOISE, np.random.default_rng(2), n=10_000, duration=60.0)
+    Zbig = np.random.default_rng(3).normal(size=(10_000, 6))
+    T0inv = se3.inverse(big.poses[0])
+    reps = 15
+    batch = time_call(lambda: identify(big.poses, big.wrenches), repeat=reps, warmup=2)
+    svd_big = time_call(lambda: np.linalg.svd(Zbig, full_matrices=False), repeat=reps, warmup=2)
+    log_big = time_call(lambda: se3.log(T0inv[None] @ big.poses), repeat=reps, warmup=2)
+    return {
+        "online_refit_N100_us": refit,
+        "baseline_numpy_svd_100x6_us": svd100,
+        "online_push_us": push,
+        "batch_10000_us": batch,
+        "baseline_numpy_svd_10000x6_us": svd_big,
+        "baseline_se3_log_stack_10000_us": log_big,
+        "aims": {"online_refit_ms": 1.0, "batch_10000_ms": 50.0},
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=10, help="trials per Table I row")
+    args = parser.parse_args()
+    out = {
+        "noise_model": {
+            "position_sigma_m": BENCH_NOISE.position,
+            "orientation_sigma_deg": float(np.rad2deg(BENCH_NOISE.orientation)),
+            "force_sigma_n": BENCH_NOISE.force,
+            "moment_sigma_nm": BENCH_NOISE.moment,
+            "excursion_fraction": BENCH_NOISE.excursion_fraction,
+            "excursion_peak_m": BENCH_NOISE.excursion_position,
+            "excursion_peak_deg": float(np.rad2deg(BENCH_NOISE.excursion_orientation)),
+            "samples": 600,
+            "rate_hz": 100,
+        },
+        "seeds_per_row": args.seeds,
+        "accuracy": accuracy(args.seeds),
+        "timing": timing(),
+    }
+    sys.stdout.write(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
