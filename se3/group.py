@@ -30,6 +30,7 @@ Array = NDArray[np.float64]
 
 COMPLEX_STEP = 1e-30  # complex-step size for dexp_dot: exact to round-off, no cancellation
 PIN_LOG_MAX_ANGLE = np.pi - 1e-3  # [rad] single-element dexp_inv via Pinocchio's Jlog6 below this
+PIN_LOOP_MAX_STACK = 64  # stacks up to this size: a loop over Pinocchio beats numpy's overhead
 
 
 def _single_real(x: NDArray, shape: tuple[int, ...]) -> bool:
@@ -79,6 +80,8 @@ def exp(xi: ArrayLike) -> Array:
     xi = np.asarray(xi, dtype=np.float64)
     if _single_real(xi, (6,)):
         return pin.exp6(pin.Motion(xi)).homogeneous
+    if xi.ndim == 2 and xi.shape[0] <= PIN_LOOP_MAX_STACK and xi.shape[1] == 6:
+        return np.array([pin.exp6(pin.Motion(x)).homogeneous for x in xi]).reshape(-1, 4, 4)
     T = np.zeros(xi.shape[:-1] + (4, 4))
     T[..., :3, :3] = so3_exp(xi[..., 3:])
     T[..., :3, 3] = np.einsum("...ij,...j->...i", so3_dexp(xi[..., 3:]), xi[..., :3])

@@ -28,8 +28,9 @@ from se3.group import exp, inverse, log
 Array = NDArray[np.float64]
 
 DEFAULT_RHO = 0.1  # [m] length scale of the se(3) metric
-CLOSEST_POINT_GRID = 17  # samples over the bracket before parabolic refinement
-CLOSEST_POINT_REFINEMENTS = 3
+CLOSEST_POINT_GRID = 17  # samples over the bracket before Newton refinement
+CLOSEST_POINT_NEWTON_STEPS = 6
+CLOSEST_POINT_TOLERANCE = 1e-10  # [alpha units] Newton stops below this step
 
 
 def metric(rho: float) -> Array:
@@ -46,6 +47,7 @@ class ConstraintLine:
     lambda_bar: Array  # (6,) a point of the line, T0 body frame (eq. 9)
     rho: float = DEFAULT_RHO  # [m]
     _w: Array = field(init=False, repr=False, compare=False)
+    _lambda_perp: Array = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         T0 = np.array(self.T0, dtype=np.float64)
@@ -65,6 +67,8 @@ class ConstraintLine:
         object.__setattr__(self, "line", line / norm_w)
         object.__setattr__(self, "lambda_bar", lambda_bar)
         object.__setattr__(self, "_w", w)
+        unit = line / norm_w
+        object.__setattr__(self, "_lambda_perp", lambda_bar - unit * float(unit @ (w * lambda_bar)))
 
     # --- Lie algebra side -------------------------------------------------------------
     def projector(self) -> Array:
@@ -74,7 +78,7 @@ class ConstraintLine:
     @property
     def lambda_perp(self) -> Array:
         """(I - P) lam_bar: the line's offset from the origin of se(3)."""
-        return self.lambda_bar - self.line * float(self.line @ (self._w * self.lambda_bar))
+        return self._lambda_perp
 
     def alpha_of(self, lam: ArrayLike) -> Array:
         """Coordinate of the projection of lam on the line: l^T W lam (stacks allowed)."""
@@ -83,7 +87,7 @@ class ConstraintLine:
     def lambda_at(self, alpha: ArrayLike) -> Array:
         """lam_perp + alpha l: points of the line (stacks allowed)."""
         alpha = np.asarray(alpha, dtype=np.float64)
-        return self.lambda_perp + alpha[..., None] * self.line
+        return self._lambda_perp + alpha[..., None] * self.line
 
     def project(self, lam: ArrayLike) -> Array:
         """lam_proj = P lam + (I - P) lam_bar (eq. 15)."""
@@ -106,28 +110,50 @@ class ConstraintLine:
         """Rotation angle |xi| of the path point at alpha relative to T0 [rad]."""
         return np.linalg.norm(self.lambda_at(alpha)[..., 3:], axis=-1)
 
+    def _squared_distance_derivatives(self, alpha: float, p: Array) -> tuple[float, float, float]:
+        """f = |p(alpha) - p|^2 / 2 and its first two alpha-derivatives.
+
+        The path's position derivatives come from central differences (step 1e-4 in alpha:
+        truncation ~1e-8 relative, far below the tolerances of every caller).
+        """
+        h = 1e-4
+        positions = self.pose_at(np.array([alpha - h, alpha, alpha + h]))[:, :3, 3]
+        e = positions[1] - p
+        d1 = (positions[2] - positions[0]) / (2 * h)
+        d2 = (positions[2] - 2 * positions[1] + positions[0]) / h**2
+        return 0.5 * float(e @ e), float(e @ d1), float(d1 @ d1 + e @ d2)
+
     def closest_alpha(
         self, p_world: ArrayLike, alpha_guess: float = 0.0, half_width: float = 2.0
     ) -> float:
         """alpha of the path point whose position is nearest p_world, in
-        [alpha_guess - half_width, alpha_guess + half_width] (bracketed search)."""
+        [alpha_guess - half_width, alpha_guess + half_width] (bracketed search).
+
+        A grid over the bracket picks the basin (a helix has one local minimum per turn),
+        then safeguarded Newton steps refine it to CLOSEST_POINT_TOLERANCE.
+        """
         p = np.asarray(p_world, dtype=np.float64)
         lo, hi = alpha_guess - half_width, alpha_guess + half_width
         grid = np.linspace(lo, hi, CLOSEST_POINT_GRID)
         d2 = np.sum((self.pose_at(grid)[:, :3, 3] - p) ** 2, axis=-1)
         k = int(np.argmin(d2))
-        step = grid[1] - grid[0]
-        best, best_d2 = float(grid[k]), float(d2[k])
-        for _ in range(CLOSEST_POINT_REFINEMENTS):
-            a = np.clip(np.array([best - step, best, best + step]), lo, hi)
-            f = np.sum((self.pose_at(a)[:, :3, 3] - p) ** 2, axis=-1)
-            curvature = f[0] - 2 * f[1] + f[2]
-            if curvature > 0:
-                candidate = float(np.clip(best + 0.5 * step * (f[0] - f[2]) / curvature, lo, hi))
-                fc = float(np.sum((self.pose_at(candidate)[:3, 3] - p) ** 2))
-                if fc < best_d2:
-                    best, best_d2 = candidate, fc
-            step *= 0.25
+        spacing = float(grid[1] - grid[0])
+        basin_lo, basin_hi = max(lo, grid[k] - spacing), min(hi, grid[k] + spacing)
+        best = float(grid[k])
+        best_f, f1, f2 = self._squared_distance_derivatives(best, p)
+        for _ in range(CLOSEST_POINT_NEWTON_STEPS):
+            step = -f1 / f2 if f2 > 0 else -np.sign(f1) * 0.5 * spacing
+            candidate = float(np.clip(best + step, basin_lo, basin_hi))
+            f, g1, g2 = self._squared_distance_derivatives(candidate, p)
+            if f > best_f:  # Newton overshot: halve towards the current best
+                candidate = 0.5 * (best + candidate)
+                f, g1, g2 = self._squared_distance_derivatives(candidate, p)
+                if f > best_f:
+                    break
+            moved = abs(candidate - best)
+            best, best_f, f1, f2 = candidate, f, g1, g2
+            if moved < CLOSEST_POINT_TOLERANCE:
+                break
         return best
 
     def distance(
