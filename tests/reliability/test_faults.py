@@ -1,0 +1,146 @@
+"""Faults over real processes on loopback: a part dies, garbage arrives. Asserts on the
+simulator's published states (status, sim_step), its safety events and NodeStats counters."""
+
+from __future__ import annotations
+
+import random
+import time
+from collections import Counter
+
+from reliability_harness import (
+    GARBAGE_REASONS,
+    PROTECTIVE_FORCE_N,
+    PROTECTIVE_TORQUE_NM,
+    ROBOT,
+    WATCHDOG_STEPS,
+    Enabler,
+    Observer,
+    Processes,
+    Stack,
+    client_bus,
+    every_key,
+    garbage_payloads,
+    max_abs,
+    observe,
+)
+
+DT = 1e-3
+START_TIMEOUT = 150.0
+ROUNDS = 3  # cold start of six Python processes on a loaded 2-core machine
+
+
+def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
+    procs: Processes, zport: int
+) -> None:
+    """Real-time clock, tool welded to the door handle, operator opening the door: SIGKILL the
+    controller -> safe hold within the watchdog's step limit, wrench under the protective
+    limit, a watchdog_trip event and counter; restart the controller -> a re-enable brings
+    it back (the new controller seeds its nominal robot on the measured state: no jump)."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="realtime", scenario="door_short", attached=True)
+    obs = Observer()
+    stack.start(procs, services=())
+    with client_bus(ep) as bus:
+        observe(bus, obs)
+        en = Enabler(bus)
+        stack.start(procs, ("simulator", "controller", "reshaper", "operator_bridge",
+                            "emulated_operator"), router=False)
+        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
+        en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
+        obs.wait(lambda: obs.setpoints > 20, 60, "setpoints from the operator chain",
+                 procs.logs)
+        obs.wait_steps(300, 60, "steps of the task")
+        en.until_ok(obs, 60, run=100)  # a spurious trip (a stall of this machine) re-enabled
+        trips_before = obs.n_events("watchdog_trip")
+        procs.kill("controller")
+        with obs.cond:
+            last_answered = obs.last_cmd_answers
+        obs.wait(lambda: obs.n_events("watchdog_trip") > trips_before, 60, "watchdog trip")
+        trip = [e for e in obs.events if e.kind == "watchdog_trip"][trips_before]
+        assert trip.source == "simulator"
+        assert trip.values["steps_without_command"] == WATCHDOG_STEPS
+        # the event's stamp is the simulator's time of the tripping step (k * 1 ms)
+        step_at_trip = round(trip.stamp / DT)
+        # the last command answered state `last_answered`; it was applied within the
+        # freshness window (<= WATCHDOG_STEPS later), and the trip follows N steps after it
+        assert last_answered < step_at_trip <= last_answered + 2 * WATCHDOG_STEPS + 1, (
+            step_at_trip, last_answered)
+        obs.wait(lambda: obs.step() > step_at_trip + 1, 30, "states after the trip")
+        first_held = next(s for s in obs.states_since(step_at_trip) if s.status == "safe_hold")
+        assert first_held.seq <= step_at_trip + 1, first_held
+        obs.wait_steps(500, 60, "held steps")
+        tail = obs.states_since(step_at_trip)
+        assert all(s.status == "safe_hold" for s in tail[1:]), {s.status for s in tail}
+        # the arm comes to rest in safe hold (joint damping), it is not driven anywhere
+        assert max(abs(v) for v in tail[-1].dq) < 0.05, tail[-1]
+        obs.wait(lambda: obs.counter("simulator", "watchdog_trips") > trips_before, 30,
+                 "watchdog_trips counter in the simulator's NodeStats")
+        # a re-enable without a controller is refused
+        en.once()
+        obs.wait_steps(300, 60)
+        assert obs.last is not None and obs.last.status == "safe_hold"
+        assert obs.n_events("re_enabled") == 0 or obs.events[-1].kind != "re_enabled"
+        q_held = obs.last.q
+        procs.spawn("controller", stack.args("controller"))
+        at = en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
+        resumed = obs.states_since(at - 200)
+        jump = max(max_abs(s.q, q_held) for s in resumed)
+        assert jump < 0.05, f"joint jump {jump} rad after re-enable"
+        assert obs.non_finite == 0
+        assert obs.n_events("protective_stop") == 0
+        assert obs.max_force < PROTECTIVE_FORCE_N, obs.max_force
+        assert obs.max_torque < PROTECTIVE_TORQUE_NM, obs.max_torque
+        print(f"max |f| {obs.max_force:.1f} N, |n| {obs.max_torque:.2f} Nm, "
+              f"trip at step {step_at_trip}, last answered {last_answered}, jump {jump:.4f}")
+
+
+def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
+    procs: Processes, zport: int
+) -> None:
+    """Every key of the table (stats: one per service) gets random bytes, an unknown schema
+    version, NaN, an overflowing number, an out-of-range seq, an oversized frame and a valid
+    message of another type, while the stack holds the arm (lock-step, no operator). Every
+    payload is rejected with its reason (counted by every receiving bus), no process dies, no
+    callback raises, the arm does not move and no safety event is raised."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="lockstep", tick_every=0)
+    services = ("simulator", "controller", "reshaper", "identifier", "operator_bridge")
+    obs = Observer()
+    stack.start(procs, services=())
+    rng = random.Random(9)
+    with client_bus(ep) as bus, client_bus(ep) as sink, client_bus(ep) as attacker:
+        observe(bus, obs)
+        sink.subscribe(f"screwrail/{ROBOT}/**", lambda k, m: None)  # counts every rejection
+        stack.start(procs, services, router=False)
+        obs.wait(lambda: obs.step() >= 300, START_TIMEOUT, "300 lock-step steps", procs.logs)
+        obs.wait(lambda: all(svc in obs.stats for svc in services), 30, "NodeStats of all")
+        q0 = obs.last.q if obs.last else ()
+        step0 = obs.step()
+        keys = every_key()
+        for _ in range(ROUNDS):
+            for key, cls in keys:
+                for payload in garbage_payloads(cls, rng):
+                    attacker.publish_raw(key, payload)
+        obs.wait_steps(1500, 120, "steps after the garbage", procs.logs)
+        time.sleep(1.5)  # one NodeStats period, so the counters include the garbage
+        obs.wait_steps(100, 30)
+        want = Counter(GARBAGE_REASONS)
+        got = sink.stats.rejected()
+        for reason, n in want.items():
+            assert got.get(reason, 0) == n * len(keys) * ROUNDS, (reason, got)
+        for svc in services:
+            assert procs.alive(svc), f"{svc} died\n{procs.log(svc)}"
+            counters = obs.stats[svc].counters
+            rejected = sum(v for k, v in counters.items() if k.startswith("bus.rejected."))
+            assert rejected >= len(GARBAGE_REASONS) * ROUNDS, (svc, counters)
+            assert counters.get("bus.callback_errors", 0) == 0, (svc, counters)
+        sim = obs.stats["simulator"].counters
+        # the simulator subscribes to cmd/torque and controller/mode: all 7 x 2 x ROUNDS
+        assert sum(v for k, v in sim.items() if k.startswith("bus.rejected.")) == (
+            len(GARBAGE_REASONS) * 2 * ROUNDS), sim
+        after = obs.states_since(step0)
+        assert all(row.status == "ok" for row in after), {row.status for row in after}
+        drift = max(max_abs(row.q, q0) for row in after)
+        assert drift < 1e-3, f"the arm moved {drift} rad"
+        assert obs.events == [], obs.events
+        assert obs.non_finite == 0
