@@ -42,6 +42,10 @@ from services.identifier.synthetic import (  # noqa: E402
 
 PAPER = {"axis_deg": 0.50, "radius_mm": 1.8, "pitch_mm": 6.1, "spurious_pitch_mm": 12.1}
 AIM_FACTOR = 5.0
+# batch: identify() on all 600 samples. online: OnlineIdentifier fed sample by sample, the
+# estimate kept after the last 10 cm / 10 deg trigger (N = 100). online_final_refit: the same
+# plus one refit() when the demonstration ends (N = 100 over all samples).
+MODES = ("batch", "online", "online_final_refit")
 
 
 def errors(e: ConstraintEstimate, truth: GroundTruth) -> dict[str, float | bool]:
@@ -57,12 +61,16 @@ def errors(e: ConstraintEstimate, truth: GroundTruth) -> dict[str, float | bool]
     return out
 
 
-def online(demo) -> ConstraintEstimate:  # type: ignore[no-untyped-def]
+def online(demo) -> tuple[ConstraintEstimate, ConstraintEstimate]:  # type: ignore[no-untyped-def]
+    """(estimate after the last Algorithm 1 trigger, estimate after a final refit())."""
     ident = OnlineIdentifier()
     for t, T, F in zip(demo.t, demo.poses, demo.wrenches, strict=True):
         ident.push(float(t), T, F)
     assert ident.estimate is not None
-    return ident.estimate
+    at_last_trigger = ident.estimate
+    ident.refit()
+    assert ident.estimate is not None
+    return at_last_trigger, ident.estimate
 
 
 def row_stats(runs: list[dict[str, float | bool]]) -> dict[str, object]:
@@ -80,13 +88,15 @@ def accuracy(seeds: int) -> dict[str, object]:
     for unit in ("per_rev", "per_rad"):
         per_angle = 1.0 if unit == "per_rad" else 2 * np.pi
         rows = []
-        worst: dict[str, dict[str, float]] = {"batch": {}, "online": {}}
+        worst: dict[str, dict[str, float]] = {m: {} for m in MODES}
         for rid, truth in table1_truths(unit):
-            runs: dict[str, list[dict[str, float | bool]]] = {"batch": [], "online": []}
+            runs: dict[str, list[dict[str, float | bool]]] = {m: [] for m in MODES}
             for seed in range(seeds):
                 demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(1000 * rid + seed))
                 runs["batch"].append(errors(identify(demo.poses, demo.wrenches), truth))
-                runs["online"].append(errors(online(demo), truth))
+                last, final = online(demo)
+                runs["online"].append(errors(last, truth))
+                runs["online_final_refit"].append(errors(final, truth))
             entry: dict[str, object] = {
                 "row": rid,
                 "type": truth.kind,

@@ -3,8 +3,12 @@
 Inputs ``state/tcp`` and ``state/wrench`` (joined by state seq, every ``--sample-every``-th
 state kept), ``operator/command`` (its ``buttons.identify`` level: rising edge starts a
 demonstration, falling edge ends it). Output ``identifier/constraint``: a batch fit of the
-demonstration (services.identifier.identify) when it ends, and a refit every
-``--refit-every`` new samples while it runs (the last estimate wins downstream).
+demonstration (services.identifier.identify) when it ends, stamped with the ending command's
+stamp, and optionally a refit every ``--refit-every`` new samples while it runs.
+
+Lock-step: the demonstration is keyed to simulated time (samples with stamps between the
+start and end commands' stamps), and the reshaper waits for the estimate stamped with the
+end command's time before it goes on, so runs with identification are repeatable.
 """
 
 from __future__ import annotations
@@ -12,6 +16,8 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,6 +33,7 @@ log = logging.getLogger(__name__)
 
 SERVICE = "identifier"
 WRENCH_BUFFER = 256
+DT = 1e-3
 
 
 def estimate_msg(est: CoreEstimate, seq: int, stamp: float) -> ConstraintEstimate:
@@ -55,6 +62,65 @@ def estimate_msg(est: CoreEstimate, seq: int, stamp: float) -> ConstraintEstimat
     )
 
 
+@dataclass(frozen=True)
+class Sample:
+    """One identification sample: TCP pose and wrench of one simulator state."""
+
+    k: int  # state seq
+    stamp: float  # state time [s] (simulator clock)
+    T: np.ndarray  # (4, 4) T_base_tcp
+    wrench: np.ndarray  # (6,) (f, n)
+
+
+class DemoRecorder:
+    """Which samples belong to a demonstration (node-side bookkeeping, no math).
+
+    Keyed (lock-step): the demonstration is every sample with t_start <= stamp <= t_end, the
+    stamps of the commands whose identify level rose and fell; a short history is kept so
+    samples that arrived just before the start command still count. Unkeyed (real time, where
+    command and state clocks differ): every sample that arrives while recording.
+    """
+
+    def __init__(self, history: int = 500, max_samples: int = 20000) -> None:
+        self.history: deque[Sample] = deque(maxlen=history)
+        self.max_samples = max_samples
+        self.demo: list[Sample] | None = None
+        self.t_start: float | None = None
+        self.dropped = 0
+        self.latest_k = -1
+
+    def add(self, s: Sample) -> None:
+        self.history.append(s)
+        self.latest_k = max(self.latest_k, s.k)
+        if self.demo is not None:
+            if len(self.demo) < self.max_samples:
+                self.demo.append(s)
+            else:
+                self.dropped += 1
+
+    def start(self, t_start: float | None) -> None:
+        self.t_start = t_start
+        self.demo = [] if t_start is None else [s for s in self.history if s.stamp >= t_start]
+
+    @property
+    def recording(self) -> bool:
+        return self.demo is not None
+
+    def stop(self, t_end: float | None) -> list[Sample]:
+        demo, self.demo = self.demo or [], None
+        return demo if t_end is None else [s for s in demo if s.stamp <= t_end]
+
+    def snapshot(self) -> list[Sample]:
+        return list(self.demo or [])
+
+
+def fit(samples: list[Sample], t_last: float) -> CoreEstimate:
+    """The batch fit of a demonstration (services.identifier.identify)."""
+    poses = np.array([s.T for s in samples])
+    wrenches = np.array([s.wrench for s in samples])
+    return identify(poses, wrenches, t_last=t_last)
+
+
 class IdentifierNode(Node):
     """Thin node around `services.identifier.identify`."""
 
@@ -65,13 +131,11 @@ class IdentifierNode(Node):
         super().__init__(cfg, bus)
         self.sample_every = max(1, sample_every)
         self.refit_every = refit_every
-        self.max_samples = max_samples
-        self._mu = threading.Lock()
+        self.lockstep = cfg.clock == "lockstep"
+        self._mu = threading.Condition()
         self._wrenches: dict[int, Wrench] = {}
-        self._recording = False
-        self._poses: list[np.ndarray] = []
-        self._forces: list[np.ndarray] = []
-        self._t_last = 0.0
+        self._rec = DemoRecorder(max_samples=max_samples)
+        self._identify_prev = False
         self._since_fit = 0
         self._k = self.key(ConstraintEstimate)
         self.subscribe(Wrench, self._on_wrench)
@@ -90,55 +154,61 @@ class IdentifierNode(Node):
         k = msg.answers_state_seq
         if k % self.sample_every:
             return
-        fit = False
+        refit = False
         with self._mu:
-            if not self._recording:
-                return
             w = self._wrenches.pop(k, None)
             if w is None:
                 self.count("samples_without_wrench")
                 return
-            if len(self._poses) >= self.max_samples:
-                self.count("samples_dropped_full")
-                return
-            self._poses.append(pose_matrix(msg.pose))
-            self._forces.append(np.concatenate([vec(w.force), vec(w.torque)]))
-            self._t_last = msg.stamp
-            self._since_fit += 1
-            if self.refit_every and self._since_fit >= self.refit_every:
-                fit = True
-        if fit:
-            self._fit("refit")
+            self._rec.add(Sample(k, msg.stamp, pose_matrix(msg.pose),
+                                 np.concatenate([vec(w.force), vec(w.torque)])))
+            self._mu.notify_all()
+            if self._rec.recording:
+                self._since_fit += 1
+                refit = bool(self.refit_every) and self._since_fit >= self.refit_every
+        if refit:
+            with self._mu:
+                self._since_fit = 0
+                samples = self._rec.snapshot()
+            self._publish_fit(samples, samples[-1].stamp, "refit")
 
     def _on_command(self, msg: OperatorCommand) -> None:
         want = msg.buttons.identify
-        end = False
         with self._mu:
-            if want and not self._recording:
-                self._recording = True
-                self._poses, self._forces, self._since_fit = [], [], 0
-                self.count("demonstrations")
-                log.info("identification started (operator command seq %d)", msg.seq)
-            elif not want and self._recording:
-                self._recording = False
-                end = True
-        if end:
-            self._fit("final")
+            prev, self._identify_prev = self._identify_prev, want
+        if want and not prev:
+            with self._mu:
+                self._rec.start(msg.stamp if self.lockstep else None)
+                self._since_fit = 0
+            self.count("demonstrations")
+            log.info("identification started (operator command seq %d)", msg.seq)
+        elif prev and not want:
+            threading.Thread(target=self._final, args=(msg.stamp,), daemon=True,
+                             name="identifier-fit").start()
 
-    def _fit(self, why: str) -> None:
+    def _final(self, t_end: float) -> None:
+        """End of a demonstration: wait (lock-step) until the state of the ending tick is in,
+        fit, publish with stamp = the ending command's stamp (the reshaper waits for it)."""
         with self._mu:
-            poses, forces, t_last = list(self._poses), list(self._forces), self._t_last
-            self._since_fit = 0
+            if self.lockstep:
+                k_end = int(round(t_end / DT)) // self.sample_every * self.sample_every
+                if not self._mu.wait_for(lambda: self._rec.latest_k >= k_end, timeout=5.0):
+                    self.count("fit_samples_late")
+            samples = self._rec.stop(t_end if self.lockstep else None)
+        self._publish_fit(samples, t_end, "final")
+
+    def _publish_fit(self, samples: list[Sample], stamp: float, why: str) -> None:
         try:
-            est = identify(np.array(poses), np.array(forces), t_last=t_last)
+            est = fit(samples, samples[-1].stamp if samples else stamp)
         except (IdentificationError, ValueError, np.linalg.LinAlgError) as exc:
             self.count(f"fits_failed.{why}")
-            log.warning("identification (%s, %d samples) failed: %s", why, len(poses), exc)
+            log.warning("identification (%s, %d samples) failed: %s", why, len(samples), exc)
             return
-        self.bus.publish(self._k, estimate_msg(est, self.next_seq(self._k), t_last))
+        self.bus.publish(self._k, estimate_msg(est, self.next_seq(self._k), stamp))
         self.count(f"fits.{why}")
-        log.info("constraint (%s, %d samples): %s, axis %s, radius %s, pitch %s", why,
-                 len(poses), est.kind.value, np.round(est.base.axis, 3), est.base.radius,
+        log.info("constraint (%s, %d samples): %s, axis %s, point %s, pitch %s", why,
+                 len(samples), est.kind.value, np.round(est.base.axis, 4),
+                 None if est.base.point is None else np.round(est.base.point, 4),
                  est.base.pitch)
 
 

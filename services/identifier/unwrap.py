@@ -137,6 +137,8 @@ def unwrapped_lambdas(
     T_ref: Array, poses: Array, plan: AnchorPlan, indices: NDArray[np.int64]
 ) -> Array:
     """lam_i for poses[indices] relative to T_ref, chained through the plan's anchors (n, 6)."""
+    if not len(plan.anchors):  # below anchor_angle: the paper's lam = log(T0^-1 T) (eqs. 1-2)
+        return se3.log(se3.inverse(T_ref)[None] @ poses[indices])
     refs_inv = se3.inverse(np.concatenate([T_ref[None], plan.anchors], axis=0))  # A_k^-1
     chain = anchor_chain(T_ref, plan)
     seg = plan.segment[indices]
