@@ -23,7 +23,7 @@ from services.identifier.estimate import (
     TypeEvidence,
 )
 from services.identifier.fit import LineFit, fit_line
-from services.identifier.screw_params import screw_with_uncertainty
+from services.identifier.screw_params import normal_quantile, screw_with_uncertainty
 from services.identifier.unwrap import AnchorPlan, plan_anchors, unwrapped_lambdas
 from services.identifier.weights import wrench_weights
 
@@ -145,7 +145,7 @@ def estimate_from_fit(
         line_rotation=rot.line_rotation,
         pitch_fit=screw.pitch,
         pitch_z=None if pt is None else pt.z,
-        pitch_z_critical=pitch_test(0.0, 1.0, config).critical,
+        pitch_z_critical=normal_quantile(1.0 - config.significance),
     )
     line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
     return ConstraintEstimate(
