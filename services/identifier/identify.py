@@ -113,8 +113,8 @@ def estimate_from_fit(
         kind = pt.kind
         reason = (
             f"{kind.value}: rotation significant (chi2 = {rot.chi2:.0f}); pitch "
-            f"{screw.pitch * 1e3:.3f} +- {screw.pitch_sigma * 1e3:.3f} mm/rad, "
-            f"|z| = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
+            f"{screw.pitch * 1e3:.3f} mm/rad (sigma {screw.pitch_sigma * 1e3:.3f}), "
+            f"|h|/sigma = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
             f"{pt.critical:.2f}"
         )
     unc = screw.uncertainty
