@@ -97,11 +97,13 @@ def estimate_from_fit(
     extent_r = span * float(np.linalg.norm(fit.line[3:]))
     gate = motion_gate(fit, extent_t, extent_r, config)
     rot = rotation_test(fit, config)
-    screw = screw_with_uncertainty(fit, T_ref, not rot.present, config.confidence)
+    # Screw of the prismatic hypothesis unless rotating (or, degenerate, no translation at all).
+    prismatic_screw = not rot.present and float(np.linalg.norm(fit.line[:3])) > 1e-12
+    screw = screw_with_uncertainty(fit, T_ref, prismatic_screw, config.confidence)
     pt = None
     if gate.reason is not None:
         kind, reason = ConstraintKind.UNKNOWN, gate.reason
-    elif not rot.present:
+    elif prismatic_screw:
         kind = ConstraintKind.PRISMATIC
         reason = (
             f"prismatic: rotation not significant (chi2 = {rot.chi2:.1f} <= {rot.critical:.1f} "

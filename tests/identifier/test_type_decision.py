@@ -128,3 +128,10 @@ def test_too_noisy_is_unknown() -> None:
     d = synthesize(truth, noise, np.random.default_rng(7), n=40, duration=5.0)
     e = identify(d.poses)
     assert e.kind is ConstraintKind.UNKNOWN and e.evidence.reason.startswith("too noisy")
+
+
+def test_identical_poses_give_unknown_without_nan() -> None:
+    with np.errstate(all="raise"):
+        e = identify(np.repeat(start_pose()[None], 20, axis=0), np.zeros((20, 6)))
+    assert e.kind is ConstraintKind.UNKNOWN and e.evidence.reason.startswith("too short")
+    assert np.all(np.isfinite(e.line)) and np.isfinite(e.uncertainty.axis_deg)
