@@ -21,6 +21,7 @@ from pathlib import Path
 
 import schemas as s
 from schemas import (
+    ConstraintEstimate,
     JointState,
     Message,
     NodeStats,
@@ -165,6 +166,7 @@ class Observer:
     commands: int = 0
     setpoints: int = 0
     operator_commands: int = 0
+    constraints: int = 0
     max_force: float = 0.0
     max_torque: float = 0.0
     non_finite: int = 0
@@ -189,6 +191,8 @@ class Observer:
                 self.setpoints += 1
             elif isinstance(msg, OperatorCommand):
                 self.operator_commands += 1
+            elif isinstance(msg, ConstraintEstimate):
+                self.constraints += 1
             self.cond.notify_all()
 
     # ---- queries (take the lock) -------------------------------------------------------
@@ -250,7 +254,8 @@ class Observer:
 
 
 DEFAULT_KEYS = ("state/joint", "state/wrench", "cmd/torque", "events/safety", "stats/*",
-                "reshaper/setpoint", "operator/command")
+                "reshaper/setpoint", "operator/command",
+                "identifier/constraint")
 
 
 def observe(bus: ZenohBus, obs: Observer, keys: Sequence[str] = DEFAULT_KEYS) -> None:

@@ -7,6 +7,7 @@ import random
 import time
 from collections import Counter
 
+import pytest
 from reliability_harness import (
     GARBAGE_REASONS,
     PROTECTIVE_FORCE_N,
@@ -17,6 +18,7 @@ from reliability_harness import (
     Observer,
     Processes,
     Stack,
+    StateRow,
     client_bus,
     every_key,
     garbage_payloads,
@@ -144,3 +146,115 @@ def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
         assert drift < 1e-3, f"the arm moved {drift} rad"
         assert obs.events == [], obs.events
         assert obs.non_finite == 0
+
+
+def _peak_speed(rows: list[StateRow]) -> float:
+    return max((max(abs(v) for v in row.dq) for row in rows), default=0.0)
+
+
+JUMP_SPEED = 1.0
+"""[rad/s] A joint faster than this after a return is a jump: the door task needs < 0.3."""
+
+HOLD_SIGN = {"reshaper": ("controller", "setpoint_stale"),
+             "operator_bridge": ("reshaper", "stale_holds")}
+"""Who notices the victim is missing, and the counter that says so."""
+
+
+@pytest.mark.parametrize("victim", ["reshaper", "operator_bridge"])
+def test_operator_chain_outage_holds_and_resumes(
+    procs: Processes, zport: int, victim: str
+) -> None:
+    """Real time, free arm, a careful operator opening a door (8 s): SIGKILL the reshaper or
+    the operator bridge mid-motion. While it is missing, the controller (stale setpoint) or
+    the reshaper (stale operator stream) holds the measured pose: no motion. Restarted, the
+    chain delivers setpoints again and the arm follows them.
+
+    No jump on return: XFAIL while the known gap stands (the first setpoint after the return is
+    the operator's absolute pose, which moved on during the outage; see docs/performance.md
+    "Gaps"). A bridge restart also needs the device to reconnect: the emulated operator's
+    real-time client cannot (its core's clock restarts at 0 -> ValueError), so it is
+    restarted with the bridge, as a real device would re-handshake."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="realtime", scenario="door_free")
+    obs = Observer()
+    stack.start(procs, services=())
+    with client_bus(ep) as bus:
+        observe(bus, obs)
+        en = Enabler(bus)
+        stack.start(procs, ("simulator", "controller", "reshaper", "operator_bridge"),
+                    router=False)
+        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
+        en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
+        procs.spawn("emulated_operator", stack.args("emulated_operator"))
+        obs.wait(lambda: obs.operator_commands > 50, START_TIMEOUT, "operator streaming",
+                 procs.logs)
+        obs.wait_steps(500, 60, "teleoperated steps")
+        en.until_ok(obs, 60, run=100)
+        who, counter = HOLD_SIGN[victim]
+        before = obs.counter(who, counter)
+        procs.kill(victim)
+        if victim == "operator_bridge":
+            procs.kill("emulated_operator")
+        obs.wait(lambda: obs.counter(who, counter) > before, 30, f"{who}'s {counter}",
+                 procs.logs)
+        hold_from = obs.step()
+        obs.wait_steps(1000, 60, "steps without the " + victim)
+        missing = obs.states_since(hold_from)
+        drift = max(max_abs(row.q, missing[0].q) for row in missing)
+        assert drift < 0.02, f"moved {drift} rad while the {victim} was missing"
+        assert max(abs(v) for v in missing[-1].dq) < 0.01, missing[-1]
+        sp_before = obs.setpoints
+        back_from = obs.step()
+        procs.spawn(victim, stack.args(victim))
+        if victim == "operator_bridge":
+            procs.spawn("emulated_operator", stack.args("emulated_operator"))
+        obs.wait(lambda: obs.setpoints > sp_before + 50, START_TIMEOUT,
+                 f"setpoints after the {victim} returned", procs.logs)
+        en.until_ok(obs, 60, run=100)
+        obs.wait_steps(1000, 60, "steps after the return")
+        back = obs.states_since(back_from)
+        peak = _peak_speed(back)
+        assert obs.non_finite == 0
+        assert obs.n_events("protective_stop") == 0
+        trips = obs.n_events("watchdog_trip")
+        print(f"{victim}: drift while missing {drift:.5f} rad, peak joint speed after the "
+              f"return {peak:.3f} rad/s, watchdog trips (stalls) {trips}")
+        if peak > JUMP_SPEED:
+            at = max(back, key=lambda row: max(abs(v) for v in row.dq)).seq
+            with obs.cond:
+                enabled = [round(e.stamp / DT) for e in obs.events if e.kind == "re_enabled"]
+            since = at - max([k for k in enabled if k <= at], default=back_from)
+            pytest.xfail(f"known gap: {peak:.2f} rad/s after the {victim} returned, {since} "
+                         "steps after the last re-enable or the return (the setpoint is the "
+                         "operator's absolute pose, which moved on while the arm was held)")
+
+
+def test_identifier_killed_only_freezes_the_estimate(procs: Processes, zport: int) -> None:
+    """Real time, operator demonstrating (identify pressed): SIGKILL the identifier. The motion
+    path does not notice (setpoints keep flowing, the arm runs ok, no new safety-event kinds;
+    the controller's setpoint_stale counter is not asserted: a 0.2 s stall of this machine
+    bumps it), and no constraint estimate is published afterwards."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="realtime", scenario="door_free")
+    obs = Observer()
+    stack.start(procs, services=())
+    with client_bus(ep) as bus:
+        observe(bus, obs)
+        en = Enabler(bus)
+        stack.start(procs, ("simulator", "controller", "reshaper", "identifier",
+                            "operator_bridge"), router=False)
+        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
+        en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
+        procs.spawn("emulated_operator", stack.args("emulated_operator"))
+        obs.wait(lambda: obs.operator_commands > 50, START_TIMEOUT, "operator streaming",
+                 procs.logs)
+        obs.wait(lambda: "identifier" in obs.stats, 30, "identifier NodeStats")
+        procs.kill("identifier")
+        with obs.cond:
+            constraints, setpoints = obs.constraints, obs.setpoints
+        obs.wait(lambda: obs.setpoints > setpoints + 100, 60, "setpoints without identifier")
+        en.until_ok(obs, 60, run=200)  # the motion path runs (stall trips re-enabled)
+        assert obs.constraints == constraints
+        assert {e.kind for e in obs.events} <= {"watchdog_trip", "re_enabled", "haptic_warning"}
+        assert all(procs.alive(s) for s in ("simulator", "controller", "reshaper",
+                                            "operator_bridge"))
