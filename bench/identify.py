@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +32,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent))
 
 import se3  # noqa: E402
-from bench.timing import time_call  # noqa: E402
+from bench.timing import time_call as _time_call  # noqa: E402
 from services.identifier import ConstraintEstimate, OnlineIdentifier, identify  # noqa: E402
 from services.identifier.synthetic import (  # noqa: E402
     BENCH_NOISE,
@@ -46,6 +48,18 @@ AIM_FACTOR = 5.0
 # estimate kept after the last 10 cm / 10 deg trigger (N = 100). online_final_refit: the same
 # plus one refit() when the demonstration ends (N = 100 over all samples).
 MODES = ("batch", "online", "online_final_refit")
+
+
+def time_call(fn: Callable[[], object], repeat: int, warmup: int) -> dict[str, float]:
+    """bench.timing.time_call plus the minimum (the least disturbed run on a shared machine)."""
+    stats = _time_call(fn, repeat=repeat, warmup=warmup)
+    samples = []
+    for _ in range(max(5, repeat // 10)):
+        t0 = time.perf_counter_ns()
+        fn()
+        samples.append((time.perf_counter_ns() - t0) / 1e3)
+    stats["min_us"] = float(min(samples))
+    return stats
 
 
 def errors(e: ConstraintEstimate, truth: GroundTruth) -> dict[str, float | bool]:
@@ -144,14 +158,12 @@ def timing() -> dict[str, object]:
     Z = np.random.default_rng(1).normal(size=(100, 6))
     refit = time_call(ident.refit, repeat=300, warmup=10)
     svd100 = time_call(lambda: np.linalg.svd(Z, full_matrices=False), repeat=300, warmup=10)
-    push = time_call(lambda: None, repeat=10, warmup=0)  # placeholder, replaced below
     ident2 = OnlineIdentifier()
     samples = []
-    for k, (t, T, F) in enumerate(zip(demo.t, demo.poses, demo.wrenches, strict=True)):
+    for t, T, F in zip(demo.t, demo.poses, demo.wrenches, strict=True):
         t0 = time.perf_counter_ns()
         ident2.push(float(t), T, F)
         samples.append((time.perf_counter_ns() - t0) / 1e3)
-        del k
     arr = np.array(samples)
     push = {"p50_us": float(np.median(arr)), "p99_us": float(np.percentile(arr, 99)),
             "max_us_including_refits": float(arr.max())}
@@ -171,6 +183,7 @@ def timing() -> dict[str, object]:
         "baseline_numpy_svd_10000x6_us": svd_big,
         "baseline_se3_log_stack_10000_us": log_big,
         "aims": {"online_refit_ms": 1.0, "batch_10000_ms": 50.0},
+        "load_average_1min": os.getloadavg()[0],
     }
 
 

@@ -53,18 +53,24 @@ def fit_samples(
     plan: AnchorPlan,
     indices: NDArray[np.int64],
     config: IdentifierConfig,
+    T_ref: Array | None = None,
+    iterations: int | None = None,
 ) -> tuple[Array, LineFit, Array]:
-    """Fit the line to poses[indices] (time order): (T0 on the path, fit, lam (N, 6))."""
+    """Fit the line to poses[indices] (time order): (reference T0, fit, lam (N, 6)).
+
+    lam is taken relative to T_ref (default T_start), which is then moved onto the fitted
+    path and the fit repeated `iterations` times (default config.refine_iterations).
+    """
     w = wrench_weights(
         None if wrenches is None else wrenches[indices],
         len(indices),
         config.force_floor,
         config.moment_floor,
     )
-    T_ref = T_start
+    T_ref = T_start if T_ref is None else T_ref
     lam = unwrapped_lambdas(T_ref, poses, plan, indices)
     fit = fit_line(lam, w, config.rho)
-    for _ in range(config.refine_iterations):
+    for _ in range(config.refine_iterations if iterations is None else iterations):
         T_ref = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, config.rho).reanchored(0.0).T0
         lam = unwrapped_lambdas(T_ref, poses, plan, indices)
         fit = fit_line(lam, w, config.rho)

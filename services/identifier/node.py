@@ -18,6 +18,7 @@ import logging
 import threading
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -62,6 +63,11 @@ def estimate_msg(est: CoreEstimate, seq: int, stamp: float) -> ConstraintEstimat
     )
 
 
+def _trim(buf: dict[int, Any]) -> None:
+    while len(buf) > WRENCH_BUFFER:
+        del buf[min(buf)]
+
+
 @dataclass(frozen=True)
 class Sample:
     """One identification sample: TCP pose and wrench of one simulator state."""
@@ -88,8 +94,15 @@ class DemoRecorder:
         self.t_start: float | None = None
         self.dropped = 0
         self.latest_k = -1
+        self._seen: set[int] = set()
 
-    def add(self, s: Sample) -> None:
+    def add(self, s: Sample) -> bool:
+        """Add a sample; False for a state already sampled (a re-published TcpState)."""
+        if s.k in self._seen:
+            return False
+        self._seen.add(s.k)
+        if len(self._seen) > 4 * (self.history.maxlen or 1):
+            self._seen = {k for k in self._seen if k > s.k - 2 * (self.history.maxlen or 1)}
         self.history.append(s)
         self.latest_k = max(self.latest_k, s.k)
         if self.demo is not None:
@@ -97,6 +110,7 @@ class DemoRecorder:
                 self.demo.append(s)
             else:
                 self.dropped += 1
+        return True
 
     def start(self, t_start: float | None) -> None:
         self.t_start = t_start
@@ -107,11 +121,22 @@ class DemoRecorder:
         return self.demo is not None
 
     def stop(self, t_end: float | None) -> list[Sample]:
+        """End the demonstration: its samples in state order (keyed: within the stamps)."""
         demo, self.demo = self.demo or [], None
-        return demo if t_end is None else [s for s in demo if s.stamp <= t_end]
+        if t_end is not None:
+            lo = -float("inf") if self.t_start is None else self.t_start
+            demo = [s for s in demo if lo <= s.stamp <= t_end]
+        return sorted(demo, key=lambda s: s.k)
+
+    def has_all(self, k_to: int, every: int) -> bool:
+        """Every `every`-th state from the demonstration's start to k_to has been sampled."""
+        if self.t_start is None:
+            return self.latest_k >= k_to
+        k0 = -(-int(round(self.t_start / DT)) // every) * every
+        return all(k in self._seen for k in range(k0, k_to + 1, every))
 
     def snapshot(self) -> list[Sample]:
-        return list(self.demo or [])
+        return sorted(self.demo or [], key=lambda s: s.k)
 
 
 def fit(samples: list[Sample], t_last: float) -> CoreEstimate:
@@ -134,6 +159,7 @@ class IdentifierNode(Node):
         self.lockstep = cfg.clock == "lockstep"
         self._mu = threading.Condition()
         self._wrenches: dict[int, Wrench] = {}
+        self._tcps: dict[int, TcpState] = {}  # TcpState whose wrench has not arrived yet
         self._rec = DemoRecorder(max_samples=max_samples)
         self._identify_prev = False
         self._since_fit = 0
@@ -143,27 +169,41 @@ class IdentifierNode(Node):
         self.subscribe(OperatorCommand, self._on_command)
 
     def _on_wrench(self, msg: Wrench) -> None:
-        if msg.state_seq % self.sample_every:
+        k = msg.state_seq
+        if k % self.sample_every:
             return
         with self._mu:
-            self._wrenches[msg.state_seq] = msg
-            if len(self._wrenches) > WRENCH_BUFFER:
-                del self._wrenches[min(self._wrenches)]
+            tcp = self._tcps.pop(k, None)
+            if tcp is None:
+                self._wrenches[k] = msg
+                _trim(self._wrenches)
+                return
+        self._join(tcp, msg)
 
     def _on_tcp(self, msg: TcpState) -> None:
+        """Joined with the wrench of the same state, whichever arrives first (callbacks of
+        different keys may run on different Zenoh threads)."""
         k = msg.answers_state_seq
         if k % self.sample_every:
             return
-        refit = False
         with self._mu:
             w = self._wrenches.pop(k, None)
             if w is None:
-                self.count("samples_without_wrench")
+                self._tcps[k] = msg
+                _trim(self._tcps)
                 return
-            self._rec.add(Sample(k, msg.stamp, pose_matrix(msg.pose),
-                                 np.concatenate([vec(w.force), vec(w.torque)])))
+        self._join(msg, w)
+
+    def _join(self, msg: TcpState, w: Wrench) -> None:
+        k = msg.answers_state_seq
+        refit = False
+        with self._mu:
+            added = self._rec.add(Sample(k, msg.stamp, pose_matrix(msg.pose),
+                                         np.concatenate([vec(w.force), vec(w.torque)])))
             self._mu.notify_all()
-            if self._rec.recording:
+            if not added:
+                self.count("samples_duplicate")
+            elif self._rec.recording:
                 self._since_fit += 1
                 refit = bool(self.refit_every) and self._since_fit >= self.refit_every
         if refit:
@@ -192,7 +232,8 @@ class IdentifierNode(Node):
         with self._mu:
             if self.lockstep:
                 k_end = int(round(t_end / DT)) // self.sample_every * self.sample_every
-                if not self._mu.wait_for(lambda: self._rec.latest_k >= k_end, timeout=5.0):
+                ready = lambda: self._rec.has_all(k_end, self.sample_every)  # noqa: E731
+                if not self._mu.wait_for(ready, timeout=5.0):
                     self.count("fit_samples_late")
             samples = self._rec.stop(t_end if self.lockstep else None)
         self._publish_fit(samples, t_end, "final")

@@ -8,7 +8,9 @@ fit and now), not as accumulated path length, so sensor noise (1-3 cm and 2-3 de
 frame for vision tracking) cannot trigger re-fits while the tool stands still.
 
 Each re-fit uses N = `samples_per_fit` samples evenly spaced by index over ALL samples since
-T0 (deterministic), so a later fit always spans the whole demonstration so far.
+T0 (deterministic), so a later fit always spans the whole demonstration so far. The first fit
+is refined (T0 moved onto the fitted path, fit repeated); later fits take the previous
+candidate's T0 (on the path already) as their reference and are not repeated.
 
 Keeping the better line: the paper keeps the fit with the smaller MED (eq. 13). MED is the
 noise level of the residuals; it does not shrink with travel, so it cannot tell a 10-degree
@@ -147,8 +149,12 @@ class OnlineIdentifier:
         poses = self._poses[: self._n]
         wrenches = self._wrenches[: self._n] if self._has_wrench else None
         T_start = poses[0]
+        # After the first fit, the previous candidate's T0 already lies on (nearly) the same
+        # path: use it as the reference and skip the refinement fit (half the cost).
+        previous = None if self.last_candidate is None else self.last_candidate.estimate.T0
         T_ref, fit, lam = fit_samples(
-            T_start, poses, wrenches, self._tracker.plan(), idx, self.config
+            T_start, poses, wrenches, self._tracker.plan(), idx, self.config,
+            T_ref=previous, iterations=None if previous is None else 0,
         )
         candidate = estimate_from_fit(
             T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1])

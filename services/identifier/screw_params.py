@@ -5,7 +5,7 @@ S = xi/|xi|, q = xi x eta / |xi|^2 (eq. 10), h = xi.eta / |xi|^2 (the standard p
 prismatic: S = eta/|eta| (eq. 11). Base frame: the line's reference pose T0 exp(lam_bar_perp)
 maps them (se3.screw_to_base). `screw_stack` evaluates all of this on stacks of
 (l, lam_bar) so that the covariance of (l, lam_bar) from the fit is propagated by one
-vectorised central difference (delta method).
+vectorised forward difference (delta method).
 """
 
 from __future__ import annotations
@@ -110,14 +110,13 @@ def screw_with_uncertainty(
     """Screw parameters (body and base frame) and their `confidence` intervals (delta method)."""
     theta = np.concatenate([fit.line, fit.lambda_bar])
     step = RELATIVE_STEP * np.tile(np.concatenate([np.full(3, fit.rho), np.ones(3)]), 2)
-    stacked = np.concatenate(
-        [theta[None], theta + np.diag(step), theta - np.diag(step)], axis=0
-    )  # (25, 12)
+    stacked = np.concatenate([theta[None], theta + np.diag(step)], axis=0)  # (13, 12)
     out = screw_stack(stacked, T_ref, fit.rho, prismatic)
     z = normal_quantile(confidence)
 
     def jac(values: Array) -> Array:
-        return ((values[1:13] - values[13:25]) / (2.0 * step[:, None])).T
+        """Forward differences (error ~ step / scale = 1e-6 relative: ample for a sigma)."""
+        return ((values[1:13] - values[0]) / step[:, None]).T
 
     axis = out.axis[0]
     J_axis = _tangent_basis(axis).T @ jac(out.axis)  # (2, 12)

@@ -76,9 +76,14 @@ def test_online_fit_equals_batch_fit_on_the_same_samples() -> None:
     plan = plan_anchors(demo.poses[0], demo.poses, demo.wrenches, cfg.anchor_angle,
                         cfg.anchor_window, cfg.force_floor, cfg.moment_floor)
     idx = np.unique(np.round(np.linspace(0, len(demo.poses) - 1, 100)).astype(np.int64))
-    T_ref, fit, _ = fit_samples(demo.poses[0], demo.poses, demo.wrenches, plan, idx, cfg)
+    assert ident.fits >= 2
+    # Same samples, same reference (the previous candidate's T0), no refinement: identical.
+    T_ref, fit, _ = fit_samples(demo.poses[0], demo.poses, demo.wrenches, plan, idx, cfg,
+                                T_ref=est.T0, iterations=0)
     np.testing.assert_allclose(est.line_fit, fit.line, atol=1e-12)
-    np.testing.assert_allclose(est.T0, T_ref, atol=1e-12)
+    # And the batch fit from the first sample with the refinement agrees to the noise level.
+    _, fit_batch, _ = fit_samples(demo.poses[0], demo.poses, demo.wrenches, plan, idx, cfg)
+    np.testing.assert_allclose(est.line_fit, fit_batch.line, atol=3e-3)
     assert est.t_last == pytest.approx(demo.t[-1])
 
 
