@@ -16,6 +16,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "screwrail.runtime.cli",  # run <service>, up
     "schemas.cli",  # schemas export
+    "services.identifier.cli",  # identify FILE.csv
     "services.operator_bridge.cli",  # operator serve|emulate
     "services.telemetry.cli",  # telemetry synthetic
 )
