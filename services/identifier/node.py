@@ -22,7 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from schemas import ConstraintEstimate, OperatorCommand, TcpState, Uncertainty, Wrench
+from schemas import (
+    ConstraintEstimate,
+    OperatorCommand,
+    Pose,
+    TcpState,
+    Uncertainty,
+    Wrench,
+)
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
@@ -37,15 +44,31 @@ WRENCH_BUFFER = 256
 DT = 1e-3
 
 
+WIRE_DECIMALS = 12
+"""The estimate's T0, line and lambda_bar are rounded to 1e-12 on the wire. The fit's last
+bit depends on memory alignment inside OpenBLAS (the same samples refitted in one process can
+differ by 1 ulp), which would make lock-step runs with identification differ at 1e-16 and
+drift apart; 1e-12 (m, rad, unit vector components) is far below any physical meaning and
+makes the published estimate, and every run after it, repeatable."""
+
+
+def _q(values: Any) -> tuple[float, ...]:
+    return floats(np.round(np.asarray(values, dtype=np.float64), WIRE_DECIMALS))
+
+
 def estimate_msg(est: CoreEstimate, seq: int, stamp: float) -> ConstraintEstimate:
     """The core's estimate -> wire ConstraintEstimate (base-frame screw parameters)."""
     b, u = est.base, est.uncertainty
+    T0 = np.array(est.T0, dtype=np.float64)
+    T0[:3, 3] = np.round(T0[:3, 3], WIRE_DECIMALS)
+    p0 = pose_msg(T0)
+    t0 = Pose(position=p0.position, quaternion_xyzw=_q(p0.quaternion_xyzw))
     return ConstraintEstimate(
         seq=seq,
         stamp=stamp,
-        t0=pose_msg(est.T0),
-        line=floats(est.line),
-        lambda_bar=floats(est.lambda_bar),
+        t0=t0,
+        line=_q(est.line),
+        lambda_bar=_q(est.lambda_bar),
         rho=float(est.rho),
         kind=est.kind.value,  # type: ignore[arg-type]
         axis=floats(b.axis),

@@ -136,15 +136,18 @@ def anchor_chain(T_ref: Array, plan: AnchorPlan) -> Array:
 def unwrapped_lambdas(
     T_ref: Array, poses: Array, plan: AnchorPlan, indices: NDArray[np.int64]
 ) -> Array:
-    """lam_i for poses[indices] relative to T_ref, chained through the plan's anchors (n, 6)."""
+    """lam_i for poses[indices] (increasing) relative to T_ref, chained through the anchors."""
     if not len(plan.anchors):  # below anchor_angle: the paper's lam = log(T0^-1 T) (eqs. 1-2)
         return se3.log(se3.inverse(T_ref)[None] @ poses[indices])
     refs_inv = se3.inverse(np.concatenate([T_ref[None], plan.anchors], axis=0))  # A_k^-1
     chain = anchor_chain(T_ref, plan)
-    seg = plan.segment[indices]
-    relative = np.empty((len(indices), 4, 4))
-    for k in np.unique(seg):
-        mask = seg == k
-        relative[mask] = refs_inv[k] @ poses[indices[mask]]
+    seg = plan.segment[indices]  # non-decreasing: indices are in time order
+    selected = poses[indices]
+    bounds = np.searchsorted(seg, np.arange(len(refs_inv) + 1))
+    relative = np.empty_like(selected)
+    for k in range(len(refs_inv)):
+        lo, hi = bounds[k], bounds[k + 1]
+        if hi > lo:
+            np.matmul(refs_inv[k], selected[lo:hi], out=relative[lo:hi])
     return chain[seg] + se3.log(relative)
 
