@@ -1,0 +1,214 @@
+"""Zenoh access control for a stack that spans machines, generated from the key table.
+
+Every service authenticates to the router with its own user name and password (Zenoh
+user/password authentication); the router's ``access_control`` block (eclipse-zenoh 1.x
+format: ``rules``, ``subjects``, ``policies``, ``default_permission``) then decides, by user
+name, who may publish what. The rules come from `schemas.keys.KEYS` (``publishers``):
+
+- default: deny;
+- every authenticated service may declare subscribers on and receive ``screwrail/**``;
+- a service may publish (``put``, ingress at the router) only on the keys the table lists it
+  as a publisher of, e.g. only ``controller`` on ``screwrail/*/cmd/torque`` and only
+  ``operator_bridge`` on ``screwrail/*/operator/command``; ``stats/{service}`` only by that
+  service.
+
+`write_deployment(DIR)` writes ``router.json5`` (+ ``credentials.txt``, the router's password
+dictionary) and one ``<service>.json5`` per service holding its credentials; a service loads
+its file with ``--zenoh-config FILE`` / ``ZENOH_CONFIG=FILE`` (flags every node already has),
+the router likewise (``screwrail run router --zenoh-config router.json5``). Optional TLS
+(server-authenticated or mutual) is added to the same files (`TlsFiles`). docs/security.md
+says how to deploy them.
+
+CLI (module ``screwrail.runtime.access_control``, to be wired into screwrail/cli.py):
+``screwrail acl DIR [--robot R] [--services ...] [--tls-ca CA --tls-cert C --tls-key K]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import secrets
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from schemas.keys import ANY_SERVICE, KEYS, PREFIX, SERVICES
+
+log = logging.getLogger(__name__)
+
+ROUTER_USER = "router"
+ALL_KEYS = f"{PREFIX}/**"
+
+
+@dataclass(frozen=True)
+class TlsFiles:
+    """PEM files for Zenoh's TLS link (``tls/host:port`` endpoints).
+
+    root_ca: the CA that signed the router's (and, with mTLS, the clients') certificates.
+    certificate, private_key: this host's certificate chain and key (the router's for its
+        listener; a client's for mTLS).
+    mtls: require client certificates (mutual TLS) in addition to user/password.
+    """
+
+    root_ca: str
+    certificate: str | None = None
+    private_key: str | None = None
+    mtls: bool = False
+
+
+def publishers_by_service(services: Iterable[str] = SERVICES, robot: str = "*") -> dict[
+        str, tuple[str, ...]]:
+    """service -> the key expressions it may publish on (from KEYS' ``publishers``)."""
+    out: dict[str, list[str]] = {s: [] for s in services}
+    for spec in KEYS:
+        for pub in spec.publishers:
+            for svc in out if pub == ANY_SERVICE else [pub] if pub in out else []:
+                suffix = spec.suffix.replace("{service}", svc)
+                out[svc].append(f"{PREFIX}/{robot}/{suffix}")
+    return {s: tuple(v) for s, v in out.items()}
+
+
+def acl_config(services: Iterable[str] = SERVICES, robot: str = "*") -> dict[str, Any]:
+    """The router's ``access_control`` block (see the module docstring)."""
+    services = tuple(services)
+    pubs = publishers_by_service(services, robot)
+    rules: list[dict[str, Any]] = [
+        {"id": "subscribe_all", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["declare_subscriber"], "key_exprs": [ALL_KEYS]},
+        {"id": "receive_all", "permission": "allow", "flows": ["egress"],
+         "messages": ["put"], "key_exprs": [ALL_KEYS]},
+    ]
+    subjects = [{"id": f"user_{s}", "usernames": [s]} for s in services]
+    policies: list[dict[str, Any]] = [
+        {"id": "everyone_reads", "rules": ["subscribe_all", "receive_all"],
+         "subjects": [f"user_{s}" for s in services]},
+    ]
+    for s in services:
+        if not pubs[s]:
+            continue
+        rules.append({"id": f"publish_{s}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put"], "key_exprs": list(pubs[s])})
+        policies.append({"id": f"{s}_publishes", "rules": [f"publish_{s}"],
+                         "subjects": [f"user_{s}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+def _tls_block(tls: TlsFiles, listener: bool) -> dict[str, Any]:
+    block: dict[str, Any] = {"root_ca_certificate": tls.root_ca}
+    if tls.certificate and tls.private_key:
+        if listener:
+            block["listen_certificate"] = tls.certificate
+            block["listen_private_key"] = tls.private_key
+        elif tls.mtls:
+            block["connect_certificate"] = tls.certificate
+            block["connect_private_key"] = tls.private_key
+    if tls.mtls:
+        block["enable_mtls"] = True
+    return block
+
+
+def router_config(dictionary_file: str, router_password: str, services: Iterable[str] = SERVICES,
+                  robot: str = "*", tls: TlsFiles | None = None) -> dict[str, Any]:
+    """The router's Zenoh config: password dictionary + access control (+ TLS)."""
+    transport: dict[str, Any] = {"auth": {"usrpwd": {
+        "user": ROUTER_USER, "password": router_password, "dictionary_file": dictionary_file}}}
+    if tls is not None:
+        transport["link"] = {"tls": _tls_block(tls, listener=True)}
+    return {"transport": transport, "access_control": acl_config(services, robot)}
+
+
+def client_config(user: str, password: str, tls: TlsFiles | None = None) -> dict[str, Any]:
+    """A service's Zenoh config: its credentials (+ TLS). Mode and endpoints are set by the
+    node's own flags (screwrail.bus.ZenohSettings inserts them over this file)."""
+    transport: dict[str, Any] = {"auth": {"usrpwd": {"user": user, "password": password}}}
+    if tls is not None:
+        transport["link"] = {"tls": _tls_block(tls, listener=False)}
+    return {"transport": transport}
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """Files written by `write_deployment`."""
+
+    directory: Path
+    router: Path
+    dictionary: Path
+    clients: Mapping[str, Path]
+    passwords: Mapping[str, str]
+
+    def client(self, service: str) -> str:
+        """Path of `service`'s config file (for --zenoh-config / ZENOH_CONFIG)."""
+        return str(self.clients[service])
+
+
+def _write_private(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(path, 0o600)
+
+
+def write_deployment(directory: str | Path, services: Iterable[str] = SERVICES, robot: str = "*",
+                     tls: TlsFiles | None = None,
+                     passwords: Mapping[str, str] | None = None) -> Deployment:
+    """Write router.json5, credentials.txt and <service>.json5 (mode 0600) into `directory`.
+
+    Passwords are random (``secrets.token_urlsafe``) unless given; every file holds secrets:
+    copy each service's file only to the machine that runs it.
+    """
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    services = tuple(services)
+    unknown = sorted(set(services) - set(SERVICES))
+    if unknown:
+        raise ValueError(f"unknown services {unknown}; known: {list(SERVICES)}")
+    pw = {s: secrets.token_urlsafe(18) for s in (*services, ROUTER_USER)}
+    pw.update(passwords or {})
+    for user, p in pw.items():
+        if ":" in user or "\n" in user or "\n" in p:
+            raise ValueError(f"user {user!r} or its password contains ':' or a newline")
+    dictionary = d / "credentials.txt"
+    _write_private(dictionary, "".join(f"{s}:{pw[s]}\n" for s in services))
+    router = d / "router.json5"
+    cfg = router_config(str(dictionary.resolve()), pw[ROUTER_USER], services, robot, tls)
+    _write_private(router, json.dumps(cfg, indent=2) + "\n")
+    clients = {}
+    for s in services:
+        path = d / f"{s}.json5"
+        _write_private(path, json.dumps(client_config(s, pw[s], tls), indent=2) + "\n")
+        clients[s] = path
+    return Deployment(d, router, dictionary, clients, pw)
+
+
+# ---- CLI ------------------------------------------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("directory", type=Path, help="where to write the config files")
+    parser.add_argument("--robot", default="*", help="restrict the rules to one robot id")
+    parser.add_argument("--services", nargs="+", default=list(SERVICES), choices=SERVICES)
+    parser.add_argument("--tls-ca", default=None, help="root CA (PEM): enables TLS settings")
+    parser.add_argument("--tls-cert", default=None, help="certificate (PEM) of the router")
+    parser.add_argument("--tls-key", default=None, help="private key (PEM) of the router")
+    parser.add_argument("--mtls", action="store_true", help="require client certificates")
+
+
+def run(args: argparse.Namespace) -> int:
+    tls = None
+    if args.tls_ca:
+        tls = TlsFiles(args.tls_ca, args.tls_cert, args.tls_key, args.mtls)
+    dep = write_deployment(args.directory, args.services, args.robot, tls)
+    log.info("wrote %s, %s and %d service configs to %s", dep.router.name, dep.dictionary.name,
+             len(dep.clients), dep.directory)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``acl`` to the `screwrail` CLI."""
+    p = subparsers.add_parser("acl", help="write Zenoh access-control + credential configs")
+    add_arguments(p)
+    p.set_defaults(handler=run)

@@ -1,0 +1,197 @@
+"""Security: every listener on loopback unless configured; Zenoh user/password authentication
+and access control (screwrail.runtime.access_control) let only the table's publishers publish,
+in particular only the controller on cmd/torque and only the bridge on operator/command."""
+
+from __future__ import annotations
+
+import ipaddress
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+from reliability_harness import (
+    ROBOT,
+    Observer,
+    Processes,
+    Stack,
+    client_bus,
+    every_key,
+    free_port,
+    max_abs,
+    observe,
+    valid_samples,
+    wait_port,
+)
+
+import schemas as s
+from schemas.keys import SERVICES, resolve
+from screwrail.bus import ZenohBus, ZenohSettings
+from screwrail.runtime.access_control import write_deployment
+
+START_TIMEOUT = 150.0
+
+
+def _message_for(key: str, cls: type[s.Message], seq: int) -> s.Message:
+    if cls is s.NodeStats:
+        svc = resolve(key).service
+        assert svc is not None
+        return s.NodeStats(seq=seq, stamp=0.0, service=svc, counters={})
+    return valid_samples()[cls].model_copy(update={"seq": seq})
+
+
+def _router(procs: Processes, config: Path | None, port: int,
+            listen: str | None = None) -> str:
+    ep = f"tcp/127.0.0.1:{port}"
+    args = ["run", "router", "--listen", listen or ep]
+    if config is not None:
+        args += ["--zenoh-config", str(config)]
+    procs.spawn("router", args)
+    wait_port(port, proc=procs.proc("router"))
+    return ep
+
+
+def test_access_control_lets_only_the_tables_publishers_publish(
+    procs: Processes, zport: int, tmp_path: Path
+) -> None:
+    """Each of the seven service identities publishes a valid message on every key; a reader
+    receives exactly the (key, publisher) pairs schemas.keys allows. Unauthenticated and
+    wrong-password sessions are refused."""
+    dep = write_deployment(tmp_path / "acl")
+    ep = _router(procs, dep.router, zport)
+    keys = every_key()
+    lock = threading.Lock()
+    got: set[tuple[str, int]] = set()
+
+    def on_msg(key: str, msg: s.Message) -> None:
+        with lock:
+            got.add((key, msg.seq))
+
+    buses = {svc: client_bus(ep, dep.client(svc)) for svc in SERVICES}
+    reader = client_bus(ep, dep.client("telemetry"))  # its own session: no local delivery
+    try:
+        reader.subscribe(f"screwrail/{ROBOT}/**", on_msg)
+        time.sleep(1.0)  # the subscription's declaration reaches every publisher's session
+        expected: set[tuple[str, int]] = set()
+        for i, (key, cls) in enumerate(keys):
+            allowed = resolve(key).publishers
+            for j, svc in enumerate(SERVICES):
+                seq = 1000 * i + j
+                buses[svc].publish(key, _message_for(key, cls, seq))
+                if svc in allowed:
+                    expected.add((key, seq))
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            with lock:
+                if expected <= got:
+                    break
+            time.sleep(0.1)
+        time.sleep(1.0)  # anything denied would have arrived by now too
+        with lock:
+            received = set(got)
+        assert expected - received == set(), "allowed publications were dropped"
+        assert received - expected == set(), "denied publications got through"
+        torque = {seq % 1000 for key, seq in received if key.endswith("/cmd/torque")}
+        assert torque == {SERVICES.index("controller")}
+        op = {seq % 1000 for key, seq in received if key.endswith("/operator/command")}
+        assert op == {SERVICES.index("operator_bridge")}
+    finally:
+        for b in [*buses.values(), reader]:
+            b.close()
+    for bad in (None, str(tmp_path / "wrong.json5")):
+        if bad is not None:
+            Path(bad).write_text('{"transport": {"auth": {"usrpwd": '
+                                 '{"user": "controller", "password": "wrong"}}}}')
+        with pytest.raises(ConnectionError):
+            ZenohBus(ZenohSettings(connect=(ep,), config_file=bad, connect_timeout_s=2.0))
+
+
+def test_rogue_torque_commands_never_reach_the_simulator(
+    procs: Processes, zport: int, tmp_path: Path
+) -> None:
+    """The real simulator and controller behind an access-controlled router (each with its own
+    credentials, lock-step hold): sessions authenticated as every other service flood
+    cmd/torque with maximal torques answering the coming states and a huge seq (which, if
+    delivered, would also lock the controller out as 'out of order'). The simulator never
+    sees one: the arm holds still, its out-of-order counter stays 0, no event is raised."""
+    dep = write_deployment(tmp_path / "acl")
+    ep = _router(procs, dep.router, zport)
+    stack = Stack(ep, clock="lockstep", tick_every=0)
+    for svc in ("simulator", "controller"):
+        procs.spawn(svc, stack.args(svc), env={"ZENOH_CONFIG": dep.client(svc)})
+    obs = Observer()
+    rogues = [svc for svc in SERVICES if svc != "controller"]
+    with client_bus(ep, dep.client("telemetry")) as bus:
+        observe(bus, obs)
+        obs.wait(lambda: obs.step() >= 300, START_TIMEOUT, "300 steps", procs.logs)
+        q0 = obs.last.q if obs.last else ()
+        step0 = obs.step()
+        sessions = [client_bus(ep, dep.client(svc)) for svc in rogues]
+        try:
+            key = s.key_for(s.TorqueCommand, ROBOT)
+            for n in range(200):
+                k = obs.step()
+                for i, b in enumerate(sessions):
+                    b.publish(key, s.TorqueCommand(
+                        seq=2**62 + 1000 * n + i, stamp=0.0, tau=(300.0, 300.0, 150.0, 50.0,
+                                                                  50.0, 50.0),
+                        answers_state_seq=k + 1))
+                time.sleep(0.002)
+        finally:
+            for b in sessions:
+                b.close()
+        obs.wait_steps(500, 60, "steps after the flood")
+        time.sleep(1.2)  # a NodeStats period
+        obs.wait_steps(50, 30)
+        after = obs.states_since(step0)
+        drift = max(max_abs(row.q, q0) for row in after)
+        assert drift < 1e-3, f"the arm moved {drift} rad"
+        assert all(row.status == "ok" for row in after)
+        assert obs.events == []
+        sim = obs.stats["simulator"].counters
+        assert sim.get("commands_out_of_order", 0) == 0, sim
+        assert obs.counter("controller", "commands") > 0
+
+
+def _non_loopback_sockets(pids: list[int]) -> list[str]:
+    bad = []
+    for pid in pids:
+        try:
+            conns = psutil.Process(pid).net_connections(kind="inet")
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        for c in conns:
+            listening = c.status == psutil.CONN_LISTEN or (c.type == 2 and not c.raddr)
+            if listening and not ipaddress.ip_address(c.laddr.ip).is_loopback:
+                bad.append(f"pid {pid}: {c}")
+    return bad
+
+
+def test_every_listener_of_screwrail_up_binds_loopback(procs: Processes, tmp_path: Path) -> None:
+    """`screwrail up` (the whole stack from docker-compose.yml): every listening TCP socket
+    and every bound UDP socket of every process is on a loopback address, and the router's
+    and the bridge's listeners exist."""
+    zport, oport = free_port(), free_port()
+    procs.spawn("up", ["up", "--port", str(zport), "--operator-port", str(oport),
+                       "--duration", "300"])
+    ep = f"tcp/127.0.0.1:{zport}"
+    wait_port(zport, proc=procs.proc("up"), timeout=60)
+    obs = Observer()
+    with client_bus(ep) as bus:
+        observe(bus, obs)
+        obs.wait(lambda: obs.step() >= 100 and obs.operator_commands > 0, START_TIMEOUT,
+                 "the stack running", procs.logs)
+        root = psutil.Process(procs.proc("up").pid)
+        tree = [root, *root.children(recursive=True)]
+        pids = [p.pid for p in tree]
+        names = " ".join(" ".join(p.cmdline()[3:6]) for p in tree[1:])
+        for svc in ("router", "simulator", "controller", "reshaper", "identifier",
+                    "operator_bridge", "emulated_operator"):
+            assert svc in names, f"{svc} not running: {names}"
+        assert _non_loopback_sockets(pids) == []
+        listening = {(c.laddr.ip, c.laddr.port) for pid in pids
+                     for c in psutil.Process(pid).net_connections(kind="tcp")
+                     if c.status == psutil.CONN_LISTEN}
+        assert ("127.0.0.1", zport) in listening, listening
+        assert ("127.0.0.1", oport) in listening, listening
