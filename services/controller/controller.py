@@ -62,7 +62,7 @@ class _Mode:
 
 def _vector(x: object, name: str) -> Array:
     a = np.asarray(x, dtype=np.float64)
-    if a.shape != (6,) or not np.all(np.isfinite(a)):
+    if a.shape != (6,) or not np.isfinite(a).all():
         raise ControllerError(f"{name} must be 6 finite numbers, got {a!r}")
     return a
 

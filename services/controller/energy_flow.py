@@ -142,15 +142,21 @@ class NricEnergyFlow:
         B = g.K_gamma * (1.0 + g.K_p * dt)
         a = g.K_gamma * (g.K_p * (q_n - q) - dq + g.K_i * self.integral)
         if self.bound is None:
-            u, tau_a, iters = v_free, B * v_free + a, 0
-            applied, clipped = tau_a, np.zeros(6, dtype=bool)
-        else:
-            u, tau_a, iters = solve_bounded_step(M, v_free, B, a, self.bound, dt)
-            applied = np.clip(tau_a, -self.bound, self.bound)
-            clipped = np.abs(tau_a) > self.bound
+            tau_a = B * v_free + a
+            e_next = q_n + dt * v_free - q
+            self.integral = self.integral + dt * e_next
+            return EnergyFlowOutput(
+                tau_a, tau_a, np.zeros(6), v_free, np.zeros(6, dtype=bool), 0.0, 0
+            )
+        u, tau_a, iters = solve_bounded_step(M, v_free, B, a, self.bound, dt)
+        clipped = np.abs(tau_a) > self.bound
+        e_next = q_n + dt * u - q
+        if not clipped.any():
+            self.integral = self.integral + dt * e_next
+            return EnergyFlowOutput(tau_a, tau_a, np.zeros(6), u, clipped, 0.0, iters)
+        applied = np.minimum(np.maximum(tau_a, -self.bound), self.bound)
         tau_fb = applied - tau_a
         residual = float(np.max(np.abs((M / dt) @ (u - v_free) - tau_fb)))
-        e_next = q_n + dt * u - q
         integrate = ~clipped | (np.sign(e_next) != np.sign(tau_a))
         self.integral = self.integral + np.where(integrate, dt * e_next, 0.0)
         return EnergyFlowOutput(tau_a, applied, tau_fb, u, clipped, residual, iters)

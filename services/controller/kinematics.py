@@ -37,6 +37,7 @@ class ModelEvaluator:
         self.tcp_id = int(model.getFrameId(TCP_FRAME))
         self.ft_id = int(model.getFrameId(FT_FRAME))
         self._zero = np.zeros(model.nv)
+        self._lower = np.tril_indices(model.nv, -1)  # CRBA fills the upper triangle only
 
     def terms(self, q: Array, dq: Array) -> ModelTerms:
         """All nominal-model terms at (q, q̇) (eqs. 4, 23)."""
@@ -44,8 +45,8 @@ class ModelEvaluator:
         pin.computeAllTerms(m, d, q, dq)
         pin.forwardKinematics(m, d, q, dq, self._zero)  # data.a = J̇q̇ terms (q̈ = 0)
         pin.updateFramePlacements(m, d)
-        M = np.triu(d.M)
-        M = M + np.triu(M, 1).T
+        M = d.M.copy()
+        M[self._lower] = M.T[self._lower]
         return ModelTerms(
             q=q,
             dq=dq,

@@ -177,6 +177,8 @@ class ControllerNode(Node):
         with self._lock:
             self._line = line
             self.count("constraints")
+            log.info("constraint estimate seq %d (stamp %.3f) in force from the state after %d",
+                     msg.seq, msg.stamp, self._last_k)
 
     def _on_mode(self, msg: ControllerMode) -> None:
         with self._lock:

@@ -20,6 +20,7 @@ levels by far.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,7 +33,7 @@ WRENCH_DEADBAND = (1.0, 0.1)  # (δ_f [N], δ_n [Nm])
 
 def soft_deadband(x: Array, delta: float) -> Array:
     """x (1 − δ/|x|) for |x| > δ, else 0 (continuous, direction kept)."""
-    n = float(np.sqrt(x @ x))
+    n = math.sqrt(float(x @ x))
     if n <= delta:
         return np.zeros_like(x)
     return x * (1.0 - delta / n)
@@ -64,7 +65,7 @@ class NominalRobot:
 
     def advance(self, dq_next: Array, dt: float) -> None:
         """Semi-implicit Euler position update with the solved velocity."""
-        if not np.all(np.isfinite(dq_next)):
+        if not np.isfinite(dq_next).all():
             raise ControllerError(f"nominal velocity not finite: {dq_next}")
         self.dq = dq_next
         self.q = self.q + dt * dq_next

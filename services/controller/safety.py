@@ -23,15 +23,14 @@ MODE_SWITCH_RATE = 0.02  # fraction of each joint's torque limit per millisecond
 
 def haptic_warning(wrench: Array) -> bool:
     """True when |f| > 30 N or |n| > 15 Nm (paper section IV-A)."""
-    return bool(
-        np.linalg.norm(wrench[:3]) > HAPTIC_FORCE_N or np.linalg.norm(wrench[3:]) > HAPTIC_MOMENT_NM
-    )
+    f, n = wrench[:3], wrench[3:]
+    return bool(f @ f > HAPTIC_FORCE_N**2 or n @ n > HAPTIC_MOMENT_NM**2)
 
 
 def saturate(tau: Array, limits: Array) -> tuple[Array, bool]:
     """Clip to ±limits; (τ, True if any joint was clipped)."""
-    out = np.clip(tau, -limits, limits)
-    return out, bool(np.any(out != tau))
+    out = np.minimum(np.maximum(tau, -limits), limits)
+    return out, bool((out != tau).any())
 
 
 @dataclass(frozen=True)
@@ -51,9 +50,9 @@ class JointGuard:
         """(guard torque (6,) [Nm], active)."""
         vmax = self.velocity_fraction * self.velocity_limit
         if (
-            np.all(q > self.lower + self.margin)
-            and np.all(q < self.upper - self.margin)
-            and np.all(np.abs(dq) <= vmax)
+            (q > self.lower + self.margin).all()
+            and (q < self.upper - self.margin).all()
+            and (np.abs(dq) <= vmax).all()
         ):
             return np.zeros(6), False
         depth_lo = np.maximum(0.0, (self.lower + self.margin) - q)
@@ -92,7 +91,7 @@ class TorqueRateLimiter:
         if self.active and self._last is not None:
             step = self.rate * self.limits * (dt / 1e-3)
             delta = tau - self._last
-            if np.all(np.abs(delta) <= step):
+            if (np.abs(delta) <= step).all():
                 self.active = False
             else:
                 tau = self._last + np.clip(delta, -step, step)
