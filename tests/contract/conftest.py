@@ -1,0 +1,144 @@
+"""Fixtures of the driver contract suite: one Zenoh router process and one test-side Zenoh
+client session for the session; one driver process per configuration (clock, attached, tag),
+each on its own robot id so that instances never see each other. See contract_harness.py for
+the environment variables that select the driver under test."""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from contract_harness import (  # noqa: E402
+    WAIT_S,
+    DriverClient,
+    DriverConfig,
+    DriverSettings,
+    router_process,
+    start,
+    stop,
+    tail,
+)
+
+from screwrail.bus import ZenohBus  # noqa: E402
+
+_ids = itertools.count()
+STARTUP_S = 3 * WAIT_S
+"""Bound on a driver's start-up (imports, model building) on a loaded machine."""
+
+
+class Driver:
+    """A running driver under test with its client."""
+
+    def __init__(self, cfg: DriverConfig, proc: subprocess.Popen[bytes], client: DriverClient,
+                 log_path: Path, settings: DriverSettings) -> None:
+        self.cfg = cfg
+        self.proc = proc
+        self.client = client
+        self.log_path = log_path
+        self.settings = settings
+
+    @property
+    def n(self) -> int:
+        """The watchdog's N the driver was started with."""
+        return self.settings.watchdog_steps
+
+    def log_tail(self) -> str:
+        return tail(self.log_path)
+
+
+@pytest.fixture(scope="session")
+def settings() -> DriverSettings:
+    return DriverSettings.from_env()
+
+
+@pytest.fixture(scope="session")
+def router(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    with router_process(tmp_path_factory.mktemp("contract_router")) as endpoint:
+        yield endpoint
+
+
+@pytest.fixture(scope="session")
+def bus(router: str) -> Iterator[ZenohBus]:
+    with ZenohBus.connect(router) as b:
+        yield b
+
+
+DriverFactory = Callable[[DriverConfig], Driver]
+
+
+@pytest.fixture(scope="session")
+def _driver_pool(
+    router: str, bus: ZenohBus, settings: DriverSettings,
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[_Pool]:
+    """Start (once per configuration) a driver process; all are stopped at session end,
+    real-time ones already at the end of their test module (see `drivers`)."""
+    running: dict[DriverConfig, Driver] = {}
+    log_dir = tmp_path_factory.mktemp("contract_drivers")
+
+    def get(cfg: DriverConfig) -> Driver:
+        if cfg in running:
+            return running[cfg]
+        if cfg.clock not in settings.capabilities:
+            pytest.skip(f"the driver under test declares no '{cfg.clock}' capability "
+                        f"(SCREWRAIL_DRIVER_CAPS={sorted(settings.capabilities)})")
+        if cfg.attached and "attach" not in settings.capabilities:
+            pytest.skip("the driver under test declares no 'attach' capability (no fixture "
+                        f"to push against; SCREWRAIL_DRIVER_CAPS={sorted(settings.capabilities)})")
+        robot = f"contract{next(_ids)}_{cfg.tag}"
+        client = DriverClient(bus, robot, settings.service)
+        argv = settings.argv(
+            connect=router, robot=robot, clock=cfg.clock, watchdog_steps=settings.watchdog_steps,
+            fault_after_s=cfg.fault_after_s, attached="yes" if cfg.attached else "no",
+            stats_period_s=cfg.stats_period_s,
+        )
+        log_path = log_dir / f"{robot}.log"
+        proc = start(argv, log_path)
+        driver = Driver(cfg, proc, client, log_path, settings)
+        running[cfg] = driver
+        deadline = time.monotonic() + STARTUP_S
+        while client.latest() is None:
+            if proc.poll() is not None:
+                raise RuntimeError(f"driver {argv} exited with {proc.returncode} before "
+                                   f"publishing a joint state; log:\n{driver.log_tail()}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"driver {argv} published no joint state on robot {robot} "
+                                   f"within {STARTUP_S} s; log:\n{driver.log_tail()}")
+            time.sleep(0.05)
+        return driver
+
+    try:
+        yield _Pool(get, running)
+    finally:
+        for d in running.values():
+            stop(d.proc)
+
+
+class _Pool:
+    def __init__(self, get: DriverFactory, running: dict[DriverConfig, Driver]) -> None:
+        self.get = get
+        self.running = running
+
+    def stop_realtime(self) -> None:
+        for cfg in [c for c in self.running if c.clock != "lockstep"]:
+            stop(self.running.pop(cfg).proc)
+
+
+@pytest.fixture(scope="module")
+def drivers(_driver_pool: _Pool) -> Iterator[DriverFactory]:
+    """`drivers(cfg)` -> the running driver of that configuration (started on first use).
+    Lock-step drivers idle between tests and are shared by all modules; a real-time driver
+    spins at 1 kHz, so it is stopped when its module ends."""
+    try:
+        yield _driver_pool.get
+    finally:
+        _driver_pool.stop_realtime()
+

@@ -1,0 +1,533 @@
+"""Harness of the driver contract suite: the driver under test as a process, a Zenoh router
+process, and a test-side client that plays the controller (docs/driver-contract.md).
+
+Configuration (environment; defaults run our MuJoCo simulator node):
+
+    SCREWRAIL_DRIVER_CMD    command template of the driver under test (shlex-split after
+                            formatting). Placeholders: {python} {connect} {robot} {clock}
+                            {watchdog_steps} {fault_after_s} {attached} {stats_period_s}.
+    SCREWRAIL_DRIVER_CAPS   comma-separated capabilities the driver declares (default: all of
+                            CAPABILITIES). A test needing a capability the driver does not
+                            declare is skipped, and the skip reason says so.
+    SCREWRAIL_DRIVER_SERVICE  service name of the driver's NodeStats key (default simulator).
+    SCREWRAIL_WATCHDOG_STEPS  N of the watchdog the driver is started with (default 20).
+
+Nothing here asserts on wall-clock time: waits are bounded (a test fails instead of hanging)
+and every check is on sequence numbers, step counts, statuses, torques and events.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shlex
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from schemas import (
+    ControllerMode,
+    JointState,
+    Message,
+    NodeStats,
+    SafetyEvent,
+    TorqueCommand,
+    Wrench,
+    encode,
+    key_for,
+)
+from screwrail.bus import ZenohBus
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+T = TypeVar("T")
+
+REPO = Path(__file__).resolve().parents[2]
+
+CAPABILITIES: tuple[str, ...] = ("lockstep", "realtime", "attach", "stall")
+"""Optional capabilities a driver may declare.
+
+lockstep: paced lock-step clock (a simulator; a real robot usually runs real time only).
+realtime: own 1 kHz clock with the watchdog.
+attach: the tool can be attached to a fixed fixture on request ({attached} = yes), so that a
+    commanded push meets the environment (the wrench-sign and protective-stop tests).
+stall: the driver process may be paused with SIGSTOP/SIGCONT (the stall test).
+"""
+
+DEFAULT_DRIVER_CMD = (
+    "{python} -m screwrail.cli run simulator --connect {connect} --robot {robot} "
+    "--clock {clock} --watchdog-steps {watchdog_steps} --fault-after {fault_after_s} "
+    "--attached {attached} --stats-period {stats_period_s} --scenario hold"
+)
+
+CONTRACT_COUNTERS: tuple[str, ...] = (
+    "steps",
+    "torque_clipped_steps",
+    "safe_hold_steps",
+    "protective_stops",
+    "rejected_commands",
+    "late_commands",
+    "missing_commands",
+    "watchdog_trips",
+    "overruns",
+)
+"""NodeStats counters the contract names (docs/driver-contract.md, safety item 5)."""
+
+STATUSES = ("ok", "safe_hold", "protective_stop", "fault")
+HOLD_DAMPING = np.array([20.0, 20.0, 10.0, 4.0, 4.0, 2.0])  # [N m s/rad], the contract's D
+STREAM_OFFSET = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1e-3])  # [N m], see ModelLaws.stream
+
+WAIT_S = 20.0
+"""Bound of every wait for the driver (generous: the machine is shared and slow)."""
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """How to start the driver under test (see the module docstring)."""
+
+    command: str
+    capabilities: frozenset[str]
+    service: str
+    watchdog_steps: int
+
+    @classmethod
+    def from_env(cls) -> DriverSettings:
+        caps_text = os.environ.get("SCREWRAIL_DRIVER_CAPS", ",".join(CAPABILITIES))
+        caps = frozenset(c.strip() for c in caps_text.split(",") if c.strip())
+        unknown = caps - set(CAPABILITIES)
+        if unknown:
+            raise ValueError(
+                f"SCREWRAIL_DRIVER_CAPS has unknown capabilities {sorted(unknown)}; "
+                f"known: {CAPABILITIES}"
+            )
+        return cls(
+            command=os.environ.get("SCREWRAIL_DRIVER_CMD", "") or DEFAULT_DRIVER_CMD,
+            capabilities=caps,
+            service=os.environ.get("SCREWRAIL_DRIVER_SERVICE", "") or "simulator",
+            watchdog_steps=int(os.environ.get("SCREWRAIL_WATCHDOG_STEPS", "") or 20),
+        )
+
+    def argv(self, **values: object) -> list[str]:
+        """The driver's argv with the placeholders filled in."""
+        try:
+            text = self.command.format(python=shlex.quote(sys.executable), **values)
+        except KeyError as exc:
+            raise ValueError(
+                f"SCREWRAIL_DRIVER_CMD uses an unknown placeholder {exc}: {self.command!r}"
+            ) from None
+        return shlex.split(text)
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """One driver instance: which clock, attached or not, and a tag making its robot id unique."""
+
+    clock: str
+    attached: bool
+    tag: str
+    fault_after_s: float = 30.0
+    stats_period_s: float = 0.2
+
+
+# ---- processes -------------------------------------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_port(port: int, proc: subprocess.Popen[bytes], log_path: Path) -> None:
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(
+                f"router exited with {proc.returncode} before port {port} opened; "
+                f"log {log_path}:\n{tail(log_path)}"
+            )
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.settimeout(0.2)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"router port {port} not listening after {WAIT_S} s")
+
+
+def tail(path: Path, n: int = 30) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return "(no log)"
+
+
+def start(argv: list[str], log_path: Path) -> subprocess.Popen[bytes]:
+    """Start `argv` in its own process group (so the whole driver can be stopped/paused)."""
+    with open(log_path, "wb") as out:
+        return subprocess.Popen(
+            argv,
+            cwd=REPO,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+
+def stop(proc: subprocess.Popen[bytes], timeout: float = 10.0) -> None:
+    """SIGTERM to the process group, bounded wait, then SIGKILL (only the group we started)."""
+    if proc.poll() is not None:
+        return
+    pgid = proc.pid  # start_new_session: the group id is the child's pid
+    for sig, wait_s in ((signal.SIGCONT, 0.0), (signal.SIGTERM, timeout), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(pgid, sig)
+        except ProcessLookupError:
+            return
+        if wait_s:
+            try:
+                proc.wait(timeout=wait_s)
+                return
+            except subprocess.TimeoutExpired:
+                continue
+
+
+@contextmanager
+def router_process(log_dir: Path) -> Iterator[str]:
+    """A Zenoh router (`screwrail run router`) on a free loopback port; yields its endpoint."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    log_path = log_dir / "router.log"
+    proc = start([sys.executable, "-m", "screwrail.cli", "run", "router", "--listen", endpoint],
+                 log_path)
+    try:
+        wait_port(port, proc, log_path)
+        yield endpoint
+    finally:
+        stop(proc)
+
+
+# ---- the test-side client ----------------------------------------------------------------
+
+Law = Callable[[JointState], Array | None]
+"""State -> torque command to answer it with (None: do not answer this state)."""
+
+
+class DriverClient:
+    """Plays the controller against the driver: records everything the driver publishes and
+    answers joint states with a torque law (each state seq at most once)."""
+
+    def __init__(self, bus: ZenohBus, robot: str, service: str) -> None:
+        self.bus = bus
+        self.robot = robot
+        self.service = service
+        self.cond = threading.Condition()
+        self.states: list[JointState] = []
+        self.by_seq: dict[int, JointState] = {}
+        self.wrenches: dict[int, Wrench] = {}
+        self.wrench_msgs: list[Wrench] = []
+        self.events: list[SafetyEvent] = []
+        self.stats: list[NodeStats] = []
+        self.sent: list[TorqueCommand] = []
+        self._law: Law | None = None
+        self._answered = -1
+        self._cmd_seq = 0
+        self._mode_seq = 0
+        self._law_lock = threading.Lock()
+        self.k_cmd = key_for(TorqueCommand, robot)
+        self.k_mode = key_for(ControllerMode, robot)
+        bus.subscribe(key_for(JointState, robot), self._on)
+        bus.subscribe(key_for(Wrench, robot), self._on)
+        bus.subscribe(key_for(SafetyEvent, robot), self._on)
+        bus.subscribe(key_for(NodeStats, robot, service), self._on)
+
+    # ---- receiving (Zenoh threads) ---------------------------------------------------
+    def _on(self, key: str, msg: Message) -> None:
+        with self.cond:
+            if isinstance(msg, JointState):
+                self.states.append(msg)
+                self.by_seq.setdefault(msg.seq, msg)
+            elif isinstance(msg, Wrench):
+                self.wrench_msgs.append(msg)
+                self.wrenches.setdefault(msg.state_seq, msg)
+            elif isinstance(msg, SafetyEvent):
+                self.events.append(msg)
+            elif isinstance(msg, NodeStats):
+                self.stats.append(msg)
+            self.cond.notify_all()
+        if isinstance(msg, JointState):
+            self._maybe_answer(msg)
+
+    def _maybe_answer(self, st: JointState) -> None:
+        with self._law_lock:
+            law = self._law
+            if law is None or st.seq <= self._answered:
+                return
+            tau = law(st)
+            if tau is None:
+                return
+            self._answered = st.seq
+            self.send(tau, st.seq)
+
+    # ---- sending ---------------------------------------------------------------------
+    def send(self, tau: Array | tuple[float, ...], answers: int) -> TorqueCommand:
+        """Publish one TorqueCommand answering state `answers` (own seq counting up)."""
+        with self.cond:
+            seq = self._cmd_seq
+            self._cmd_seq += 1
+        cmd = TorqueCommand(seq=seq, stamp=time.monotonic(), answers_state_seq=answers,
+                            tau=tuple(float(x) for x in tau))
+        self.bus.publish(self.k_cmd, cmd)
+        with self.cond:
+            self.sent.append(cmd)
+        return cmd
+
+    def send_raw(self, payload: bytes) -> None:
+        """Publish raw bytes on the torque-command key (fault injection)."""
+        self.bus.publish_raw(self.k_cmd, payload)
+
+    def next_cmd_seq(self) -> int:
+        with self.cond:
+            seq = self._cmd_seq
+            self._cmd_seq += 1
+            return seq
+
+    def request_enable(self) -> None:
+        """The operator's re-enable: ControllerMode(enabled=True) on controller/mode."""
+        with self.cond:
+            seq = self._mode_seq
+            self._mode_seq += 1
+        self.bus.publish(self.k_mode, ControllerMode(
+            seq=seq, stamp=time.monotonic(), mode="N1", enabled=True,
+            requested_by="contract_suite"))
+
+    # ---- the law -----------------------------------------------------------------------
+    def set_law(self, law: Law | None) -> None:
+        """Answer every new state with `law` from now on (None: stop answering)."""
+        with self._law_lock:
+            self._law = law
+        if law is not None:
+            last = self.latest()
+            if last is not None:
+                self._maybe_answer(last)
+
+    def stop_answering(self) -> int:
+        """Stop answering; returns the highest state seq answered so far (-1 if none)."""
+        with self._law_lock:
+            self._law = None
+            return self._answered
+
+    # ---- waiting and reading -------------------------------------------------------------
+    def wait(self, pred: Callable[[], T | None], what: str, timeout: float = WAIT_S) -> T:
+        """Wait until `pred()` is truthy (checked under the lock); fail after `timeout`."""
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while True:
+                got = pred()
+                if got is not None and got is not False:
+                    return got
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    last = self.states[-1] if self.states else None
+                    raise AssertionError(
+                        f"timed out after {timeout} s waiting for {what}; last state: "
+                        f"{_brief(last)}; events: {[e.kind for e in self.events]}"
+                    )
+                self.cond.wait(min(left, 0.1))
+
+    def latest(self) -> JointState | None:
+        with self.cond:
+            return self.states[-1] if self.states else None
+
+    def max_seq(self) -> int:
+        with self.cond:
+            return max(self.by_seq) if self.by_seq else -1
+
+    def wait_seq(self, seq: int, timeout: float = WAIT_S) -> JointState:
+        """Wait for the state with this seq; returns it."""
+        return self.wait(lambda: self.by_seq.get(seq), f"joint state seq {seq}", timeout)
+
+    def wait_wrench(self, state_seq: int, timeout: float = WAIT_S) -> Wrench:
+        """Wait for the wrench of the state with this seq; returns it."""
+        return self.wait(lambda: self.wrenches.get(state_seq), f"wrench of state {state_seq}",
+                         timeout)
+
+    def states_between(self, lo: int, hi: int) -> list[JointState]:
+        """First copy of every state with lo <= seq <= hi (in seq order; gaps left out)."""
+        with self.cond:
+            return [self.by_seq[s] for s in range(lo, hi + 1) if s in self.by_seq]
+
+    def run_law(self, law: Law, steps: int, timeout: float = WAIT_S * 3) -> list[JointState]:
+        """Answer with `law` until `steps` more states arrived; stop; return those states."""
+        start_seq = self.max_seq()
+        self.set_law(law)
+        try:
+            self.wait(lambda: self.max_seq() >= start_seq + steps,
+                      f"{steps} steps under a torque law", timeout)
+        finally:
+            self.stop_answering()
+        return self.states_between(start_seq, start_seq + steps)
+
+    def events_since(self, n: int) -> list[SafetyEvent]:
+        with self.cond:
+            return list(self.events[n:])
+
+    def n_events(self) -> int:
+        with self.cond:
+            return len(self.events)
+
+    def fresh_counters(self, timeout: float = WAIT_S) -> dict[str, int]:
+        """Counters of a NodeStats published after this call (waits for the next one)."""
+        with self.cond:
+            n = len(self.stats)
+        # two more: the first may have been assembled before the call
+        self.wait(lambda: len(self.stats) >= n + 2, f"NodeStats on stats/{self.service}",
+                  timeout)
+        with self.cond:
+            return dict(self.stats[-1].counters)
+
+
+def _brief(st: JointState | None) -> str:
+    if st is None:
+        return "none"
+    return f"seq {st.seq} status {st.status} q {np.round(st.q, 4).tolist()}"
+
+
+def raw_command(**fields: object) -> bytes:
+    """A torque-command-like JSON payload with arbitrary (possibly invalid) fields."""
+    base: dict[str, object] = {"type": "torque_command", "schema_version": 1, "seq": 0,
+                               "stamp": 0.0, "tau": [0.0] * 6, "answers_state_seq": 0}
+    base.update(fields)
+    return json.dumps(base, allow_nan=True).encode()
+
+
+def valid_command_bytes(cmd: TorqueCommand) -> bytes:
+    return encode(cmd)
+
+
+# ---- driver configurations used by the tests ---------------------------------------------
+
+LOCKSTEP_FREE = DriverConfig(clock="lockstep", attached=False, tag="free")
+LOCKSTEP_ATTACHED = DriverConfig(clock="lockstep", attached=True, tag="attached")
+LOCKSTEP_PSTOP = DriverConfig(clock="lockstep", attached=True, tag="pstop")
+REALTIME_WATCHDOG = DriverConfig(clock="realtime", attached=False, tag="watchdog")
+REALTIME_STALL = DriverConfig(clock="realtime", attached=False, tag="stall")
+
+
+# ---- torque laws from the shared robot model ------------------------------------------------
+
+
+class ModelLaws:
+    """Torque laws from `robots.indy7.RobotModel` (the nominal model), safe to call from
+    Zenoh threads. A tiny tag (k * 1e-6 N m, 1 <= k <= 99) on the last joint makes every command's
+    torque vector unique among the last 99, so `tau_measured` tells which command a step
+    applied (the driver must report it in double precision)."""
+
+    def __init__(self) -> None:
+        from robots import indy7
+
+        self.model = indy7.RobotModel()
+        self._lock = threading.Lock()
+        self._tag = 0
+
+    def _tagged(self, tau: Array) -> Array:
+        with self._lock:
+            self._tag = self._tag % 99 + 1  # 1..99: never 0
+            tag = self._tag
+        out = np.array(tau, dtype=float)
+        out[5] += 1e-6 * tag
+        return out
+
+    def gravity(self, q: Array | tuple[float, ...]) -> Array:
+        with self._lock:
+            return self.model.gravity(np.asarray(q, dtype=float))
+
+    def mass_matrix(self, q: Array | tuple[float, ...]) -> Array:
+        with self._lock:
+            return self.model.mass_matrix(np.asarray(q, dtype=float))
+
+    def ft_jacobian(self, q: Array | tuple[float, ...]) -> tuple[Array, Array]:
+        """(R_base_sensor (3, 3), J_ft_sensor LOCAL (6, 6)) at q."""
+        qa = np.asarray(q, dtype=float)
+        with self._lock:
+            T = self.model.fk(qa, "ft_sensor")
+            J = self.model.jacobian_local(qa, "ft_sensor")
+        return T[:3, :3], J
+
+    def stream(self, st: JointState) -> Array:
+        """g(q) - D dq + STREAM_OFFSET: like safe hold, but never equal to the driver's own
+        safe-hold torque, so `tau_measured` tells a followed command from safe hold."""
+        return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq)
+                            + STREAM_OFFSET)
+
+    def hold(self, st: JointState) -> Array:
+        """Safe-hold-like law g(q) - D dq (keeps the arm where it is)."""
+        return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq))
+
+    def g(self, st: JointState) -> Array:
+        """The model's gravity torque g(q) only."""
+        return self._tagged(self.gravity(st.q))
+
+    def zero(self, st: JointState) -> Array:
+        return self._tagged(np.zeros(6))
+
+    def push(self, force_base: Array, ramp_steps: int = 0) -> Law:
+        """g(q) - D dq + J_ft^T (f_s, 0): the tool pushes ON the environment with force
+        `force_base` (base frame, at the sensor origin), ramped in over `ramp_steps` states."""
+        first: list[int] = []
+
+        def law(st: JointState) -> Array:
+            if not first:
+                first.append(st.seq)
+            scale = 1.0 if ramp_steps <= 0 else min(1.0, (st.seq - first[0] + 1) / ramp_steps)
+            R, J = self.ft_jacobian(st.q)
+            w = np.concatenate([R.T @ (scale * np.asarray(force_base, float)), np.zeros(3)])
+            return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq) + J.T @ w)
+
+        return law
+
+
+def same_torque(a: tuple[float, ...] | Array, b: tuple[float, ...] | Array) -> bool:
+    """Equal to 3e-7 N m (a JSON float round trip is exact; tags are 1e-6 N m apart)."""
+    return bool(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))) < 3e-7)
+
+
+RE_ENABLE_STEPS = 300
+"""Steps (with fresh commands flowing) within which re-enable requests must release a hold."""
+
+
+def re_enable(c: DriverClient, start: int, status: str = "ok") -> JointState:
+    """Request a re-enable (repeated, as an operator would) until a state reports `status`;
+    fail after RE_ENABLE_STEPS steps with fresh commands flowing."""
+    per_try = RE_ENABLE_STEPS // 5
+    for _ in range(5):
+        c.request_enable()
+        stop_at = c.max_seq() + per_try
+
+        def released(stop_at: int = stop_at) -> JointState | bool | None:
+            for s in c.states_between(start, c.max_seq()):
+                if s.status == status:
+                    return s
+            return True if c.max_seq() >= stop_at else None
+
+        got = c.wait(released, f"status {status} after a re-enable request")
+        if isinstance(got, JointState):
+            return got
+    counters = c.fresh_counters()
+    raise AssertionError(
+        f"no release within {RE_ENABLE_STEPS} steps of fresh commands after 5 re-enable "
+        f"requests (ControllerMode enabled=true on {c.k_mode}); last state {c.latest()}; "
+        f"driver counters {counters}")

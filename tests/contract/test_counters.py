@@ -1,0 +1,70 @@
+"""NodeStats: the driver publishes the contract's counters on stats/{service}, and they count
+what happened (safety item 5: every trip is published and counted, never hidden)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from conftest import DriverFactory
+from contract_harness import CONTRACT_COUNTERS, LOCKSTEP_FREE, ModelLaws
+
+
+def test_node_stats_carry_the_contract_counters(drivers: DriverFactory) -> None:
+    c = drivers(LOCKSTEP_FREE).client
+    c.run_law(ModelLaws().hold, 20)
+    counters = c.fresh_counters()
+    missing = [k for k in CONTRACT_COUNTERS if k not in counters]
+    assert not missing, (
+        f"NodeStats on stats/{c.service} lacks the contract counters {missing}; it has "
+        f"{sorted(counters)}")
+
+
+def test_steps_counter_counts_steps(drivers: DriverFactory) -> None:
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    c.run_law(laws.hold, 5)
+    before = c.fresh_counters()
+    c.run_law(laws.hold, 100)
+    after = c.fresh_counters()
+    assert after.get("steps", 0) - before.get("steps", 0) >= 100, (before, after)
+
+
+def test_late_command_counted(drivers: DriverFactory) -> None:
+    """A command answering an older state is counted as late (contract: Freshness)."""
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    c.run_law(laws.hold, 5)
+    p = c.stop_answering() + 1
+    st = c.wait_seq(p)
+    before = c.fresh_counters()
+    c.send(laws.hold(st) + np.array([0, 0, 0, 3.0, 0, 0]), p - 1)
+    time.sleep(0.2)
+    c.send(laws.hold(st), p)
+    c.wait_seq(p + 1)
+    after = c.fresh_counters()
+    assert "late_commands" in after, (
+        f"no 'late_commands' counter; the driver publishes {sorted(after)}")
+    assert after["late_commands"] - before.get("late_commands", 0) >= 1, (before, after)
+
+
+def test_torque_clipping_counted(drivers: DriverFactory) -> None:
+    """A command beyond the torque limits is clipped (tau_measured at the limit) and counted."""
+    from robots import indy7
+
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    c.run_law(laws.hold, 5)
+    p = c.stop_answering() + 1
+    st = c.wait_seq(p)
+    before = c.fresh_counters()
+    tau = laws.hold(st)
+    tau[5] = 10.0 * indy7.TORQUE_LIMITS[5]  # one step only: the wrist roll barely turns
+    c.send(tau, p)
+    nxt = c.wait_seq(p + 1)
+    c.run_law(laws.hold, 100)
+    after = c.fresh_counters()
+    assert abs(nxt.tau_measured[5] - indy7.TORQUE_LIMITS[5]) < 1e-9, nxt.tau_measured
+    assert "torque_clipped_steps" in after, (
+        f"no 'torque_clipped_steps' counter; the driver publishes {sorted(after)}")
+    assert after["torque_clipped_steps"] - before.get("torque_clipped_steps", 0) >= 1

@@ -1,0 +1,66 @@
+"""Joint state and wrench streams: seq counting up, the declared fields, units and frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from conftest import DriverFactory
+from contract_harness import LOCKSTEP_FREE, STATUSES, ModelLaws
+
+from robots import indy7
+
+TOOL_WEIGHT_TOL_N = 1.5
+"""|f| at rest in free space [N]: the nominal tool alone weighs 0.6 kg * 9.81 = 5.9 N, so an
+uncompensated (or sign-flipped) tool weight cannot pass; a sensor's residual bias can."""
+TOOL_MOMENT_TOL_NM = 0.15
+
+
+def test_joint_state_seq_fields_and_units(drivers: DriverFactory) -> None:
+    """seq counts up by one per step, sim_step with it; q, dq, tau_measured are 6 finite
+    numbers in rad, rad/s, N m inside the robot's limits; status is a contract word."""
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    states = c.run_law(laws.hold, 60)
+    seqs = [s.seq for s in states]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and len(seqs) == 61, seqs
+    steps = [s.sim_step for s in states]
+    assert all(b == a + 1 for a, b in zip(steps, steps[1:], strict=False)), steps
+    lo, hi = indy7.POSITION_LIMITS[:, 0], indy7.POSITION_LIMITS[:, 1]
+    for s in states:
+        for name in ("q", "dq", "tau_measured"):
+            v = getattr(s, name)
+            assert len(v) == 6 and all(math.isfinite(x) for x in v), (name, s)
+        q = np.asarray(s.q)
+        assert np.all(q >= lo) and np.all(q <= hi), f"q outside the limits [rad]: {s}"
+        assert np.all(np.abs(s.dq) <= indy7.VELOCITY_LIMITS), f"dq above limits: {s}"
+        assert np.all(np.abs(s.tau_measured) <= indy7.TORQUE_LIMITS + 1e-9), s
+        assert s.status in STATUSES
+    # gravity included [N m]: held at rest, the applied torque is the model's g(q) (+- model
+    # error), not 0 and not in other units
+    last = states[-1]
+    g = laws.gravity(last.q)
+    assert np.linalg.norm(np.asarray(last.tau_measured) - g) < 0.05 * np.linalg.norm(g) + 0.5
+
+
+def test_wrench_per_step_with_state_seq(drivers: DriverFactory) -> None:
+    """One Wrench per joint state, state_seq naming it, (f, n) 3 + 3 finite numbers."""
+    c = drivers(LOCKSTEP_FREE).client
+    states = c.run_law(ModelLaws().hold, 40)
+    for s in states[1:]:
+        w = c.wait_wrench(s.seq)
+        assert len(w.force) == 3 and len(w.torque) == 3
+        assert all(math.isfinite(x) for x in (*w.force, *w.torque)), w
+
+
+def test_wrench_tool_weight_compensated_at_rest(drivers: DriverFactory) -> None:
+    """In free space at rest the wrench is ~0: bias- and tool-weight-compensated."""
+    c = drivers(LOCKSTEP_FREE).client
+    states = c.run_law(ModelLaws().hold, 200)
+    tail = states[-50:]
+    assert max(float(np.max(np.abs(s.dq))) for s in tail) < 0.02, "arm not at rest"
+    ws = [c.wait_wrench(s.seq) for s in tail]
+    f = np.mean([w.force for w in ws], axis=0)
+    n = np.mean([w.torque for w in ws], axis=0)
+    assert np.linalg.norm(f) < TOOL_WEIGHT_TOL_N, f"|f| at rest {f} N: tool weight not removed"
+    assert np.linalg.norm(n) < TOOL_MOMENT_TOL_NM, f"|n| at rest {n} N m"

@@ -1,0 +1,73 @@
+"""Paced lock-step: the driver steps only on the torque command answering its last state
+(matched by seq), applies exactly that command, and never applies a stale or unknown one."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from conftest import DriverFactory
+from contract_harness import LOCKSTEP_FREE, ModelLaws, same_torque
+
+QUIET_S = 0.5
+"""How long the suite watches for a step that must not happen (no assertion on time: a
+longer wait can only find more violations)."""
+
+
+def _pending(c: object) -> int:
+    """Stop answering and return the seq of the state now waiting for its answer."""
+    from contract_harness import DriverClient
+
+    assert isinstance(c, DriverClient)
+    answered = c.stop_answering()
+    c.wait_seq(answered + 1)
+    return answered + 1
+
+
+def test_each_answer_is_applied_to_the_next_step(drivers: DriverFactory) -> None:
+    """tau_measured of state k+1 is the command answering state k; no state skipped."""
+    c = drivers(LOCKSTEP_FREE).client
+    states = c.run_law(ModelLaws().hold, 50)
+    sent = {cmd.answers_state_seq: cmd for cmd in c.sent}
+    checked = 0
+    for s in states[1:]:
+        cmd = sent.get(s.seq - 1)
+        assert cmd is not None, f"state {s.seq} exists but state {s.seq - 1} was never answered"
+        assert same_torque(s.tau_measured, cmd.tau), (s.seq, s.tau_measured, cmd.tau)
+        checked += 1
+    assert checked == 50
+
+
+def test_no_step_without_the_answering_command(drivers: DriverFactory) -> None:
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    c.run_law(laws.hold, 5)
+    p = _pending(c)
+    time.sleep(QUIET_S)
+    assert c.max_seq() == p, f"stepped to {c.max_seq()} with state {p} unanswered"
+    cmd = c.send(laws.hold(c.by_seq[p]), p)
+    nxt = c.wait_seq(p + 1)
+    assert same_torque(nxt.tau_measured, cmd.tau)
+    time.sleep(QUIET_S)
+    assert c.max_seq() == p + 1, "one answer, more than one step"
+
+
+def test_stale_or_unknown_seq_not_applied(drivers: DriverFactory) -> None:
+    """Commands answering an older state (late) or a state that does not exist yet are not
+    applied: no step, and the next applied torque is the valid answer's."""
+    c = drivers(LOCKSTEP_FREE).client
+    laws = ModelLaws()
+    c.run_law(laws.hold, 5)
+    p = _pending(c)
+    st = c.by_seq[p]
+    bad = laws.hold(st) + np.array([0.0, 0.0, 0.0, 5.0, 5.0, 5.0])
+    late = c.send(bad, p - 1)
+    time.sleep(QUIET_S / 2)
+    future = c.send(bad + 1.0, p + 5)
+    time.sleep(QUIET_S / 2)
+    assert c.max_seq() == p, f"a command answering {late.answers_state_seq} or " \
+        f"{future.answers_state_seq} made state {p} step"
+    good = c.send(laws.hold(st), p)
+    nxt = c.wait_seq(p + 1)
+    assert same_torque(nxt.tau_measured, good.tau), "applied torque is not the valid answer's"
+    c.run_law(laws.hold, 3)  # leave it running normally

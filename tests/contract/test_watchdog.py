@@ -1,0 +1,185 @@
+"""Real-time clock: the watchdog counts the driver's own ticks since the last fresh command;
+after N ticks without one -> safe hold + SafetyEvent(watchdog_trip); recovery only after fresh
+commands again AND an explicit re-enable (ControllerMode enabled=true on controller/mode).
+A stall of the driver process itself does not age commands.
+
+Asserted on sequence numbers, statuses, applied torques and events only. Our own answering
+client runs on a shared machine: a trip it causes while streaming is re-enabled, not hidden
+(the measured window is checked to start from a command that was applied)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Callable
+
+import numpy as np
+from conftest import Driver, DriverFactory
+from contract_harness import (
+    HOLD_DAMPING,
+    REALTIME_STALL,
+    REALTIME_WATCHDOG,
+    DriverClient,
+    ModelLaws,
+    re_enable,
+    same_torque,
+)
+
+from schemas import JointState
+
+STARTUP_STEPS = 100
+OK_RUN = 50
+"""Consecutive ok states before the commands stop."""
+QUIET_STEPS = 100
+"""Steps watched for a recovery that must not happen."""
+
+
+def _ok_run(c: DriverClient, n: int) -> bool:
+    hi = c.max_seq()
+    run = c.states_between(hi - n + 1, hi)
+    return len(run) == n and all(s.status == "ok" for s in run)
+
+
+def _stream_until_ok(c: DriverClient, laws: ModelLaws) -> None:
+    """Stream commands until OK_RUN consecutive ok states (re-enabling after own trips)."""
+    c.set_law(laws.stream)
+    for _ in range(5):
+        give_up = c.max_seq() + 10 * OK_RUN
+
+        def done(give_up: int = give_up) -> bool:
+            return _ok_run(c, OK_RUN) or c.max_seq() > give_up
+
+        c.wait(done, "a run of ok states while streaming")
+        if _ok_run(c, OK_RUN):
+            return
+        re_enable(c, c.max_seq())
+    raise AssertionError(f"no run of {OK_RUN} ok states while streaming: {c.latest()}")
+
+
+def _first(states: list[JointState], pred: Callable[[JointState], bool]) -> JointState | None:
+    return next((s for s in states if pred(s)), None)
+
+
+def test_startup_held_without_fault(drivers: DriverFactory) -> None:
+    """Until the first command after start-up the robot is held, without a fault."""
+    d = drivers(REALTIME_WATCHDOG)
+    c = d.client
+    assert not c.sent, "this driver instance must not have been commanded yet"
+    c.wait(lambda: c.max_seq() >= STARTUP_STEPS, f"{STARTUP_STEPS} steps after start-up")
+    states = c.states_between(0, STARTUP_STEPS)
+    not_held = [(s.seq, s.status) for s in states if s.status != "safe_hold"]
+    assert not not_held, f"before the first command, not safe_hold: {not_held}"
+    assert not c.events, [(e.kind, e.detail) for e in c.events]
+
+
+def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
+    drivers: DriverFactory,
+) -> None:
+    d: Driver = drivers(REALTIME_WATCHDOG)
+    c, n = d.client, d.n
+    laws = ModelLaws()
+    _stream_until_ok(c, laws)
+
+    # 1. commands stop: the newest one is held for N ticks, then safe hold + watchdog_trip
+    n_ev = c.n_events()
+    answered = c.stop_answering()
+    last_cmd = c.sent[-1]
+    assert last_cmd.answers_state_seq == answered
+    trip = c.wait(lambda: _first(c.states_between(answered + 1, c.max_seq()),
+                                 lambda s: s.status != "ok"), "safe hold after commands stop")
+    ev = c.wait(lambda: next((e for e in c.events_since(n_ev) if e.kind == "watchdog_trip"),
+                             None), "SafetyEvent watchdog_trip")
+    window = c.states_between(answered + 1, trip.seq)
+    assert [s.seq for s in window] == list(range(answered + 1, trip.seq + 1)), "missing states"
+    applied = _first(window, lambda s: same_torque(s.tau_measured, last_cmd.tau))
+    assert applied is not None, (
+        f"the last command (answering {answered}) was never applied before the trip at "
+        f"{trip.seq}: the trip came from the suite's own lag; rerun")
+    held = c.states_between(applied.seq + 1, trip.seq - 1)
+    for s in held:
+        assert s.status == "ok" and same_torque(s.tau_measured, last_cmd.tau), (
+            f"state {s.seq}: the newest command is not held (zero-order hold): {s}")
+    ticks = trip.seq - applied.seq - 1
+    assert n - 1 <= ticks <= n + 1, (
+        f"tripped after {ticks} ticks without a fresh command (configured N = {n})")
+    assert trip.status in ("safe_hold", "fault"), trip.status
+    c.wait(lambda: c.max_seq() >= trip.seq + QUIET_STEPS, "steps in safe hold")
+    hold = c.states_between(trip.seq, trip.seq + QUIET_STEPS)
+    for s in hold:
+        assert s.status in ("safe_hold", "fault"), f"state {s.seq} left safe hold: {s.status}"
+        g = laws.gravity(s.q)
+        expect = g - HOLD_DAMPING * np.asarray(s.dq)
+        assert np.linalg.norm(np.asarray(s.tau_measured) - expect) < \
+            0.05 * np.linalg.norm(g) + 0.5, f"state {s.seq}: not g(q) - D dq: {s.tau_measured}"
+    print(f"watchdog: tripped after {ticks} ticks; event {ev.values}")
+
+    # 2. re-enable without fresh commands: refused
+    n_ev = c.n_events()
+    mark = c.max_seq()
+    c.request_enable()
+    c.wait(lambda: c.max_seq() >= mark + QUIET_STEPS, "steps after a premature re-enable")
+    assert all(s.status != "ok" for s in c.states_between(mark, c.max_seq())), \
+        "re-enabled without fresh commands"
+    assert not any(e.kind == "re_enabled" for e in c.events_since(n_ev))
+
+    # 3. fresh commands alone: still held
+    mark = c.max_seq()
+    c.set_law(laws.stream)
+    c.wait(lambda: c.max_seq() >= mark + QUIET_STEPS, "steps with fresh commands")
+    resumed = c.states_between(mark + 1, mark + QUIET_STEPS)
+    sent_taus = [cmd.tau for cmd in c.sent if cmd.answers_state_seq >= mark]
+    for s in resumed:
+        assert s.status != "ok", f"state {s.seq}: recovered without a re-enable"
+        assert not any(same_torque(s.tau_measured, t) for t in sent_taus[-200:]), \
+            f"state {s.seq}: a command was applied before the re-enable"
+
+    # 4. fresh commands + re-enable: released, re_enabled event, commands applied again
+    n_ev = c.n_events()
+    ok = re_enable(c, c.max_seq())
+    c.wait(lambda: any(e.kind == "re_enabled" for e in c.events_since(n_ev)),
+           "SafetyEvent re_enabled")
+    c.wait(lambda: c.max_seq() >= ok.seq + 20, "steps after the re-enable")
+    c.stop_answering()
+    sent_taus = [cmd.tau for cmd in c.sent]
+    applied_after = [s for s in c.states_between(ok.seq, ok.seq + 20)
+                     if any(same_torque(s.tau_measured, t) for t in sent_taus[-300:])]
+    assert len(applied_after) >= 10, "commands are not applied after the re-enable"
+
+
+def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
+    """Pause the driver process (SIGSTOP) for many times N ms while commands stream: on
+    resuming it must not trip at once (its watchdog counts ticks, not wall time) and it
+    counts the overrun."""
+    d: Driver = drivers(REALTIME_STALL)
+    if "stall" not in d.settings.capabilities:
+        import pytest
+
+        pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
+    c, n = d.client, d.n
+    laws = ModelLaws()
+    before = c.fresh_counters()
+    for _attempt in range(3):
+        _stream_until_ok(c, laws)
+        n_ev = c.n_events()
+        os.killpg(d.proc.pid, signal.SIGSTOP)
+        try:
+            time.sleep(max(0.3, 15 * n * 1e-3))
+            stalled_at = c.max_seq()
+        finally:
+            os.killpg(d.proc.pid, signal.SIGCONT)
+        if c.by_seq[stalled_at].status == "ok":
+            break
+        # the suite's own lag tripped the watchdog just before the stall: try again
+    else:
+        raise AssertionError("could not stall the driver while it was following commands")
+    c.wait(lambda: c.max_seq() >= stalled_at + 3 * n, "steps after the stall")
+    after_stall = c.states_between(stalled_at, stalled_at + n - 1)
+    c.stop_answering()
+    counters = c.fresh_counters()
+    early = [e.kind for e in c.events_since(n_ev)]
+    assert all(s.status == "ok" for s in after_stall), (
+        f"held right after its own stall (commands aged by wall time?): "
+        f"{[(s.seq, s.status) for s in after_stall]}; events {early}")
+    assert "overruns" in counters, f"no 'overruns' counter: {sorted(counters)}"
+    assert counters["overruns"] > before.get("overruns", 0), "the stall was not counted"
