@@ -1,0 +1,73 @@
+"""`screwrail experiment table1|free-motion|interaction|all [--out DIR] [--seed N]`.
+
+Also `python -m experiments.cli ...` (same arguments). The lead wires `register` into
+screwrail/cli.py (COMMAND_MODULES: "experiments.cli").
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from experiments.progress import ProgressBar
+from experiments.settings import Settings
+from experiments.suite import EXPERIMENTS, run_suite
+
+log = logging.getLogger(__name__)
+
+DEFAULT_OUT = Path("experiment-results")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("which", choices=(*EXPERIMENTS, "all"), help="experiment to run")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output directory (default: {DEFAULT_OUT})")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random source")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="worker processes (default: the CPU count); 1 = in-process")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="shorten every task by this factor (0.05..1; quick looks)")
+    parser.add_argument("--no-rrd", action="store_true", help="skip the Rerun recordings")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run the chosen experiment(s); prints where the report is."""
+    which = set(EXPERIMENTS) if args.which == "all" else {args.which}
+    settings = Settings(seed=args.seed, scale=args.scale, jobs=max(1, args.jobs),
+                        rrd=not args.no_rrd)
+    bar = ProgressBar(1.0, f"experiment {args.which}", enabled=not args.no_progress)
+    t0 = time.perf_counter()
+    try:
+        res = run_suite(which, settings, args.out, bar)
+    finally:
+        bar.close()
+    log.info("experiment %s: %d runs, %d files, %.0f s wall; report: %s", args.which,
+             len(res.runs), len(res.files), time.perf_counter() - t0, args.out / "report.md")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the `experiment` sub-command (handler: `handle`)."""
+    p = subparsers.add_parser("experiment", help="reproduce the paper's experiments (IV)",
+                              description=__doc__)
+    add_arguments(p)
+    p.set_defaults(handler=handle)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m experiments.cli", description=__doc__)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    return handle(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

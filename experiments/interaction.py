@@ -1,0 +1,123 @@
+"""Interaction (paper IV-C, Fig. 10): drawer, door, valve, robot attached; C4 recorded,
+C1-C3 replayed.
+
+C4 (proposed: projection + Lie control on the modified admittance structure) runs with the
+careless operator and the constraint identified in the matching Table I run (or the
+fixture's ground truth if unavailable, stated in the report); its operator command stream
+is replayed into C1 (conventional admittance), C2 (C1 + virtual fixture toward the same
+constraint) and C3 (modified admittance). Metrics: peak / RMS contact force and moment
+(the F/T wrench, sensor frame, tool weight compensated), protective stops (every trip
+counted; the operator re-enables after `Settings.re_enable_after`), haptic warnings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import se3
+from experiments.lockstep import (
+    ConstraintSource,
+    EmulatedSource,
+    ReplaySource,
+    RunSpec,
+    Trajectory,
+    replay_of,
+)
+from experiments.pool import Job
+from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
+from experiments.settings import INTERACTION_CONTROLLERS, Settings
+from services.metrics import wrench_stats
+
+TAIL = 1.0  # [s]
+
+
+def label(scene: str, controller: str) -> str:
+    return f"interaction_{scene}_{controller}"
+
+
+def truth_line(scene: str, settings: Settings) -> se3.ConstraintLine:
+    sc = as_scene(scene)
+    return ground_truth(sc, settings.mismatch).line(start_pose(sc))
+
+
+def _spec(scene: str, controller: str, source: EmulatedSource | ReplaySource,
+          settings: Settings, line: se3.ConstraintLine, duration: float) -> RunSpec:
+    uses_line = controller in ("C2", "C4")
+    return RunSpec(
+        scene=scene, controller=controller, source=source, duration=duration,
+        seed=settings.seed, mismatch=settings.mismatch,
+        constraint_source=ConstraintSource.FIXED if uses_line else ConstraintSource.NONE,
+        constraint=line if uses_line else None, tail=TAIL,
+        re_enable_after=settings.re_enable_after, name=label(scene, controller),
+    )
+
+
+def record_job(
+    scene: str, index: int, settings: Settings, line: se3.ConstraintLine, out_dir: Path | None
+) -> Job:
+    """C4 with the careless operator on `scene` (its commands are replayed into C1-C3)."""
+    sc = as_scene(scene)
+    lo, hi = sc.demo_range
+    task = task_for_scene(sc, duration=TASK_DURATION[sc.fixture.kind] * settings.scale,
+                          travel=max(abs(lo), abs(hi)) * settings.scale)
+    prof = settings.teleoperation_profile
+    src = EmulatedSource(task, prof, seed=settings.seed + 201 + index)
+    expected = task.duration * prof.time_scale + prof.lead_in + 2.0 + TAIL
+    spec = _spec(scene, "C4", src, settings, line, settings.max_duration)
+    return Job(spec, out_dir, truth_line(scene, settings), expected, settings.rrd, settings.csv)
+
+
+def replay_jobs(
+    c4: Trajectory, settings: Settings, line: se3.ConstraintLine, out_dir: Path | None
+) -> list[Job]:
+    """C1-C3 on C4's command stream, each as long as the C4 run."""
+    duration = float(c4.t[-1]) + 1e-6
+    return [
+        Job(_spec(c4.scene, c, replay_of(c4), settings, line, duration), out_dir,
+            truth_line(c4.scene, settings), duration, settings.rrd, settings.csv)
+        for c in INTERACTION_CONTROLLERS[1:]
+    ]
+
+
+@dataclass(frozen=True)
+class ContactRow:
+    scene: str
+    controller: str
+    force_peak_N: float
+    force_rms_N: float
+    moment_peak_Nm: float
+    moment_rms_Nm: float
+    protective_stops: int
+    haptic_warnings: int
+    energy_flow_clipped_steps: int
+    safe_hold_s: float
+    travel_reached: float  # fixture coordinate at the end [m or rad]
+
+
+def analyse(runs: list[Trajectory]) -> list[ContactRow]:
+    rows = []
+    for tr in runs:
+        s = wrench_stats(tr.wrench)
+        fq = tr.fixture_q[-1]
+        reached = float(fq[0] if np.isfinite(fq[0]) else fq[1])
+        rows.append(ContactRow(
+            tr.scene, tr.controller, s.force_peak_N, s.force_rms_N, s.moment_peak_Nm,
+            s.moment_rms_Nm, tr.counters.protective_stops, tr.counters.haptic_warnings,
+            tr.counters.energy_flow_clipped_steps, tr.counters.safe_hold_steps * 1e-3, reached,
+        ))
+    return rows
+
+
+def markdown(rows: list[ContactRow]) -> str:
+    head = ("| scene | controller | peak |f| [N] | RMS |f| [N] | peak |n| [Nm] | RMS |n| [Nm] "
+            "| protective stops | haptic warnings | bound active [steps] | travel reached |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n")
+    return head + "\n".join(
+        f"| {r.scene} | {r.controller} | {r.force_peak_N:.1f} | {r.force_rms_N:.1f} "
+        f"| {r.moment_peak_Nm:.2f} | {r.moment_rms_Nm:.2f} | {r.protective_stops} "
+        f"| {r.haptic_warnings} | {r.energy_flow_clipped_steps} | {r.travel_reached:+.3f} |"
+        for r in rows
+    ) + "\n"

@@ -1,0 +1,269 @@
+"""Write a suite's outputs: one JSON of metrics per experiment, the figures, report.md.
+
+Every number is put beside the paper's finding; each finding is checked and the report says
+"agrees" or "differs" with the numbers behind it. Explanations of differences are stated
+from what the run shows (e.g. whether the energy-flow bound was ever active), not tuned away.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from experiments import free_motion, interaction, table1
+from experiments.plots import fig8_paths, fig9_deviation, fig10_contact
+from experiments.settings import DOOR_IDENTIFICATION_SCENE, Settings
+from experiments.suite import SuiteResult, write_json
+from services.operator_bridge.emulated_operator import OperatorProfile
+
+PAPER_FREE = ("N1 deviates significantly; N2 adheres better but does not fully restrict the "
+              "motion; N3 and N4 deviate far less than N1 and N2; N4 slightly more than N3.")
+PAPER_INTERACTION = ("C1 unstable (severe force oscillation) and protective stops in all "
+                     "constraints; C2, C3 less oscillatory but still large contact forces; C4 "
+                     "the lowest contact force, no stop; C4 below C3.")
+
+
+def _profile(p: OperatorProfile) -> str:
+    d = asdict(p)
+    return ", ".join(f"{k} = {v}" for k, v in d.items() if k != "name")
+
+
+def setup_markdown(settings: Settings) -> str:
+    """The set-up, stated before any result (same for every controller)."""
+    return "\n".join([
+        "## Set-up (chosen before the results; the same for every controller)",
+        "",
+        f"- Plant / model mismatch: {settings.mismatch.description()}",
+        f"- Identification operator (Table I): profile `{settings.identification_profile.name}`:"
+        f" {_profile(settings.identification_profile)}.",
+        f"- Teleoperation operator (free motion, interaction; recorded under N1 / C4, replayed"
+        f" into the others): profile `{settings.teleoperation_profile.name}`: "
+        f"{_profile(settings.teleoperation_profile)}.",
+        "- Haptic warning at |f| > 30 N or |n| > 15 Nm (controller); the emulated operator "
+        "stops after its reaction delay, waits, resumes. A replayed stream cannot react.",
+        "- Protective stop (simulator) at 100 N / 30 Nm: safe hold; the controller goes to "
+        f"`hold`; {settings.re_enable_after:g} s later the stop is released (operator "
+        "re-enable), the controller re-seeds its nominal robot from the real one, the reshaper "
+        "restarts from the current pose. Every stop is counted.",
+        "- Gains: eq. 24 (identification, configuration IDENT = modified admittance), eq. 25 "
+        "(N1, N2, C1-C3, virtual fixture), eq. 26 (N3, N4, C4), bound c = (10, 10, 8, 6, 5, 3)"
+        " Nm (N4, C3, C4, IDENT); NRIC gains as in services/controller/configs.py.",
+        "- Clock: one process, lock-step on simulated time (1 kHz plant and controller, 50 Hz"
+        " operator and reshaper, identifier at 100 Hz); seed "
+        f"{settings.seed}; task scale {settings.scale:g}.",
+        "- Pitch unit: the paper prints h in cm without a per-angle unit; the scenes read it "
+        "as the lead per revolution (3 cm/rev = 4.77 mm/rad). We report h in mm/rad and "
+        "compare the paper's printed numbers with our lead 2πh in cm/rev.",
+        "",
+    ])
+
+
+def _agree(ok: bool) -> str:
+    return "**agrees**" if ok else "**differs**"
+
+
+def table1_findings(rows: list[table1.Table1Row]) -> str:
+    rot = [r for r in rows if r.kind_true != "prismatic"]
+    hel = [r for r in rows if r.kind_true == "helical"]
+    rev = [r for r in rows if r.kind_true == "revolute"]
+    out = []
+    ax = [r.axis_error_deg for r in rows if r.axis_error_deg is not None]
+    pax = [r.paper_axis_error_deg for r in rows if r.paper_axis_error_deg is not None]
+    missing = [r.scene for r in rows if r.S_identified is None]
+    if missing:
+        out.append(f"- No estimate for {', '.join(missing)}.")
+    if ax:
+        out.append(f"- Axis error: ours max {max(ax):.2f} deg, paper max {max(pax):.2f} deg."
+                   if pax else f"- Axis error: ours max {max(ax):.2f} deg.")
+    re = [r.r_error_cm for r in rot if r.r_error_cm is not None]
+    if re:
+        out.append(f"- Radius error: ours max {max(re):.2f} cm, paper max 0.18 cm "
+                   "(|25.09 - 25|, |30.18 - 30|, ...).")
+    he = [abs((r.lead_identified_cm_per_rev or 0) - (r.lead_true_cm_per_rev or 0))
+          for r in hel if r.lead_identified_cm_per_rev is not None]
+    if he:
+        out.append(f"- Helical pitch as lead: ours max error {max(he):.2f} cm/rev against "
+                   "the realised lead; paper max 0.61 cm (printed units).")
+    sp = [abs(r.lead_identified_cm_per_rev) for r in rev
+          if r.lead_identified_cm_per_rev is not None]
+    if sp:
+        out.append(f"- Revolute joints: spurious pitch, ours |lead| max {max(sp):.2f} cm/rev "
+                   f"({max(sp) / (0.2 * math.pi):.2f} mm/rad); the paper's printed spurious h "
+                   "is 0.95-1.21 cm.")
+    wrong = [f"{r.scene} -> {r.kind_identified}" for r in rows
+             if r.kind_identified not in ("none", r.kind_true)]
+    if wrong:
+        out.append("- Type decided by our identifier differs from the fixture for: "
+                   + ", ".join(wrong) + ". The paper is told the type (\"prismatic case\"); "
+                   "ours decides it from the data (services/identifier/classify.py), and a "
+                   "revolute demonstration whose fitted pitch is significantly non-zero is "
+                   "called helical. The screw parameters are reported as fitted.")
+    return "\n".join(out) + "\n"
+
+
+def free_findings(rows: list[free_motion.DeviationRow]) -> str:
+    by = {r.controller: r for r in rows}
+    if not all(c in by for c in ("N1", "N2", "N3", "N4")):
+        return ""
+    n1, n2, n3, n4 = (by[c] for c in ("N1", "N2", "N3", "N4"))
+    worst_lie = max(n3.max_mm_truth, n4.max_mm_truth)
+    best_pd = min(n1.max_mm_truth, n2.max_mm_truth)
+    out = [
+        f"- N3/N4 vs N1/N2 (max deviation, ground truth): {n3.max_mm_truth:.1f} / "
+        f"{n4.max_mm_truth:.1f} mm vs {n1.max_mm_truth:.1f} / {n2.max_mm_truth:.1f} mm "
+        f"(ratio {worst_lie / max(best_pd, 1e-9):.2f}): "
+        f"{_agree(worst_lie < 0.5 * best_pd)} with \"far less\".",
+        f"- N2 vs N1: {n2.max_mm_truth:.1f} vs {n1.max_mm_truth:.1f} mm max, "
+        f"{n2.rms_mm_truth:.1f} vs {n1.rms_mm_truth:.1f} mm RMS: "
+        f"{_agree(n2.rms_mm_truth < n1.rms_mm_truth)} with \"better adherence\".",
+        f"- N4 vs N3: {n4.rms_mm_truth:.3f} vs {n3.rms_mm_truth:.3f} mm RMS, "
+        f"{n4.max_mm_truth:.3f} vs {n3.max_mm_truth:.3f} mm max: "
+        f"{_agree(n4.rms_mm_truth > n3.rms_mm_truth)} with \"N4 slightly higher\""
+        + (f" (N4's bound was active in {n4.bound_active_steps} steps"
+           + ("; below the bound N4 = N3" if n4.bound_active_steps == 0 else "") + ")") + ".",
+    ]
+    return "\n".join(out) + "\n"
+
+
+def interaction_findings(rows: list[interaction.ContactRow]) -> str:
+    scenes = list(dict.fromkeys(r.scene for r in rows))
+    by = {(r.scene, r.controller): r for r in rows}
+    out = []
+    c1_stops = [by[(s, "C1")].protective_stops for s in scenes]
+    out.append(f"- C1 protective stops per scene {dict(zip(scenes, c1_stops, strict=True))}: "
+               f"{_agree(all(n > 0 for n in c1_stops))} with \"stops in all constraints\".")
+    for s in scenes:
+        r = {c: by[(s, c)] for c in ("C1", "C2", "C3", "C4")}
+        lowest = min(r.values(), key=lambda x: x.force_peak_N).controller
+        c4 = r["C4"]
+        out.append(
+            f"- {s}: peak |f| C1 {r['C1'].force_peak_N:.1f}, C2 {r['C2'].force_peak_N:.1f}, "
+            f"C3 {r['C3'].force_peak_N:.1f}, C4 {c4.force_peak_N:.1f} N; lowest: {lowest}; C4 "
+            f"stops {c4.protective_stops}: {_agree(lowest == 'C4' and c4.protective_stops == 0)}"
+            f" with \"C4 lowest, no stop\"; C4 < C3: "
+            f"{_agree(c4.force_peak_N < r['C3'].force_peak_N)}."
+        )
+        if r["C3"].energy_flow_clipped_steps == 0:
+            out.append(
+                f"  - {s}: the NRIC torque never reached the bound c in C3 (0 clipped steps),"
+                " so C3 behaves exactly like C1 here: the bounded energy flow only acts when"
+                " the nominal and real robots separate by more than ~2 mrad per joint.")
+    stopless = [s for s, n in zip(scenes, c1_stops, strict=True) if n == 0]
+    if stopless:
+        out.append(
+            "- Why C1 does not become unstable here: in our structure the nominal robot feels"
+            " the measured wrench too (J_ftᵀF, admittance), so when the fixture blocks the real"
+            " robot the proxy is pushed back and the NRIC error stays small; the only"
+            " non-collocation in the plant is the stated F/T low-pass (100 Hz), 2 ms delay and"
+            " the 30 kN/m grasp, which at the eq. 25 gains leave the loop stable. The"
+            " paper's C1 instability comes from its real robot's unmodelled dynamics (joint"
+            " elasticity, sensor/proxy non-collocation) that this mismatch model does not"
+            " reproduce. We did not change the mismatch or the limits to produce it.")
+    return "\n".join(out) + "\n"
+
+
+def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
+    """JSON per experiment, PNG figures and report.md in res.out_dir."""
+    out = res.out_dir
+    files: list[Path] = []
+    s = res.settings
+    md = ["# screwrail: paper section IV reproduced in simulation", "",
+          "Regenerate: `screwrail experiment all --out DIR --seed "
+          f"{s.seed}` (or `python -m experiments.cli all --out DIR`).", "",
+          setup_markdown(s)]
+    if res.table1_complete:
+        files.append(write_json({
+            "experiment": "table1", "settings": _settings_json(s),
+            "pitch_comparison": "paper h printed in cm read as lead per revolution; our lead"
+                                " 2*pi*h [cm/rev] is compared with it, h itself in mm/rad",
+            "rows": res.table1_rows,
+            "runs": {r.scene: _run_json(res, table1.label(r.scene)) for r in res.table1_rows},
+        }, out / "table1.json"))
+        md += ["## Table I: identification (paper IV-A)", "",
+               "Ours: identified (online, Algorithm 1) vs the fixture's realised values; S in"
+               " the base frame, oriented along the demonstrated motion (the paper orients"
+               " the revolute S_gt as +z; our door opens toward the robot, so ours is -z:"
+               " the axis error is the angle between the oriented axes). h_gt ours = the"
+               " realised pitch measured on the plant (commanded 4.77 / 23.87 mm/rad).", "",
+               table1.markdown(res.table1_rows), "", table1_findings(res.table1_rows), ""]
+    if res.free_rows and res.free_constraint is not None:
+        fm = [res.runs[free_motion.label(c)] for c in ("N1", "N2", "N3", "N4")]
+        f8 = fig8_paths(fm, free_motion.truth_line(s), res.free_constraint.identified,
+                        out / "fig8_free_motion_paths.png")
+        f9 = fig9_deviation(res.free_series, out / "fig9_free_motion_deviation.png")
+        files += [f8, f9]
+        files.append(write_json({
+            "experiment": "free-motion", "settings": _settings_json(s),
+            "constraint": res.free_constraint.source,
+            "window_s": res.free_rows[0].window_s, "rows": res.free_rows,
+            "runs": {c: _run_json(res, free_motion.label(c)) for c in ("N1", "N2", "N3", "N4")},
+        }, out / "free_motion.json"))
+        md += ["## Free motion: door, detached (paper IV-B, Figs. 8-9)", "",
+               f"Constraint used by N2-N4: {res.free_constraint.source}. Deviation of the TCP"
+               " position from the constraint path during teleoperation (the N1 run's"
+               f" operator motion window {res.free_rows[0].window_s[0]:.2f}-"
+               f"{res.free_rows[0].window_s[1]:.2f} s), against the fixture's ground-truth"
+               " path and against the identified line.", "",
+               free_motion.markdown(res.free_rows), "", f"Paper: {PAPER_FREE}", "",
+               free_findings(res.free_rows), "",
+               f"![Fig. 8]({f8.name})", "", f"![Fig. 9]({f9.name})", ""]
+    if res.interaction_rows:
+        by_scene = {
+            sc: [res.runs[interaction.label(sc, c)] for c in ("C1", "C2", "C3", "C4")]
+            for sc in res.interaction_constraints
+        }
+        f10 = fig10_contact(by_scene, out / "fig10_interaction_contact.png")
+        files.append(f10)
+        files.append(write_json({
+            "experiment": "interaction", "settings": _settings_json(s),
+            "constraints": {k: v.source for k, v in res.interaction_constraints.items()},
+            "rows": res.interaction_rows,
+            "runs": {lab: _run_json(res, lab) for lab in
+                     (interaction.label(sc, c) for sc in by_scene
+                      for c in ("C1", "C2", "C3", "C4"))},
+        }, out / "interaction.json"))
+        md += ["## Interaction: attached (paper IV-C, Fig. 10)", "",
+               "Constraints used by C4 (projection) and C2 (virtual fixture): "
+               + "; ".join(f"{k}: {v.source}" for k, v in res.interaction_constraints.items())
+               + ".", "", interaction.markdown(res.interaction_rows), "",
+               f"Paper: {PAPER_INTERACTION}", "", interaction_findings(res.interaction_rows),
+               "", f"![Fig. 10]({f10.name})", ""]
+    md += ["## Runs", "", "Each run: `runs/<label>.csv` (t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,"
+           "mz: TCP pose from the nominal model on the real joint state, measured wrench) and"
+           " `runs/<label>.rrd` (Rerun, written by services/telemetry's core).", "",
+           "| run | sim time [s] | wall [s] | haptic warnings | protective stops |",
+           "|---|---|---|---|---|"]
+    for lab, tr in res.runs.items():
+        md.append(f"| {lab} | {tr.t[-1]:.2f} | {tr.wall_time_s:.1f} | "
+                  f"{tr.counters.haptic_warnings} | {tr.counters.protective_stops} |")
+    md += ["", f"Wall time of the suite: {res.wall_time_s:.0f} s ("
+           + ", ".join(f"{k} {v:.0f} s" for k, v in res.phase_wall_s.items())
+           + f"; {s.jobs} worker process(es)).", ""]
+    if res.free_constraint is None and "free-motion" in which:
+        md.append("Free motion: not run.")
+    report = out / "report.md"
+    report.write_text("\n".join(md))
+    files.append(report)
+    return files
+
+
+def _settings_json(s: Settings) -> dict[str, object]:
+    return {
+        "seed": s.seed, "scale": s.scale, "mismatch": s.mismatch.description(),
+        "identification_profile": asdict(s.identification_profile),
+        "teleoperation_profile": asdict(s.teleoperation_profile),
+        "re_enable_after_s": s.re_enable_after, "max_duration_s": s.max_duration,
+        "door_identification_scene": DOOR_IDENTIFICATION_SCENE,
+    }
+
+
+def _run_json(res: SuiteResult, lab: str) -> dict[str, object]:
+    tr = res.runs[lab]
+    return {
+        "label": lab, "scene": tr.scene, "controller": tr.controller,
+        "sim_time_s": float(tr.t[-1]), "wall_time_s": tr.wall_time_s,
+        "counters": {f.name: getattr(tr.counters, f.name) for f in fields(tr.counters)},
+        "events": [{"t": e.t, "kind": e.kind, "detail": e.detail} for e in tr.events],
+        "motion_window_s": tr.motion_window,
+    }

@@ -1,0 +1,219 @@
+"""Table I (paper IV-A): identify each of the eight constraints from one demonstration.
+
+Per constraint: the robot attached to the fixture under the modified admittance structure
+with the identification gains (eq. 24; configuration IDENT), the careful emulated operator
+performing the task (haptic warning at 30 N / 15 Nm: it stops, waits, resumes) and the
+online identifier (Algorithm 1) fed while the operator's identify toggle is on. Identified
+S, r, h against the fixture's realised values and beside the paper's numbers.
+
+Comparing h with the paper: the paper prints h in cm without a unit per angle. The scenes
+read it as the lead per revolution (services.simulator.scenes), so the paper's printed
+numbers are compared with our lead 2 pi h [cm/rev]; h itself is reported in mm/rad.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from experiments.lockstep import EmulatedSource, RunSpec, Trajectory
+from experiments.pool import Job
+from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
+from experiments.settings import IDENTIFICATION_CONTROLLER, Settings
+from services.identifier.estimate import ConstraintEstimate, ConstraintKind
+from services.simulator.fixtures import FixtureKind
+
+PAPER_TABLE1 = Path("/work/shared/data/paper_table1.json")
+LEAD_IN_AND_TAIL = 3.0  # [s] lead-in, closing press, tail (for the progress estimate)
+
+
+def _paper_rows() -> dict[int, dict[str, object]]:
+    try:
+        data = json.loads(PAPER_TABLE1.read_text())
+    except OSError:
+        return {}
+    return {int(r["id"]): r for r in data["rows"]}
+
+
+def label(scene: str) -> str:
+    return f"table1_{scene}"
+
+
+def jobs(settings: Settings, out_dir: Path | None) -> list[Job]:
+    """One identification run per Table I scene."""
+    out: list[Job] = []
+    for i, name in enumerate(settings.table1_scenes):
+        sc = as_scene(name)
+        kind = sc.fixture.kind
+        lo, hi = sc.demo_range
+        task = task_for_scene(sc, duration=TASK_DURATION[kind] * settings.scale,
+                              travel=max(abs(lo), abs(hi)) * settings.scale)
+        prof = settings.identification_profile
+        spec = RunSpec(
+            scene=sc, controller=IDENTIFICATION_CONTROLLER,
+            source=EmulatedSource(task, prof, seed=settings.seed + 1 + i),
+            duration=settings.max_duration, seed=settings.seed, mismatch=settings.mismatch,
+            identify=True, re_enable_after=settings.re_enable_after, name=label(name),
+        )
+        truth = ground_truth(sc, settings.mismatch).line(start_pose(sc))
+        expected = task.duration * prof.time_scale + LEAD_IN_AND_TAIL
+        out.append(Job(spec, out_dir, truth, expected, settings.rrd, settings.csv))
+    return out
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    """One constraint: identified vs realised (ours) and the paper's row beside."""
+
+    id: int
+    scene: str
+    kind_true: str
+    kind_identified: str
+    S_identified: list[float] | None  # base frame, oriented along the demonstrated motion
+    S_true: list[float]
+    axis_error_deg: float | None
+    r_identified_cm: float | None
+    r_true_cm: float | None
+    r_error_cm: float | None
+    h_identified_mm_per_rad: float | None
+    h_true_mm_per_rad: float | None  # realised (measured on the plant); 0 for revolute
+    h_commanded_mm_per_rad: float | None
+    h_error_mm_per_rad: float | None
+    lead_identified_cm_per_rev: float | None  # 2 pi h, compared with the paper's printed h
+    lead_true_cm_per_rev: float | None
+    axis_uncertainty_deg: float | None  # 95 % interval half-width of the estimate
+    samples: int
+    fits: int
+    accepted_fits: int
+    haptic_warnings: int
+    protective_stops: int
+    peak_force_N: float
+    peak_moment_Nm: float
+    travel_reached: float  # fixture coordinate reached [m or rad]
+    duration_s: float
+    paper_S_id: list[float] | None
+    paper_S_gt: list[float] | None
+    paper_axis_error_deg: float | None
+    paper_r_id_cm: float | None
+    paper_r_gt_cm: float | None
+    paper_h_id_cm: float | None
+    paper_h_gt_cm: float | None
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def _opt(x: float | None, k: float = 1.0) -> float | None:
+    return None if x is None else float(x) * k
+
+
+def analyse(traj: Trajectory, settings: Settings) -> Table1Row:
+    """The Table I row of one identification run."""
+    sc = as_scene(traj.scene)
+    gt = ground_truth(sc, settings.mismatch)
+    est: ConstraintEstimate | None = traj.estimate
+    paper = _paper_rows().get(sc.table1_id or -1, {})
+    rot = sc.fixture.kind is not FixtureKind.PRISMATIC
+    S_id = r_id = h_id = None
+    axis_unc = None
+    kind_id = "none"
+    if est is not None:
+        kind_id = str(est.kind)
+        S_id = est.base.axis
+        r_id = est.base.radius
+        h_id = est.base.pitch
+        axis_unc = float(est.uncertainty.axis_deg)
+    h_true = gt.pitch_realised
+    r_err = None if (r_id is None or gt.radius is None) else abs(r_id - gt.radius)
+    h_err = None if (h_id is None or h_true is None) else abs(h_id - h_true)
+    fq = traj.fixture_q[-1]
+    reached = float(fq[0] if sc.fixture.kind is FixtureKind.PRISMATIC else fq[1])
+    f = np.linalg.norm(traj.wrench[:, :3], axis=1)
+    n = np.linalg.norm(traj.wrench[:, 3:], axis=1)
+    p_S_id = paper.get("S_id")
+    p_S_gt = paper.get("S_gt")
+    p_err = (
+        _angle_deg(np.asarray(p_S_id, float), np.asarray(p_S_gt, float))
+        if isinstance(p_S_id, list) and isinstance(p_S_gt, list) else None
+    )
+    return Table1Row(
+        id=sc.table1_id or 0,
+        scene=sc.name,
+        kind_true=str(sc.fixture.kind),
+        kind_identified=kind_id,
+        S_identified=None if S_id is None else [float(v) for v in S_id],
+        S_true=[float(v) for v in gt.axis],
+        axis_error_deg=None if S_id is None else _angle_deg(S_id, gt.axis),
+        r_identified_cm=_opt(r_id, 100) if rot else None,
+        r_true_cm=_opt(gt.radius, 100),
+        r_error_cm=_opt(r_err, 100) if rot else None,
+        h_identified_mm_per_rad=_opt(h_id, 1000) if rot else None,
+        h_true_mm_per_rad=_opt(h_true, 1000),
+        h_commanded_mm_per_rad=_opt(gt.pitch_commanded, 1000),
+        h_error_mm_per_rad=_opt(h_err, 1000) if rot else None,
+        lead_identified_cm_per_rev=_opt(h_id, 200 * math.pi) if rot else None,
+        lead_true_cm_per_rev=_opt(h_true, 200 * math.pi),
+        axis_uncertainty_deg=axis_unc,
+        samples=traj.counters.identifier_samples,
+        fits=traj.counters.identifier_fits,
+        accepted_fits=traj.counters.identifier_accepted,
+        haptic_warnings=traj.counters.haptic_warnings,
+        protective_stops=traj.counters.protective_stops,
+        peak_force_N=float(f.max()),
+        peak_moment_Nm=float(n.max()),
+        travel_reached=reached,
+        duration_s=float(traj.t[-1]),
+        paper_S_id=p_S_id if isinstance(p_S_id, list) else None,
+        paper_S_gt=p_S_gt if isinstance(p_S_gt, list) else None,
+        paper_axis_error_deg=p_err,
+        paper_r_id_cm=_num(paper.get("r_id")),
+        paper_r_gt_cm=_num(paper.get("r_gt")),
+        paper_h_id_cm=_num(paper.get("h_id")),
+        paper_h_gt_cm=_num(paper.get("h_gt")),
+    )
+
+
+def _num(x: object) -> float | None:
+    return float(x) if isinstance(x, int | float) else None
+
+
+def usable_line(est: ConstraintEstimate | None) -> bool:
+    """An estimate the reshaper may constrain to (a decided type)."""
+    return est is not None and est.kind is not ConstraintKind.UNKNOWN
+
+
+def _f(x: float | None, fmt: str = ".2f") -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def _vec(v: list[float] | None) -> str:
+    return "–" if v is None else "(" + ", ".join(f"{c:+.4f}" for c in v) + ")"
+
+
+def markdown(rows: list[Table1Row]) -> str:
+    """Table I as markdown: ours (identified | realised | error) beside the paper's numbers."""
+    head = (
+        "| # | constraint | type id | S_id (ours) | S_gt (ours) | axis err [deg] ours / paper "
+        "| r_id / r_gt [cm] ours | r_id / r_gt [cm] paper | h_id / h_gt [mm/rad] ours "
+        "| lead 2πh id / gt [cm/rev] ours | h_id / h_gt [cm] paper (printed) "
+        "| warnings / stops |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        lines.append(
+            f"| {r.id} | {r.scene} | {r.kind_identified} | {_vec(r.S_identified)} "
+            f"| {_vec(r.S_true)} | {_f(r.axis_error_deg)} / {_f(r.paper_axis_error_deg)} "
+            f"| {_f(r.r_identified_cm)} / {_f(r.r_true_cm)} "
+            f"| {_f(r.paper_r_id_cm)} / {_f(r.paper_r_gt_cm)} "
+            f"| {_f(r.h_identified_mm_per_rad)} / {_f(r.h_true_mm_per_rad)} "
+            f"| {_f(r.lead_identified_cm_per_rev)} / {_f(r.lead_true_cm_per_rev)} "
+            f"| {_f(r.paper_h_id_cm)} / {_f(r.paper_h_gt_cm)} "
+            f"| {r.haptic_warnings} / {r.protective_stops} |"
+        )
+    return head + "\n".join(lines) + "\n"
