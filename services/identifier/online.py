@@ -9,8 +9,8 @@ frame for vision tracking) cannot trigger re-fits while the tool stands still.
 
 Each re-fit uses N = `samples_per_fit` samples evenly spaced by index over ALL samples since
 T0 (deterministic), so a later fit always spans the whole demonstration so far. The first fit
-is refined (T0 moved onto the fitted path, fit repeated); later fits take the previous
-candidate's T0 (on the path already) as their reference and are not repeated.
+is refined (T0 moved onto the fitted path, fit repeated); later fits take the previous fit's
+path point nearest its T0 as their reference and are not repeated.
 
 Keeping the better line: the paper keeps the fit with the smaller MED (eq. 13). MED is the
 noise level of the residuals; it does not shrink with travel, so it cannot tell a 10-degree
@@ -64,6 +64,7 @@ class OnlineIdentifier:
         self._has_wrench: bool | None = None
         self._tracker: AnchorTracker | None = None
         self._last_fit_pose: Array | None = None
+        self._next_reference: Array | None = None
         self._best_sigma = np.inf
         self.estimate: ConstraintEstimate | None = None
         self.last_candidate: Candidate | None = None
@@ -149,13 +150,15 @@ class OnlineIdentifier:
         poses = self._poses[: self._n]
         wrenches = self._wrenches[: self._n] if self._has_wrench else None
         T_start = poses[0]
-        # After the first fit, the previous candidate's T0 already lies on (nearly) the same
-        # path: use it as the reference and skip the refinement fit (half the cost).
-        previous = None if self.last_candidate is None else self.last_candidate.estimate.T0
+        # After the first fit, the previous fit's path point nearest its reference lies on
+        # (nearly) the same path: use it as the reference and skip the refinement fit.
+        previous = self._next_reference
         T_ref, fit, lam = fit_samples(
             T_start, poses, wrenches, self._tracker.plan(), idx, self.config,
             T_ref=previous, iterations=None if previous is None else 0,
         )
+        path = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, self.config.rho)
+        self._next_reference = path.reanchored(0.0).T0
         candidate = estimate_from_fit(
             T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1])
         )

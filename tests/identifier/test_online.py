@@ -77,7 +77,7 @@ def test_online_fit_equals_batch_fit_on_the_same_samples() -> None:
                         cfg.anchor_window, cfg.force_floor, cfg.moment_floor)
     idx = np.unique(np.round(np.linspace(0, len(demo.poses) - 1, 100)).astype(np.int64))
     assert ident.fits >= 2
-    # Same samples, same reference (the previous candidate's T0), no refinement: identical.
+    # Same samples, same reference (T0 of the estimate = the reference of this re-fit): identical.
     T_ref, fit, _ = fit_samples(demo.poses[0], demo.poses, demo.wrenches, plan, idx, cfg,
                                 T_ref=est.T0, iterations=0)
     np.testing.assert_allclose(est.line_fit, fit.line, atol=1e-12)
