@@ -91,12 +91,15 @@ class Processes:
         self._all: list[Child] = []
 
     def spawn(self, name: str, args: Sequence[str], netns: str | None = None,
-              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
-        """Start `screwrail <args>` as child `name` (replacing a dead one of the same name)."""
+              env: dict[str, str] | None = None,
+              script: str | None = None) -> subprocess.Popen[bytes]:
+        """Start `screwrail <args>` (or ``python <script> <args>``) as child `name`
+        (replacing a dead one of the same name)."""
         old = self.children.get(name)
         if old is not None and old.proc.poll() is None:
             raise RuntimeError(f"{name} is still running")
-        argv: list[str] = [sys.executable, "-m", "screwrail.runtime.cli", *args]
+        entry = [script] if script is not None else ["-m", "screwrail.runtime.cli"]
+        argv: list[str] = [sys.executable, *entry, *args]
         if netns is not None:
             argv = ["ip", "netns", "exec", netns, *argv]
         n = sum(c.name == name for c in self._all)
@@ -258,20 +261,22 @@ DEFAULT_KEYS = ("state/joint", "state/wrench", "cmd/torque", "events/safety", "s
                 "identifier/constraint")
 
 
-def observe(bus: ZenohBus, obs: Observer, keys: Sequence[str] = DEFAULT_KEYS) -> None:
+def observe(bus: ZenohBus, obs: Observer, keys: Sequence[str] = DEFAULT_KEYS,
+            robot: str = ROBOT) -> None:
     for k in keys:
-        bus.subscribe(f"screwrail/{ROBOT}/{k}", obs)
+        bus.subscribe(f"screwrail/{robot}/{k}", obs)
 
 
 class Enabler:
     """Re-enable requests as the supervisor (`screwrail enable`) sends them."""
 
-    def __init__(self, bus: ZenohBus) -> None:
+    def __init__(self, bus: ZenohBus, robot: str = ROBOT) -> None:
         self.bus = bus
+        self.robot = robot
         self.seq = 0
 
     def once(self) -> None:
-        request_enable(self.bus, ROBOT, "N1", self.seq)
+        request_enable(self.bus, self.robot, "N1", self.seq)
         self.seq += 1
 
     def until_ok(self, obs: Observer, timeout: float, run: int = 200,
