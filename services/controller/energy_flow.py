@@ -12,7 +12,9 @@ Conventional admittance (C1, and N1–N3) is Λ = I, τ_fb = 0.
 Derivation of the discrete bounded loop (after Kikuuwe, T-RO 2019, ref. [27]).
 τ_fb depends on τ_a, which depends on the nominal state that τ_fb drives: an algebraic
 loop. Evaluated explicitly (τ_a from the old nominal state, τ_fb applied one step later) the
-clipped part ping-pongs between the two robots and chatters. Discretise the nominal robot
+clipped part can ping-pong between the two robots and chatter once the loop gain
+B dt / M_ii (below) nears 1 (Kikuuwe); with our NRIC gains it is ≈ 0.1, so the implicit form
+is a guarantee for any gains rather than a fix we needed. Discretise the nominal robot
 by semi-implicit (backward in velocity) Euler over one period dt, with the real state
 (q, q̇) held at its sample:
 
@@ -42,8 +44,9 @@ clipped joints with signs σ, (*) is linear,
 
 which is the closed form for that set. Starting from the unclipped solution, a Newton step
 (the closed form of the current set) with a backtracking line search on the objective above
-converges globally (plain active-set iteration can cycle when M couples joints); 1–3
-iterations in practice, and the test checks the residual of (*) and the branches. Then
+converges globally (plain active-set iteration can cycle when M couples joints); 1–4
+Newton steps on 3000 random coupled cases (`iterations` counts the final check too), and the
+test checks the residual of (*) and the branches. Then
 Λτ_a = clip(τ_a), τ_fb = Λτ_a − τ_a.
 
 Conditional integration: s⁺ = s + dt (q_n⁺ − q) only on joints that are not clipped, or

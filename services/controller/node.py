@@ -44,6 +44,7 @@ from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.node import Node, serve
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from se3 import ConstraintLine
 from services.controller.controller import Controller, make_controller
 from services.controller.records import ControllerError, ControlSetpoint, RobotSample
@@ -308,8 +309,10 @@ class ControllerNode(Node):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "N1"),
-                        help="initial configuration N1..N4, C1..C4, IDENT, hold")
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+                        help="initial configuration N1..N4, C1..C4, IDENT, hold (env "
+                        "SCREWRAIL_MODE; default: the scenario's)")
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
     parser.add_argument("--tick-every", type=int, default=int(env("SCREWRAIL_TICK_EVERY", "0")),
                         help="lock-step: wait at every Nth state for that tick's setpoint")
     parser.add_argument("--setpoint-max-age", type=float, default=0.2,
@@ -318,6 +321,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     ncfg = ControllerNodeConfig(
-        mode=args.mode, tick_every=args.tick_every, setpoint_max_age_s=args.setpoint_max_age
+        mode=args.mode or get_scenario(args.scenario).mode,
+        tick_every=args.tick_every,
+        setpoint_max_age_s=args.setpoint_max_age,
     )
     return serve(node_config(SERVICE, args), lambda c, b: ControllerNode(c, b, ncfg))

@@ -35,7 +35,19 @@ def test_n3_stays_within_1mm_of_ground_truth_path_n1_does_not(scene: str) -> Non
     assert dev["N1"] > 5e-3, dev
 
 
-@pytest.mark.parametrize("scene", ["prismatic", "revolute_r30", "helical_r7p7_h3"])
+CONTACT_SCENES = [
+    "prismatic",
+    "revolute_r30",
+    "helical_r7p7_h3",
+    *(
+        pytest.param(s, marks=pytest.mark.slow)
+        for s in ("revolute_r25", "revolute_r35", "helical_r7p7_h15", "helical_r10p5_h3",
+                  "helical_r10p5_h15")
+    ),
+]
+
+
+@pytest.mark.parametrize("scene", CONTACT_SCENES)
 def test_c4_contact_force_below_c3(scene: str) -> None:
     """Attached; the same off-path commands for both (the paper replays C4's commands for
     C3; our commands are operator-side, so replaying them is the same thing)."""
