@@ -72,7 +72,10 @@ def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
     """Check 4: H0 xi = 0 (prismatic), chi^2 with 3 dof, plus the practical floor."""
     xi = fit.line[3:]
     cov = fit.cov[3:6, 3:6]
-    chi2 = float(xi @ np.linalg.pinv(cov, rcond=1e-12, hermitian=True) @ xi)
+    ev, vec = np.linalg.eigh(cov)  # pseudo-inverse of the 3x3 covariance
+    keep = ev > 1e-12 * max(float(ev[-1]), 1e-300)
+    proj = vec[:, keep].T @ xi
+    chi2 = float(np.sum(proj**2 / ev[keep]))
     if not np.isfinite(chi2):
         chi2 = float("inf")
     critical = chi2_critical(config.significance, 3)

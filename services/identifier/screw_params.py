@@ -90,10 +90,12 @@ def angle_quantile(cov2: Array, confidence: float) -> float:
 
 def _tangent_basis(axis: Array) -> Array:
     """(3, 2) orthonormal basis of the plane normal to a unit axis."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(axis, e1)], axis=1)
+    x, y, z = (float(c) for c in axis)
+    # axis x e_x or axis x e_y, written out (np.cross costs ~15 us on single vectors)
+    e1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])
+    e1 /= np.sqrt(e1 @ e1)
+    e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
+    return np.stack([e1, e2], axis=1)
 
 
 class ScrewResult(NamedTuple):

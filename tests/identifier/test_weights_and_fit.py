@@ -106,3 +106,16 @@ def test_screw_stack_agrees_with_se3_screws() -> None:
     assert out.radius[0] == pytest.approx(se3.screw_from_line(line).radius, abs=1e-12)
     pr = screw_stack(np.concatenate([[0.3, 0.4, 0.0, 0, 0, 0], np.zeros(6)])[None], T, 0.1, True)
     np.testing.assert_allclose(pr.axis[0], T[:3, :3] @ np.array([0.6, 0.8, 0.0]), atol=1e-12)
+
+
+def test_tangent_basis_is_orthonormal_and_normal_to_the_axis() -> None:
+    from services.identifier.screw_params import _tangent_basis
+
+    rng = np.random.default_rng(5)
+    axes = [np.array([1.0, 0, 0]), np.array([0, 0, -1.0])] + list(rng.normal(size=(20, 3)))
+    for a in axes:
+        a = a / np.linalg.norm(a)
+        E = _tangent_basis(a)
+        np.testing.assert_allclose(E.T @ E, np.eye(2), atol=1e-12)
+        np.testing.assert_allclose(a @ E, 0.0, atol=1e-12)
+        np.testing.assert_allclose(np.cross(E[:, 0], E[:, 1]), a, atol=1e-12)
