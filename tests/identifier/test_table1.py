@@ -80,8 +80,8 @@ def test_online_identifies_table1_row(unit: str, rid: int, truth: GroundTruth) -
 def test_wrench_weighting_beats_uniform_weights() -> None:
     """Bursts off the path with a large wrench: eq. 7's weights cut the errors several-fold.
 
-    Measured (5 seeds x 8 rows): mean axis error 0.033 vs 0.099 deg, radius 0.12 vs 0.99 mm,
-    pitch 0.11 vs 0.31 mm/rad (weighted vs uniform).
+    Measured (these 3 seeds x 8 rows, mean): axis 0.031 vs 0.099 deg, radius 0.13 vs 0.97 mm,
+    pitch 0.10 vs 0.27 mm/rad (weighted vs uniform).
     """
     errors: dict[bool, list[tuple[float, float, float]]] = {True: [], False: []}
     for seed in range(3):
