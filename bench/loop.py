@@ -1,0 +1,311 @@
+"""The real-time 1 kHz loop over Zenoh with every service running, and its floors, in one run.
+
+Starts `screwrail up --clock realtime` (router, simulator, controller, reshaper, identifier,
+operator bridge, emulated operator; free loopback ports), re-enables the arm whenever a stall
+trips it, and measures while it runs:
+
+- stack: state -> torque round trip: at this (observer) process, arrival of TorqueCommand
+  answering state k minus arrival of JointState k (the controller's whole turn: router ->
+  controller -> decode, control law, encode -> router; the observer's own delivery latency
+  appears in both arrivals and mostly cancels); the simulator's deadline misses (its
+  ``overruns`` counter: a step whose deadline had already passed when it came to sleep) per
+  step, from its NodeStats, over the same window; watchdog trips.
+- floors, same run, the stack still running: a bare Python loop sleeping to 1 ms deadlines
+  (its own process, alongside the stack during the stack window; same miss rule); a bare Zenoh
+  ping-pong between two Python processes through the same router (callbacks, express);
+  raw UDP ping-pong between two Python processes on loopback.
+
+    .venv/bin/python -m bench.loop [--seconds 10] [--pings 3000]
+
+Prints one JSON object (times in ms). Aims (issue 9): stack round-trip p50 <= 1.5x the Zenoh
+ping-pong's; deadline-miss rate <= 1.5x the bare timer loop's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from schemas import JointState, Message, NodeStats, TorqueCommand
+from screwrail.bus import ZenohBus, ZenohSettings
+from screwrail.runtime.enable import request_enable
+
+REPO = Path(__file__).resolve().parents[1]
+ROBOT = "indy7"
+
+TIMER_LOOP = r"""
+import json, sys, time
+n = int(sys.argv[1]); dt = 1e-3
+late = []; misses = 0
+deadline = time.perf_counter()
+for _ in range(n):
+    deadline += dt
+    now = time.perf_counter()
+    if now > deadline:
+        misses += 1
+        if now - deadline > 0.02:
+            deadline = now
+    else:
+        time.sleep(deadline - now)
+        late.append(time.perf_counter() - deadline)
+print(json.dumps({"steps": n, "misses": misses, "late": late}))
+"""
+
+ZENOH_PONG = r"""
+import json, sys, threading, zenoh
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"client"')
+cfg.insert_json5("scouting/multicast/enabled", "false")
+cfg.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+s = zenoh.open(cfg)
+pub = s.declare_publisher("bench/pong", express=True, priority=zenoh.Priority.REAL_TIME)
+sub = s.declare_subscriber("bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
+print("ready", flush=True)
+sys.stdin.read()
+"""
+
+UDP_PONG = r"""
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+while True:
+    data, addr = s.recvfrom(2048)
+    if data == b"stop":
+        break
+    s.sendto(data, addr)
+"""
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def stats_ms(samples_s: list[float] | np.ndarray) -> dict[str, float]:
+    a = np.asarray(samples_s, dtype=np.float64) * 1e3
+    if a.size == 0:
+        return {"n": 0}
+    return {"n": int(a.size), "p50": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+class Watch:
+    """Arrival times of states and of the commands answering them; simulator NodeStats."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.recording = False
+        self.state_t: dict[int, float] = {}
+        self.rtt: list[float] = []
+        self.sim_stats: NodeStats | None = None
+        self.last_status = ""
+
+    def __call__(self, key: str, msg: Message) -> None:
+        now = time.perf_counter()
+        with self.lock:
+            if isinstance(msg, JointState):
+                self.last_status = msg.status
+                if self.recording and msg.seq not in self.state_t:
+                    self.state_t[msg.seq] = now
+            elif isinstance(msg, TorqueCommand):
+                t0 = self.state_t.pop(msg.answers_state_seq, None)
+                if t0 is not None:
+                    self.rtt.append(now - t0)
+                if len(self.state_t) > 5000:
+                    for k in sorted(self.state_t)[:2500]:
+                        del self.state_t[k]
+            elif isinstance(msg, NodeStats) and msg.service == "simulator":
+                self.sim_stats = msg
+
+
+def sim_counters(w: Watch, timeout: float = 5.0) -> dict[str, int]:
+    """The next simulator NodeStats (published at 1 Hz) after now."""
+    with w.lock:
+        old = w.sim_stats
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with w.lock:
+            if w.sim_stats is not None and w.sim_stats is not old:
+                return dict(w.sim_stats.counters)
+        time.sleep(0.05)
+    raise TimeoutError("no simulator NodeStats")
+
+
+def zenoh_ping_pong(endpoint: str, n: int) -> dict[str, float]:
+    import zenoh
+
+    pong = subprocess.Popen([sys.executable, "-c", ZENOH_PONG, endpoint], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert pong.stdout is not None
+        pong.stdout.readline()
+        cfg = ZenohSettings(connect=(endpoint,)).to_config()
+        s = zenoh.open(cfg)
+        got = threading.Event()
+        sub = s.declare_subscriber("bench/pong", lambda smp: got.set())
+        pub = s.declare_publisher("bench/ping", express=True, priority=zenoh.Priority.REAL_TIME)
+        time.sleep(0.5)
+        out = []
+        for i in range(n + 50):
+            got.clear()
+            t0 = time.perf_counter()
+            pub.put(b"x" * 200)
+            if not got.wait(1.0):
+                continue
+            if i >= 50:
+                out.append(time.perf_counter() - t0)
+            time.sleep(0.001)
+        sub.undeclare()
+        s.close()
+        return stats_ms(out)
+    finally:
+        pong.kill()
+        pong.wait(5)
+
+
+def udp_ping_pong(n: int) -> dict[str, float]:
+    pong = subprocess.Popen([sys.executable, "-c", UDP_PONG], stdout=subprocess.PIPE, text=True)
+    try:
+        assert pong.stdout is not None
+        port = int(pong.stdout.readline())
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.settimeout(1.0)
+        out = []
+        for i in range(n + 50):
+            t0 = time.perf_counter()
+            s.sendto(b"x" * 200, ("127.0.0.1", port))
+            try:
+                s.recvfrom(2048)
+            except TimeoutError:
+                continue
+            if i >= 50:
+                out.append(time.perf_counter() - t0)
+            time.sleep(0.001)
+        s.sendto(b"stop", ("127.0.0.1", port))
+        return stats_ms(out)
+    finally:
+        pong.kill()
+        pong.wait(5)
+
+
+def run(seconds: float, pings: int, startup_timeout: float) -> dict[str, Any]:
+    zport, oport = free_port(), free_port()
+    ep = f"tcp/127.0.0.1:{zport}"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    up = subprocess.Popen(
+        [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
+         "--scenario", "door_free", "--port", str(zport), "--operator-port", str(oport),
+         "--duration", str(startup_timeout + seconds + 120)],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                bus = ZenohBus(ZenohSettings(connect=(ep,), connect_timeout_s=2.0))
+                break
+            except ConnectionError:
+                if time.monotonic() > deadline or up.poll() is not None:
+                    raise
+        with bus:
+            w = Watch()
+            for k in ("state/joint", "cmd/torque", "stats/simulator"):
+                bus.subscribe(f"screwrail/{ROBOT}/{k}", w)
+            seq = 0
+            t_end = time.monotonic() + startup_timeout
+            while time.monotonic() < t_end:  # until the arm runs ok
+                with w.lock:
+                    ok = w.last_status == "ok"
+                if ok:
+                    break
+                request_enable(bus, ROBOT, "N1", seq)
+                seq += 1
+                time.sleep(0.5)
+            else:
+                raise TimeoutError("the stack never ran ok")
+            time.sleep(1.0)
+            c0 = sim_counters(w)
+            timer = subprocess.Popen([sys.executable, "-c", TIMER_LOOP, str(int(seconds * 1000))],
+                                     stdout=subprocess.PIPE, text=True)
+            with w.lock:
+                w.recording = True
+            t_stop = time.monotonic() + seconds
+            while time.monotonic() < t_stop:
+                with w.lock:
+                    held = w.last_status != "ok"
+                if held:
+                    request_enable(bus, ROBOT, "N1", seq)
+                    seq += 1
+                time.sleep(0.5)
+            with w.lock:
+                w.recording = False
+                rtt = list(w.rtt)
+            c1 = sim_counters(w)
+            out_timer, _ = timer.communicate(timeout=seconds * 10 + 60)
+            tl = json.loads(out_timer)
+            steps = c1.get("steps", 0) - c0.get("steps", 0)
+            overruns = c1.get("overruns", 0) - c0.get("overruns", 0)
+            zen = zenoh_ping_pong(ep, pings)
+            udp = udp_ping_pong(pings)
+    finally:
+        if up.poll() is None:
+            up.terminate()
+            try:
+                up.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(up.pid, 9)
+                up.wait(10)
+    rt = stats_ms(rtt)
+    miss = overruns / steps if steps else float("nan")
+    timer_miss = tl["misses"] / tl["steps"]
+    return {
+        "stack": {
+            "round_trip_ms": rt,
+            "realtime_loop": {
+                "steps": steps, "overruns": overruns, "miss_rate": miss,
+                "resyncs": c1.get("resyncs", 0) - c0.get("resyncs", 0),
+                "watchdog_trips": c1.get("watchdog_trips", 0) - c0.get("watchdog_trips", 0),
+                "stale_commands": c1.get("stale_commands", 0) - c0.get("stale_commands", 0),
+                "window_s": seconds,
+            },
+        },
+        "floors": {
+            "zenoh_ping_pong_ms": zen,
+            "timer_loop": {"steps": tl["steps"], "misses": tl["misses"],
+                           "miss_rate": timer_miss, "wake_late_ms": stats_ms(tl["late"])},
+            "udp_ping_pong_ms": udp,
+        },
+        "ratios": {
+            "round_trip_p50_vs_zenoh_p50": rt.get("p50", float("nan")) / zen["p50"],
+            "round_trip_p99_vs_zenoh_p99": rt.get("p99", float("nan")) / zen["p99"],
+            "miss_rate_vs_timer_loop": miss / timer_miss if timer_miss else float("inf"),
+        },
+        "aims": {"round_trip_p50_within_1.5x": rt.get("p50", 1e9) <= 1.5 * zen["p50"],
+                 "miss_rate_within_1.5x": miss <= 1.5 * timer_miss},
+        "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0]},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="stack measurement window")
+    ap.add_argument("--pings", type=int, default=3000, help="round trips per floor")
+    ap.add_argument("--startup-timeout", type=float, default=150.0)
+    args = ap.parse_args()
+    print(json.dumps(run(args.seconds, args.pings, args.startup_timeout), indent=2))
+
+
+if __name__ == "__main__":
+    main()
