@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "screwrail.runtime.cli",  # run <service>, up
     "schemas.cli",  # schemas export
     "services.identifier.cli",  # identify FILE.csv
+    "experiments.cli",  # experiment table1|free-motion|interaction|all
     "services.operator_bridge.cli",  # operator serve|emulate
     "services.telemetry.cli",  # telemetry synthetic
 )
