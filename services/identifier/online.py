@@ -125,6 +125,8 @@ class OnlineIdentifier:
             )
             self._last_fit_pose = T
         self._tracker.push(self._poses, self._wrenches if self._has_wrench else None, i)
+        if self.fits == 0 and self._n == self.config.travel_window:
+            self._last_fit_pose = self._recent_mean()  # smoothed start, like every later one
         if self._travelled(T) and self._travelled(self._recent_mean()):
             self._last_fit_pose = self._recent_mean()
             return self.refit()

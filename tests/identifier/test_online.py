@@ -58,11 +58,12 @@ def test_thresholds_are_configurable() -> None:
 
 def test_noise_alone_does_not_trigger_refits() -> None:
     """Vision noise (2 cm, 3 deg per frame) on a still tool: path length grows, travel does not."""
-    demo = synthesize(make_truth("revolute", [0, 0, 1.0], 0.3, 0.0, 0.0), VISION_NOISE,
-                      np.random.default_rng(1), n=300)
-    ident = OnlineIdentifier()
-    feed(ident, demo, wrench=False)
-    assert ident.fits == 0 and ident.estimate is None
+    for seed in range(20):
+        demo = synthesize(make_truth("revolute", [0, 0, 1.0], 0.3, 0.0, 0.0), VISION_NOISE,
+                          np.random.default_rng(seed), n=300)
+        ident = OnlineIdentifier()
+        feed(ident, demo, wrench=False)
+        assert ident.fits == 0 and ident.estimate is None
 
 
 def test_online_fit_equals_batch_fit_on_the_same_samples() -> None:
