@@ -5,6 +5,9 @@ in particular only the controller on cmd/torque and only the bridge on operator/
 from __future__ import annotations
 
 import ipaddress
+import json
+import shutil
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -28,7 +31,7 @@ from reliability_harness import (
 import schemas as s
 from schemas.keys import SERVICES, resolve
 from screwrail.bus import ZenohBus, ZenohSettings
-from screwrail.runtime.access_control import write_deployment
+from screwrail.runtime.access_control import TlsFiles, client_config, write_deployment
 
 START_TIMEOUT = 150.0
 
@@ -195,3 +198,70 @@ def test_every_listener_of_screwrail_up_binds_loopback(procs: Processes, tmp_pat
                      if c.status == psutil.CONN_LISTEN}
         assert ("127.0.0.1", zport) in listening, listening
         assert ("127.0.0.1", oport) in listening, listening
+
+
+def _make_certs(d: Path) -> tuple[str, str, str]:
+    """A CA and a router certificate for localhost / 127.0.0.1 (openssl); PEM paths."""
+    d.mkdir(parents=True, exist_ok=True)
+
+    def run(*args: str) -> None:
+        res = subprocess.run(["openssl", *args], cwd=d, capture_output=True, text=True,
+                             timeout=60)
+        assert res.returncode == 0, res.stderr
+
+    ec = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes")
+    run("req", "-x509", *ec, "-days", "2", "-subj", "/CN=screwrail-test-ca",
+        "-keyout", "ca.key", "-out", "ca.pem")
+    run("req", *ec, "-subj", "/CN=router", "-addext",
+        "subjectAltName=DNS:localhost,IP:127.0.0.1", "-keyout", "router.key",
+        "-out", "router.csr")
+    run("x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+        "-CAcreateserial", "-days", "2", "-copy_extensions", "copy", "-out", "router.pem")
+    return str(d / "ca.pem"), str(d / "router.pem"), str(d / "router.key")
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
+def test_tls_with_authentication_and_access_control(
+    procs: Processes, zport: int, tmp_path: Path
+) -> None:
+    """The generated TLS settings work: a router on tls/127.0.0.1 with access control; the
+    controller (over TLS, verifying the router's certificate by name) reaches a reader; the
+    reshaper's torque command does not; a client without the CA cannot connect."""
+    ca, cert, key = _make_certs(tmp_path / "tls")
+    dep = write_deployment(tmp_path / "acl", tls=TlsFiles(ca, cert, key))
+    tls_ep = f"tls/localhost:{zport}"
+    procs.spawn("router", ["run", "router", "--listen", f"tls/127.0.0.1:{zport}",
+                           "--zenoh-config", str(dep.router)])
+    wait_port(zport, proc=procs.proc("router"))
+    got: list[tuple[str, int]] = []
+    lock = threading.Lock()
+
+    def on_msg(k: str, m: s.Message) -> None:
+        with lock:
+            got.append((k, m.seq))
+
+    key_tau = s.key_for(s.TorqueCommand, ROBOT)
+    with client_bus(tls_ep, dep.client("simulator")) as reader, \
+            client_bus(tls_ep, dep.client("controller")) as ctl, \
+            client_bus(tls_ep, dep.client("reshaper")) as rogue:
+        reader.subscribe(key_tau, on_msg)
+        time.sleep(1.0)
+        for i in range(5):
+            ctl.publish(key_tau, s.TorqueCommand(seq=i, stamp=0.0, tau=(0.0,) * 6,
+                                                 answers_state_seq=i))
+            rogue.publish(key_tau, s.TorqueCommand(seq=100 + i, stamp=0.0, tau=(0.0,) * 6,
+                                                   answers_state_seq=i))
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            with lock:
+                if len(got) >= 5:
+                    break
+            time.sleep(0.1)
+        time.sleep(0.5)
+    with lock:
+        assert sorted(seq for _, seq in got) == [0, 1, 2, 3, 4]
+    no_ca = tmp_path / "no_ca.json5"
+    no_ca.write_text(json.dumps(client_config("controller", dep.passwords["controller"])))
+    with pytest.raises(ConnectionError):
+        ZenohBus(ZenohSettings(connect=(tls_ep,), config_file=str(no_ca),
+                               connect_timeout_s=2.0))
