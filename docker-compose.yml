@@ -45,7 +45,7 @@ services:
     command: ["screwrail", "run", "controller"]
     environment:
       <<: *stack-env
-      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-N1}
+      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
 
   reshaper:
     <<: *service
@@ -64,7 +64,7 @@ services:
     command: ["screwrail", "run", "operator_bridge"]
     environment:
       <<: *stack-env
-      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-N1}
+      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
       OPERATOR_HOST: ${OPERATOR_HOST:-0.0.0.0}
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
     ports:

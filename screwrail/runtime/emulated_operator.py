@@ -77,7 +77,8 @@ def make_operator(scenario: str, seed: int, profile: str | None = None) -> Opera
     task = sc.make_task()
     if task is None:
         return HoldingOperator(sc.start_pose())
-    return EmulatedOperator(task, PROFILES[profile or sc.profile], seed=seed)
+    prof = PROFILES[profile] if profile else sc.operator_profile()
+    return EmulatedOperator(task, prof, seed=seed)
 
 
 def start_anchor(scenario: str) -> Anchor:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from robots import indy7
+from services.operator_bridge.emulated_operator import PERFECT, PROFILES, OperatorProfile
 from services.operator_bridge.tasks import TaskParams, door_task, drawer_task, valve_task
 from services.simulator.scenes import Scene, get_scene
 
@@ -28,14 +29,15 @@ class Scenario:
 
     scene: simulator scene name (services.simulator.scenes).
     task: builds the operator's task from the TCP start pose; None = the operator holds still.
-    profile: emulated operator profile (services.operator_bridge.emulated_operator.PROFILES).
+    profile: emulated operator profile: a name in
+        services.operator_bridge.emulated_operator.PROFILES, or a profile.
     mode: initial controller configuration.
     """
 
     name: str
     scene: str
     task: Callable[[Array], TaskParams] | None
-    profile: str
+    profile: str | OperatorProfile
     mode: str
     description: str
 
@@ -48,6 +50,10 @@ class Scenario:
 
     def make_task(self) -> TaskParams | None:
         return None if self.task is None else self.task(self.start_pose())
+
+    def operator_profile(self) -> OperatorProfile:
+        p = self.profile
+        return p if isinstance(p, OperatorProfile) else PROFILES[p]
 
 
 @lru_cache(maxsize=16)
@@ -62,6 +68,11 @@ def _short_door(T: Array) -> TaskParams:
     return door_task(T, radius=0.30, travel=math.radians(20.0), duration=2.0, name="door_short")
 
 
+PERFECT_IDENTIFY = replace(PERFECT, name="perfect_identify", identify=True, constrain=True,
+                           lead_in=0.5)
+"""A perfect operator who presses identify (and constrain) when starting and identify again
+when done: one short demonstration, then constrained motion."""
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -69,6 +80,9 @@ SCENARIOS: dict[str, Scenario] = {
                  "free arm; the operator holds the dead-man and stands still"),
         Scenario("door_short", "door_free", _short_door, "perfect", "N1",
                  "free arm; the operator opens a 30 cm door by 20 degrees in 2 s (N1)"),
+        Scenario("door_identify", "door_free", _short_door, PERFECT_IDENTIFY, "N2",
+                 "free arm; a 20 degree door demonstration with identification, then the "
+                 "identified constraint in force (N2: PD + virtual fixture)"),
         Scenario("door_free", "door_free", lambda T: door_task(T, radius=0.30), "careful", "N1",
                  "free arm; a careful operator opens a 30 cm door by 60 degrees (N1)"),
         Scenario("drawer", "door_free", lambda T: drawer_task(T), "careful", "N1",

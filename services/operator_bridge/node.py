@@ -40,6 +40,7 @@ from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import pose_matrix, pose_msg
 from screwrail.runtime.node import Node, serve
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.operator_bridge.mapping import (
     R_Z_UP_FROM_Y_UP,
     BridgeCommand,
@@ -240,10 +241,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=int(env("SCREWRAIL_TICK_EVERY", "20")),
                         help="lock-step: send a clock line every N simulator steps")
     parser.add_argument("--device-frame", choices=("y_up", "z_up"), default="y_up")
-    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "N1"))
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+                        help="mode named in re-enable requests (default: the scenario's)")
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
 
 
 def run(args: argparse.Namespace) -> int:
     bcfg = BridgeNodeConfig(host=args.host, port=args.port, tick_every=args.tick_every,
-                            device_frame=args.device_frame, mode=args.mode)
+                            device_frame=args.device_frame,
+                            mode=args.mode or get_scenario(args.scenario).mode)
     return serve(node_config(SERVICE, args), lambda c, b: BridgeNode(c, b, bcfg))

@@ -26,6 +26,7 @@ log = logging.getLogger(__name__)
 
 SERVICE = "reshaper"
 TIMER_PERIOD_S = 0.02
+IDENTIFY_WAIT_S = 10.0  # [s] lock-step: longest wait for the estimate of a demonstration
 
 
 def operator_input(msg: OperatorCommand) -> OperatorInput:
@@ -65,6 +66,12 @@ class ReshaperNode(Node):
         self._t_last = -float("inf")
         self._last_cmd_seq = -1
         self._last_setpoint: Setpoint | None = None
+        self._identify_prev = False
+        self._awaiting: float | None = None  # lock-step: stamp of the awaited estimate
+        self._awaiting_since = 0.0
+        self._estimate_stamps: set[float] = set()  # stamps of the estimates received
+        self._queue: list[OperatorCommand] = []
+        self.identify_wait_s = IDENTIFY_WAIT_S
         self._k = self.key(Setpoint)
         self.subscribe(OperatorCommand, self._on_command)
         self.subscribe(ConstraintEstimate, self._on_constraint)
@@ -77,21 +84,56 @@ class ReshaperNode(Node):
             log.warning("constraint estimate seq %d rejected: %s", msg.seq, exc)
             return
         with self._lock_core:
+            awaited = self._awaiting is not None and msg.stamp == self._awaiting
+            self._estimate_stamps.add(msg.stamp)
             self._line = line
+            if awaited:
+                self._awaiting = None
+                queued, self._queue = self._queue, []
+            elif self.lockstep:
+                self.count("constraints_unkeyed")  # applies from the next command on
         self.count("constraints")
+        if awaited:
+            for cmd in queued:
+                self._process(cmd)
 
     def _on_command(self, msg: OperatorCommand) -> None:
         with self._lock_core:
-            replay = msg.seq == self._last_cmd_seq and self._last_setpoint is not None
+            last = self._last_setpoint
+            replay = msg.seq == self._last_cmd_seq and (
+                last is not None and last.answers_command_seq == msg.seq
+            )
             if replay:
                 # a replayed command (lock-step start-up): replay its setpoint, never re-run
-                self.bus.publish(self._k, self._last_setpoint)  # type: ignore[arg-type]
+                self.bus.publish(self._k, last)  # type: ignore[arg-type]
+            duplicate = msg.seq <= self._last_cmd_seq
             self._last_cmd_seq = max(self._last_cmd_seq, msg.seq)
+            if not duplicate and self._awaiting is not None:
+                self._queue.append(msg)  # lock-step: after an identification, in order
+                self.count("commands_queued")
+                return
         if replay:
             self.count("setpoint_replayed")
             return
+        if duplicate:
+            self.count("commands_duplicate")
+            return
+        self._process(msg)
+
+    def _process(self, msg: OperatorCommand) -> None:
         t = msg.stamp if self.lockstep else time.monotonic()
         self._update(t, operator_input(msg), msg.stamp)
+        ended = self._identify_prev and not msg.buttons.identify
+        self._identify_prev = msg.buttons.identify
+        if ended and self.lockstep:
+            # the identifier answers this command's stamp; later commands wait for it, so the
+            # new constraint applies from the next tick in every run
+            with self._lock_core:
+                if msg.stamp in self._estimate_stamps:
+                    return  # it came before we could wait for it: in force already
+                self._awaiting = msg.stamp
+                self._awaiting_since = time.monotonic()
+            self.count("identifications_awaited")
 
     def _update(self, t: float, cmd: OperatorInput | None, stamp: float) -> None:
         with self._lock_core:
@@ -118,7 +160,8 @@ class ReshaperNode(Node):
     def run(self) -> None:
         self.start_stats()
         if self.lockstep:
-            self.stop_event.wait()
+            while not self.stop_event.wait(0.1):
+                self._check_identify_wait()
             return
         while not self.stop_event.wait(TIMER_PERIOD_S):  # silence -> hold (real time)
             now = time.monotonic()
@@ -126,6 +169,22 @@ class ReshaperNode(Node):
                 idle = now - self._t_last >= TIMER_PERIOD_S
             if idle:
                 self._update(now, None, now)
+
+
+    def _check_identify_wait(self) -> None:
+        """Lock-step: stop waiting for an estimate after identify_wait_s (a failed fit)."""
+        with self._lock_core:
+            late = (self._awaiting is not None
+                    and time.monotonic() - self._awaiting_since > self.identify_wait_s)
+            if not late:
+                return
+            log.warning("no constraint estimate for the identification ending at t=%.3f s "
+                        "within %.0f s: going on without", self._awaiting, self.identify_wait_s)
+            self._awaiting = None
+            queued, self._queue = self._queue, []
+        self.count("identify_wait_timeouts")
+        for cmd in queued:
+            self._process(cmd)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

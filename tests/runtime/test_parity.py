@@ -1,8 +1,11 @@
 """Parity: clock 1 (cores composed in one process) == clock 2 (paced lock-step over Zenoh).
 
 Same scenario and seed; the operator moves (door_short: a 20 degree door opening after a 1 s
-lead-in). Tolerance: bit-identical joint trajectories (np.array_equal): every float crosses
-the wire as repr-precision JSON (exact) and both runs use the same edge conversions.
+lead-in; door_identify: the same motion as a demonstration with identification, then 0.6 s
+with the identified constraint in force under N2). Tolerance: bit-identical joint
+trajectories (np.array_equal): every float crosses the wire as repr-precision JSON (exact),
+both runs use the same edge conversions, and the 50 Hz chain and the identification are
+keyed to simulator steps.
 """
 
 from __future__ import annotations
@@ -11,14 +14,15 @@ import threading
 from typing import Any
 
 import numpy as np
+import pytest
 
-from schemas import JointState, Message, Setpoint
+from schemas import ConstraintEstimate, JointState, Message, Setpoint
 from screwrail.bus import ZenohBus
+from screwrail.runtime.convert import constraint_line
 from screwrail.runtime.inprocess import run_inprocess
 
-SCENARIO = "door_short"
-STEPS = 1600  # 1.6 s: 0.6 s of motion after the operator's 1 s lead-in
 SEED = 3
+CASES = [("door_short", 1600), ("door_identify", 3400)]
 
 
 class Recorder:
@@ -26,6 +30,7 @@ class Recorder:
         self.lock = threading.Lock()
         self.states: dict[int, JointState] = {}
         self.setpoints: list[Setpoint] = []
+        self.estimates: list[ConstraintEstimate] = []
 
     def __call__(self, key: str, msg: Message) -> None:
         with self.lock:
@@ -33,34 +38,46 @@ class Recorder:
                 self.states[msg.seq] = msg
             elif isinstance(msg, Setpoint):
                 self.setpoints.append(msg)
+            elif isinstance(msg, ConstraintEstimate):
+                self.estimates.append(msg)
 
 
-def test_lockstep_over_zenoh_equals_in_process(router: str, procs: Any, port: int) -> None:
-    ref = run_inprocess(SCENARIO, STEPS, seed=SEED)
+@pytest.mark.parametrize(("scenario", "steps"), CASES)
+def test_lockstep_over_zenoh_equals_in_process(
+    router: str, procs: Any, port: int, scenario: str, steps: int
+) -> None:
+    ref = run_inprocess(scenario, steps, seed=SEED)
     moved = np.abs(ref.q[-1] - ref.q[0]).max()
     assert moved > 1e-3, f"the reference run barely moves ({moved} rad): not a useful check"
-    env = {"SCREWRAIL_SCENARIO": SCENARIO, "SCREWRAIL_SEED": str(SEED),
+    env = {"SCREWRAIL_SCENARIO": scenario, "SCREWRAIL_SEED": str(SEED),
            "SCREWRAIL_TICK_EVERY": "20", "OPERATOR_PORT": str(port)}
     common = ["--connect", router]
     rec = Recorder()
     with ZenohBus.connect(router) as bus:
         bus.subscribe("screwrail/indy7/state/joint", rec)
         bus.subscribe("screwrail/indy7/reshaper/setpoint", rec)
+        bus.subscribe("screwrail/indy7/identifier/constraint", rec)
         procs.spawn(["run", "controller", *common], "controller", **env)
         procs.spawn(["run", "reshaper", *common], "reshaper", **env)
+        procs.spawn(["run", "identifier", *common], "identifier", **env)
         procs.spawn(["run", "operator_bridge", *common], "operator_bridge", **env)
         procs.spawn(["run", "emulated_operator"], "emulated_operator", **env)
-        sim = procs.spawn(["run", "simulator", *common, "--max-steps", str(STEPS)],
+        sim = procs.spawn(["run", "simulator", *common, "--max-steps", str(steps)],
                           "simulator", **env)
         rc = sim.wait(timeout=240)
         assert rc == 0, procs.log("simulator")
     with rec.lock:
         states = dict(rec.states)
         n_setpoints = len({tuple(s.pose_des.position) for s in rec.setpoints})
-    assert set(range(STEPS + 1)) <= set(states), procs.log("simulator")
-    q = np.array([states[k].q for k in range(STEPS + 1)])
-    dq = np.array([states[k].dq for k in range(STEPS + 1)])
+    assert set(range(steps + 1)) <= set(states), procs.log("simulator")
+    q = np.array([states[k].q for k in range(steps + 1)])
+    dq = np.array([states[k].dq for k in range(steps + 1)])
     assert n_setpoints > 5, "the operator chain produced no motion"
     diff = float(np.abs(q - ref.q).max())
     assert np.array_equal(q, ref.q), f"max |q_zenoh - q_inprocess| = {diff} rad"
     assert np.array_equal(dq, ref.dq)
+    with rec.lock:
+        lines = [constraint_line(e) for e in rec.estimates]
+    assert len(lines) == len(ref.constraints)
+    for got, want in zip(lines, ref.constraints, strict=True):
+        assert np.array_equal(got.line, want.line) and np.array_equal(got.T0, want.T0)
