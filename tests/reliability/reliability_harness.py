@@ -166,6 +166,7 @@ class Observer:
     events: list[SafetyEvent] = field(default_factory=list)
     stats: dict[str, NodeStats] = field(default_factory=dict)
     last_cmd_answers: int = -1
+    last_cmd_seq: int = -1
     commands: int = 0
     setpoints: int = 0
     operator_commands: int = 0
@@ -186,6 +187,7 @@ class Observer:
             elif isinstance(msg, TorqueCommand):
                 self.commands += 1
                 self.last_cmd_answers = max(self.last_cmd_answers, msg.answers_state_seq)
+                self.last_cmd_seq = max(self.last_cmd_seq, msg.seq)
             elif isinstance(msg, SafetyEvent):
                 self.events.append(msg)
             elif isinstance(msg, NodeStats):

@@ -83,6 +83,9 @@ def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
         assert obs.last is not None and obs.last.status == "safe_hold"
         assert obs.n_events("re_enabled") == 0 or obs.events[-1].kind != "re_enabled"
         q_held = obs.last.q
+        ooo_before = obs.counter("simulator", "commands_out_of_order")
+        with obs.cond:
+            old_seq = obs.last_cmd_seq
         procs.spawn("controller", stack.args("controller"))
         at = en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
         resumed = obs.states_since(at - 200)
@@ -92,8 +95,17 @@ def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
         assert obs.n_events("protective_stop") == 0
         assert obs.max_force < PROTECTIVE_FORCE_N, obs.max_force
         assert obs.max_torque < PROTECTIVE_TORQUE_NM, obs.max_torque
+        obs.wait_steps(1500, 60)  # a NodeStats period after the recovery
+        locked_out = obs.counter("simulator", "commands_out_of_order") - ooo_before
         print(f"max |f| {obs.max_force:.1f} N, |n| {obs.max_torque:.2f} Nm, "
-              f"trip at step {step_at_trip}, last answered {last_answered}, jump {jump:.4f}")
+              f"trip at step {step_at_trip}, last answered {last_answered}, jump {jump:.4f}, "
+              f"new controller's commands rejected as out of order {locked_out} "
+              f"(old controller's last seq {old_seq})")
+        if locked_out > 0:
+            pytest.xfail(
+                f"known gap: the simulator rejected {locked_out} commands of the restarted "
+                f"controller as out of order (its seq restarts at 0, the old one reached "
+                f"{old_seq}): recovery waits until the new seq passes the old one")
 
 
 def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
