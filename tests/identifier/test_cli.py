@@ -158,3 +158,13 @@ def test_module_entry_point_in_a_subprocess(tmp_path: Path) -> None:
     done = subprocess.run(cmd[:-2] + [str(bad)], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "only 5" in done.stderr
+
+
+def test_screwrail_console_script_runs_identify(tmp_path: Path) -> None:
+    """Wired into screwrail/cli.py: `.venv/bin/screwrail identify FILE --json`."""
+    exe = Path(sys.executable).parent / "screwrail"
+    path = write(tmp_path, door_rows())
+    done = subprocess.run([str(exe), "identify", str(path), "--json"], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["type"] == "revolute"
