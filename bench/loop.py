@@ -12,10 +12,12 @@ trips it, and measures while it runs:
   step, from its NodeStats, over the same window; watchdog trips.
 - floors, same run, the stack still running: a bare Python loop sleeping to 1 ms deadlines
   (its own process, alongside the stack during the stack window; same miss rule); a bare Zenoh
-  ping-pong between two Python processes through the same router (callbacks, express);
-  raw UDP ping-pong between two Python processes on loopback.
+  ping-pong between two Python processes through the same router (callbacks, express; and
+  the same with both sides polling a FIFO channel; and with a computing Python thread in the
+  pong process, at the default and at a 0.1 ms GIL switch interval); raw UDP ping-pong
+  between two Python processes on loopback.
 
-    .venv/bin/python -m bench.loop [--seconds 10] [--pings 3000]
+    .venv/bin/python -m bench.loop [--seconds 10] [--pings 3000] [--loop-only]
 
 Prints one JSON object (times in ms). Aims (issue 9): stack round-trip p50 <= 1.5x the Zenoh
 ping-pong's; deadline-miss rate <= 1.5x the bare timer loop's.
@@ -69,9 +71,26 @@ cfg.insert_json5("scouting/multicast/enabled", "false")
 cfg.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
 s = zenoh.open(cfg)
 pub = s.declare_publisher("bench/pong", express=True, priority=zenoh.Priority.REAL_TIME)
-sub = s.declare_subscriber("bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
-print("ready", flush=True)
-sys.stdin.read()
+if float(sys.argv[4]) > 0:
+    sys.setswitchinterval(float(sys.argv[4]))
+if sys.argv[3] == "busy":  # a Python thread that computes, like a node's control step
+    def spin():
+        x = 0
+        while True:
+            x = (x + 1) % 1000003
+    threading.Thread(target=spin, daemon=True).start()
+if sys.argv[2] == "callback":
+    sub = s.declare_subscriber("bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
+    print("ready", flush=True)
+    sys.stdin.read()
+else:  # polling: the default FIFO channel, received on this (main) thread
+    sub = s.declare_subscriber("bench/ping")
+    print("ready", flush=True)
+    while True:
+        smp = sub.recv()
+        if smp.payload.to_bytes() == b"stop":
+            break
+        pub.put(smp.payload.to_bytes())
 """
 
 UDP_PONG = r"""
@@ -143,18 +162,28 @@ def sim_counters(w: Watch, timeout: float = 5.0) -> dict[str, int]:
     raise TimeoutError("no simulator NodeStats")
 
 
-def zenoh_ping_pong(endpoint: str, n: int) -> dict[str, float]:
+def zenoh_ping_pong(endpoint: str, n: int, style: str = "callback", busy: bool = False,
+                    switch_interval: float = 0.0) -> dict[str, float]:
+    """Round trips ping -> pong process -> ping through the router; `style` callback (a
+    Zenoh thread runs Python, as in the nodes) or polling (FIFO channel, recv on the main
+    thread) on both sides; `busy`: the pong process also runs a Python thread that computes
+    (holds the GIL), with `switch_interval` [s] (sys.setswitchinterval; 0 = default 5 ms)."""
     import zenoh
 
-    pong = subprocess.Popen([sys.executable, "-c", ZENOH_PONG, endpoint], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
+    pong = subprocess.Popen([sys.executable, "-c", ZENOH_PONG, endpoint, style,
+                             "busy" if busy else "idle", str(switch_interval)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert pong.stdout is not None
         pong.stdout.readline()
         cfg = ZenohSettings(connect=(endpoint,)).to_config()
         s = zenoh.open(cfg)
         got = threading.Event()
-        sub = s.declare_subscriber("bench/pong", lambda smp: got.set())
+        sub: Any
+        if style == "callback":
+            sub = s.declare_subscriber("bench/pong", lambda smp: got.set())
+        else:
+            sub = s.declare_subscriber("bench/pong")
         pub = s.declare_publisher("bench/ping", express=True, priority=zenoh.Priority.REAL_TIME)
         time.sleep(0.5)
         out = []
@@ -162,11 +191,15 @@ def zenoh_ping_pong(endpoint: str, n: int) -> dict[str, float]:
             got.clear()
             t0 = time.perf_counter()
             pub.put(b"x" * 200)
-            if not got.wait(1.0):
-                continue
+            if style == "callback":
+                if not got.wait(1.0):
+                    continue
+            else:
+                sub.recv()
             if i >= 50:
                 out.append(time.perf_counter() - t0)
             time.sleep(0.001)
+        pub.put(b"stop")
         sub.undeclare()
         s.close()
         return stats_ms(out)
@@ -200,14 +233,19 @@ def udp_ping_pong(n: int) -> dict[str, float]:
         pong.wait(5)
 
 
-def run(seconds: float, pings: int, startup_timeout: float) -> dict[str, Any]:
+LOOP_ONLY = ("reshaper", "identifier", "operator_bridge", "emulated_operator")
+
+
+def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = False) -> dict[
+        str, Any]:
     zport, oport = free_port(), free_port()
     ep = f"tcp/127.0.0.1:{zport}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     up = subprocess.Popen(
         [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
          "--scenario", "door_free", "--port", str(zport), "--operator-port", str(oport),
-         "--duration", str(startup_timeout + seconds + 120)],
+         "--duration", str(startup_timeout + seconds + 120),
+         *(a for s in (LOOP_ONLY if loop_only else ()) for a in ("--without", s))],
         cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         start_new_session=True)
     try:
@@ -258,6 +296,9 @@ def run(seconds: float, pings: int, startup_timeout: float) -> dict[str, Any]:
             steps = c1.get("steps", 0) - c0.get("steps", 0)
             overruns = c1.get("overruns", 0) - c0.get("overruns", 0)
             zen = zenoh_ping_pong(ep, pings)
+            zen_poll = zenoh_ping_pong(ep, pings, "polling")
+            zen_busy = zenoh_ping_pong(ep, pings // 3, busy=True)
+            zen_busy_si = zenoh_ping_pong(ep, pings // 3, busy=True, switch_interval=1e-4)
             udp = udp_ping_pong(pings)
     finally:
         if up.poll() is None:
@@ -283,6 +324,9 @@ def run(seconds: float, pings: int, startup_timeout: float) -> dict[str, Any]:
         },
         "floors": {
             "zenoh_ping_pong_ms": zen,
+            "zenoh_ping_pong_polling_ms": zen_poll,
+            "zenoh_ping_pong_busy_peer_ms": zen_busy,
+            "zenoh_ping_pong_busy_peer_switch_0.1ms_ms": zen_busy_si,
             "timer_loop": {"steps": tl["steps"], "misses": tl["misses"],
                            "miss_rate": timer_miss, "wake_late_ms": stats_ms(tl["late"])},
             "udp_ping_pong_ms": udp,
@@ -294,6 +338,7 @@ def run(seconds: float, pings: int, startup_timeout: float) -> dict[str, Any]:
         },
         "aims": {"round_trip_p50_within_1.5x": rt.get("p50", 1e9) <= 1.5 * zen["p50"],
                  "miss_rate_within_1.5x": miss <= 1.5 * timer_miss},
+        "services": "router, simulator, controller" if loop_only else "all (7 processes)",
         "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0]},
     }
 
@@ -303,8 +348,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="stack measurement window")
     ap.add_argument("--pings", type=int, default=3000, help="round trips per floor")
     ap.add_argument("--startup-timeout", type=float, default=150.0)
+    ap.add_argument("--loop-only", action="store_true",
+                    help="only router, simulator and controller (where the process count goes)")
     args = ap.parse_args()
-    print(json.dumps(run(args.seconds, args.pings, args.startup_timeout), indent=2))
+    print(json.dumps(run(args.seconds, args.pings, args.startup_timeout, args.loop_only),
+                     indent=2))
 
 
 if __name__ == "__main__":

@@ -119,14 +119,16 @@ def test_stack_across_namespaces_link_cut_holds_and_recovers(
             en.until_ok(obs, 60, run=300)  # across namespaces, running
             trips = obs.n_events("watchdog_trip")
             hosts.set_link("ctl", up=False)
-            with obs.cond:
-                last_answered = obs.last_cmd_answers
             obs.wait(lambda: obs.n_events("watchdog_trip") > trips, 60, "trip after the cut")
             trip = [e for e in obs.events if e.kind == "watchdog_trip"][trips]
             step_at_trip = round(trip.stamp / DT)
             assert trip.values["steps_without_command"] == WATCHDOG_STEPS
-            assert last_answered < step_at_trip <= last_answered + 2 * WATCHDOG_STEPS + 1
             obs.wait_steps(1000, 60, "held steps while the link is cut")
+            with obs.cond:  # every command that got through before the cut has arrived
+                last_answered = obs.last_cmd_answers
+            # the last fresh command answered a state <= last_answered and was applied at
+            # most WATCHDOG_STEPS later; the trip follows WATCHDOG_STEPS after that
+            assert last_answered < step_at_trip <= last_answered + 2 * WATCHDOG_STEPS + 1
             rows = obs.states_since(step_at_trip + 1)
             assert all(r.status == "safe_hold" for r in rows), {r.status for r in rows}
             en.once()  # refused: no fresh commands
