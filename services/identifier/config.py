@@ -20,6 +20,7 @@ class IdentifierConfig:
     force_floor: float = 2.0  # [N] |f| below this counts as this (sensor-noise level; eq. 7 guard)
     moment_floor: float = 0.2  # [Nm] |n| below this counts as this
     refine_iterations: int = 1  # re-anchor T0 onto the fitted path and re-fit this many times
+    refine_samples: int = 2000  # the refinement fits use at most this many (evenly spaced)
 
     # --- unwrapping beyond 180 degrees ----------------------------------------------------
     anchor_angle: float = np.deg2rad(90.0)  # [rad] new anchor past this rotation from the last

@@ -58,23 +58,30 @@ def fit_samples(
 ) -> tuple[Array, LineFit, Array]:
     """Fit the line to poses[indices] (time order): (reference T0, fit, lam (N, 6)).
 
-    lam is taken relative to T_ref (default T_start), which is then moved onto the fitted
-    path and the fit repeated `iterations` times (default config.refine_iterations).
+    lam is taken relative to T_ref (default T_start), which is first moved onto the path
+    fitted to at most `config.refine_samples` evenly spaced samples, `iterations` times
+    (default config.refine_iterations); then the line is fitted to all samples.
     """
-    w = wrench_weights(
-        None if wrenches is None else wrenches[indices],
-        len(indices),
-        config.force_floor,
-        config.moment_floor,
-    )
     T_ref = T_start if T_ref is None else T_ref
+    n_iter = config.refine_iterations if iterations is None else iterations
+    if n_iter > 0:
+        pick = np.unique(np.round(np.linspace(0, len(indices) - 1, min(
+            len(indices), config.refine_samples))).astype(np.int64))
+        sub = indices[pick]
+        w_sub = _weights(wrenches, sub, config)
+        for _ in range(n_iter):
+            rough = fit_line(unwrapped_lambdas(T_ref, poses, plan, sub), w_sub, config.rho)
+            path = se3.ConstraintLine(T_ref, rough.line, rough.lambda_bar, config.rho)
+            T_ref = path.reanchored(0.0).T0
     lam = unwrapped_lambdas(T_ref, poses, plan, indices)
-    fit = fit_line(lam, w, config.rho)
-    for _ in range(config.refine_iterations if iterations is None else iterations):
-        T_ref = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, config.rho).reanchored(0.0).T0
-        lam = unwrapped_lambdas(T_ref, poses, plan, indices)
-        fit = fit_line(lam, w, config.rho)
+    fit = fit_line(lam, _weights(wrenches, indices, config), config.rho)
     return T_ref, fit, lam
+
+
+def _weights(wrenches: Array | None, indices: NDArray[np.int64], c: IdentifierConfig) -> Array:
+    """Eq. 7 over the selected samples."""
+    selected = None if wrenches is None else wrenches[indices]
+    return wrench_weights(selected, len(indices), c.force_floor, c.moment_floor)
 
 
 def _snap(line: Array, kind: ConstraintKind, rho: float) -> Array:
