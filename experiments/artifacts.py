@@ -1,5 +1,6 @@
-"""Per-run files: the TCP pose + wrench CSV (the `screwrail identify` format) and a Rerun
-recording made by the telemetry core (services.telemetry), fed the run's messages in order.
+"""Per-run files: the TCP pose + wrench CSV (the `screwrail identify` format), the operator
+command stream (the bridge's recording format) and a Rerun recording made by the telemetry
+core (services.telemetry), fed the run's messages in order.
 
 The recording is written after the run from its Trajectory (simulated time is the stamp),
 with the 1 kHz streams at 100 Hz and the 50 Hz streams in full; the fixture's ground-truth
@@ -28,6 +29,7 @@ from schemas import (
 from schemas.supervision import SafetyEventKind
 from screwrail.runtime.convert import floats
 from services.identifier.node import estimate_msg
+from services.operator_bridge.recording import CommandWriter
 from services.telemetry.core import Telemetry
 from services.telemetry.sinks import open_recording
 
@@ -51,6 +53,18 @@ def write_csv(traj: Trajectory, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(path, trajectory_table(traj), delimiter=",", header=",".join(CSV_COLUMNS),
                comments="", fmt="%.9g")
+    return path
+
+
+def write_commands(traj: Trajectory, path: Path) -> Path:
+    """The run's operator command stream in the bridge's recording format (replayable with
+    services.operator_bridge.recording.read_commands -> experiments.lockstep.ReplaySource)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w") as f:
+        writer = CommandWriter(f, {"run": traj.label, "scene": traj.scene,
+                                   "controller": traj.controller, "seed": traj.seed})
+        for c in traj.commands:
+            writer.write(c)
     return path
 
 

@@ -28,7 +28,7 @@ from experiments.lockstep import (
 )
 from experiments.pool import Job
 from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
-from experiments.settings import FREE_MOTION_CONTROLLERS, FREE_MOTION_SCENE, Settings
+from experiments.settings import FREE_MOTION_SCENE, Settings
 from services.metrics import path_deviation
 
 TAIL = 1.0  # [s] after the operator finishes
@@ -70,16 +70,14 @@ def record_job(settings: Settings, line: se3.ConstraintLine, out_dir: Path | Non
     return Job(spec, out_dir, truth_line(settings), expected, settings.rrd, settings.csv)
 
 
-def replay_jobs(
-    n1: Trajectory, settings: Settings, line: se3.ConstraintLine, out_dir: Path | None
-) -> list[Job]:
-    """N2-N4 on N1's command stream, each as long as the N1 run."""
+def replay_job(
+    n1: Trajectory, controller: str, settings: Settings, line: se3.ConstraintLine,
+    out_dir: Path | None,
+) -> Job:
+    """`controller` (N2-N4) on N1's command stream, as long as the N1 run."""
     duration = float(n1.t[-1]) + 1e-6
-    return [
-        Job(_spec(c, replay_of(n1), settings, line, duration), out_dir, truth_line(settings),
-            duration, settings.rrd, settings.csv)
-        for c in FREE_MOTION_CONTROLLERS[1:]
-    ]
+    return Job(_spec(controller, replay_of(n1), settings, line, duration), out_dir,
+               truth_line(settings), duration, settings.rrd, settings.csv)
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 import se3
 from experiments.lockstep import (
     ConstraintSource,
@@ -28,8 +26,9 @@ from experiments.lockstep import (
 )
 from experiments.pool import Job
 from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
-from experiments.settings import INTERACTION_CONTROLLERS, Settings
+from experiments.settings import Settings
 from services.metrics import wrench_stats
+from services.simulator.fixtures import FixtureKind
 
 TAIL = 1.0  # [s]
 
@@ -70,16 +69,14 @@ def record_job(
     return Job(spec, out_dir, truth_line(scene, settings), expected, settings.rrd, settings.csv)
 
 
-def replay_jobs(
-    c4: Trajectory, settings: Settings, line: se3.ConstraintLine, out_dir: Path | None
-) -> list[Job]:
-    """C1-C3 on C4's command stream, each as long as the C4 run."""
+def replay_job(
+    c4: Trajectory, controller: str, settings: Settings, line: se3.ConstraintLine,
+    out_dir: Path | None,
+) -> Job:
+    """`controller` (C1-C3) on C4's command stream, as long as the C4 run."""
     duration = float(c4.t[-1]) + 1e-6
-    return [
-        Job(_spec(c4.scene, c, replay_of(c4), settings, line, duration), out_dir,
-            truth_line(c4.scene, settings), duration, settings.rrd, settings.csv)
-        for c in INTERACTION_CONTROLLERS[1:]
-    ]
+    return Job(_spec(c4.scene, controller, replay_of(c4), settings, line, duration), out_dir,
+               truth_line(c4.scene, settings), duration, settings.rrd, settings.csv)
 
 
 @dataclass(frozen=True)
@@ -94,7 +91,7 @@ class ContactRow:
     haptic_warnings: int
     energy_flow_clipped_steps: int
     safe_hold_s: float
-    travel_reached: float  # fixture coordinate at the end [m or rad]
+    travel_reached: float  # fixture coordinate at the end: slide [m] (drawer), hinge [rad]
 
 
 def analyse(runs: list[Trajectory]) -> list[ContactRow]:
@@ -102,7 +99,8 @@ def analyse(runs: list[Trajectory]) -> list[ContactRow]:
     for tr in runs:
         s = wrench_stats(tr.wrench)
         fq = tr.fixture_q[-1]
-        reached = float(fq[0] if np.isfinite(fq[0]) else fq[1])
+        prismatic = as_scene(tr.scene).fixture.kind is FixtureKind.PRISMATIC
+        reached = float(fq[0] if prismatic else fq[1])
         rows.append(ContactRow(
             tr.scene, tr.controller, s.force_peak_N, s.force_rms_N, s.moment_peak_Nm,
             s.moment_rms_Nm, tr.counters.protective_stops, tr.counters.haptic_warnings,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import queue
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,8 +17,8 @@ from types import TracebackType
 from typing import Any, Self
 
 import se3
-from experiments.artifacts import write_csv, write_rrd
-from experiments.lockstep import RunSpec, Trajectory, run
+from experiments.artifacts import write_commands, write_csv, write_rrd
+from experiments.lockstep import EmulatedSource, RunSpec, Trajectory, run
 from experiments.progress import ProgressBar
 
 log = logging.getLogger(__name__)
@@ -65,7 +65,19 @@ def execute(job: Job, progress: Any = None) -> JobResult:
             files.append(write_csv(traj, base.with_suffix(".csv")))
         if job.rrd:
             files.append(write_rrd(traj, base.with_suffix(".rrd"), job.reference))
+        if isinstance(job.spec.source, EmulatedSource):
+            files.append(write_commands(traj, base.with_suffix(".commands.jsonl")))
     return JobResult(traj, tuple(files))
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """A job that can only be built once the runs named in `after` have finished."""
+
+    label: str
+    after: tuple[str, ...]
+    make: Callable[[dict[str, Trajectory]], Job]
+    priority: int = 0  # among ready tasks, lower runs first (put the critical path first)
 
 
 class Runner:
@@ -120,6 +132,53 @@ class Runner:
                 results[futures[f]] = f.result()
         self._drain()
         return [results[i] for i in range(len(jobs))]
+
+    def run_graph(self, tasks: Sequence[Task]) -> dict[str, JobResult]:
+        """Run tasks as soon as the runs they depend on are done (keeps every worker busy)."""
+        labels = [t.label for t in tasks]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"task labels must be unique: {labels}")
+        missing = {d for t in tasks for d in t.after} - set(labels)
+        if missing:
+            raise ValueError(f"tasks depend on unknown runs {sorted(missing)}")
+        done: dict[str, JobResult] = {}
+        waiting = list(tasks)
+        running: dict[Future[JobResult], str] = {}
+
+        def ready(limit: int) -> list[Task]:
+            out = [t for t in waiting if all(d in done for d in t.after)]
+            out = sorted(out, key=lambda t: t.priority)[:limit]
+            for t in out:
+                waiting.remove(t)
+            return out
+
+        def build(t: Task) -> Job:
+            job = t.make({k: r.trajectory for k, r in done.items()})
+            if job.spec.label != t.label:
+                raise ValueError(f"task {t.label!r} built a job labelled {job.spec.label!r}")
+            return job
+
+        if self._pool is None:
+            while waiting:
+                batch = ready(1)
+                if not batch:
+                    raise ValueError(f"dependency cycle among {[t.label for t in waiting]}")
+                for t in batch:
+                    self.bar.note(t.label)
+                    done[t.label] = execute(build(t), self.bar.advance)
+            return done
+        while waiting or running:
+            for t in ready(self.jobs - len(running)):
+                running[self._pool.submit(execute, build(t))] = t.label
+            self.bar.note("running: " + ", ".join(sorted(running.values())))
+            if not running:
+                raise ValueError(f"dependency cycle among {[t.label for t in waiting]}")
+            finished, _ = wait(set(running), timeout=0.2, return_when=FIRST_COMPLETED)
+            self._drain()
+            for f in finished:
+                done[running.pop(f)] = f.result()
+        self._drain()
+        return done
 
     def _drain(self) -> None:
         while True:

@@ -152,14 +152,17 @@ def interaction_findings(rows: list[interaction.ContactRow]) -> str:
     stopless = [s for s, n in zip(scenes, c1_stops, strict=True) if n == 0]
     if stopless:
         out.append(
-            "- Why C1 does not become unstable here: in our structure the nominal robot feels"
-            " the measured wrench too (J_ftᵀF, admittance), so when the fixture blocks the real"
-            " robot the proxy is pushed back and the NRIC error stays small; the only"
-            " non-collocation in the plant is the stated F/T low-pass (100 Hz), 2 ms delay and"
-            " the 30 kN/m grasp, which at the eq. 25 gains leave the loop stable. The"
-            " paper's C1 instability comes from its real robot's unmodelled dynamics (joint"
-            " elasticity, sensor/proxy non-collocation) that this mismatch model does not"
-            " reproduce. We did not change the mismatch or the limits to produce it.")
+            "- Why C1 does not become unstable here (our reading of the numbers above): in"
+            " our admittance structure the nominal robot is driven by the measured wrench"
+            " (J_ftᵀF), so when the fixture blocks the real robot the proxy is pushed back as"
+            " well and the NRIC error stays small: C3's bound was never reached (0 clipped"
+            " steps), i.e. |τ_a| < c throughout. The plant's only sensor/proxy"
+            " non-collocation is the stated F/T low-pass (100 Hz), 2 ms delay and the 30 kN/m"
+            " grasp, which at the eq. 25 gains leave the loop stable. The paper's C1"
+            " instability presumably comes from dynamics of its real robot that this mismatch"
+            " model does not contain (joint elasticity, a stiffer rigid attachment, larger"
+            " sensor delay); we did not change the mismatch, the gains or the limits to"
+            " produce it.")
     return "\n".join(out) + "\n"
 
 

@@ -1,10 +1,10 @@
 """Run the experiments of paper section IV and write their outputs (JSON, report, plots,
 recordings, CSVs) to one directory.
 
-Order (dependencies): the Table I identification runs first (free motion and interaction
-use the identified constraints, as the paper does), then the recorded runs (N1, C4 per
-scene), then the replays (N2-N4, C1-C3). Runs of one phase are independent and run in
-parallel (`Settings.jobs` worker processes); each is deterministic on its own.
+Dependencies: free motion and interaction use the constraints identified in the Table I
+runs (as the paper does); the replays (N2-N4, C1-C3) need the recorded runs (N1, C4 per
+scene). Each run starts as soon as what it needs has finished, on `Settings.jobs` worker
+processes (critical path first); each run is deterministic on its own.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, is_dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -21,11 +22,13 @@ import numpy as np
 import se3
 from experiments import free_motion, interaction, table1
 from experiments.lockstep import Trajectory
-from experiments.pool import Job, JobResult, Runner
+from experiments.pool import Job, Runner, Task
 from experiments.progress import ProgressBar
 from experiments.settings import (
     DOOR_IDENTIFICATION_SCENE,
+    FREE_MOTION_CONTROLLERS,
     FREE_MOTION_SCENE,
+    INTERACTION_CONTROLLERS,
     Settings,
 )
 
@@ -104,46 +107,31 @@ def run_suite(
     res = SuiteResult(out_dir, settings)
     bar = bar or ProgressBar(1.0, "experiments", enabled=False)
     ident_scenes = _needed_identifications(which, settings)
-    phase1 = table1.jobs(replace(settings, table1_scenes=ident_scenes), runs_dir)
+    ident_jobs = {j.spec.label: j for j in
+                  table1.jobs(replace(settings, table1_scenes=ident_scenes), runs_dir)}
+    needed = set(_needed_identifications(which - {"table1"}, settings))
+    tasks: list[Task] = [
+        Task(lab, (), _given(job), 0 if table1.scene_of(lab) in needed else 2)
+        for lab, job in ident_jobs.items()
+    ]
     # the plan in simulated seconds (the bar's total grows if runs take longer)
-    planned = sum(j.expected_seconds for j in phase1)
+    planned = sum(j.expected_seconds for j in ident_jobs.values())
     if "free-motion" in which:
         planned += 4 * PLANNED_TELEOP_RUN_S * settings.scale
+        tasks += _free_motion_tasks(res, settings, runs_dir)
     if "interaction" in which:
         planned += 4 * PLANNED_TELEOP_RUN_S * settings.scale * len(settings.interaction_scenes)
+        tasks += _interaction_tasks(res, settings, runs_dir)
     bar.total = max(planned, bar.done, 1e-9)
     with Runner(settings.jobs, bar) as runner:
-        tp = time.perf_counter()
-        _collect(res, runner.run(phase1))
-        res.phase_wall_s["identification"] = time.perf_counter() - tp
-        if "table1" in which:
-            res.table1_rows = [table1.analyse(res.runs[j.spec.label], settings) for j in phase1]
-            res.table1_complete = True
-
-        phase2: list[Job] = []
-        if "free-motion" in which:
-            res.free_constraint = _constraint_for(
-                FREE_MOTION_SCENE, DOOR_IDENTIFICATION_SCENE, res.runs, settings)
-            phase2.append(free_motion.record_job(settings, res.free_constraint.line, runs_dir))
-        if "interaction" in which:
-            for i, scene in enumerate(settings.interaction_scenes):
-                cu = _constraint_for(scene, scene, res.runs, settings)
-                res.interaction_constraints[scene] = cu
-                phase2.append(interaction.record_job(scene, i, settings, cu.line, runs_dir))
-        tp = time.perf_counter()
-        _collect(res, runner.run(phase2))
-        res.phase_wall_s["recorded runs"] = time.perf_counter() - tp
-
-        phase3: list[Job] = []
-        if res.free_constraint is not None:
-            n1 = res.runs[free_motion.label("N1")]
-            phase3 += free_motion.replay_jobs(n1, settings, res.free_constraint.line, runs_dir)
-        for scene, cu in res.interaction_constraints.items():
-            c4 = res.runs[interaction.label(scene, "C4")]
-            phase3 += interaction.replay_jobs(c4, settings, cu.line, runs_dir)
-        tp = time.perf_counter()
-        _collect(res, runner.run(phase3))
-        res.phase_wall_s["replays"] = time.perf_counter() - tp
+        results = runner.run_graph(tasks)
+    for t in tasks:  # in task order (Table I order first)
+        res.runs[t.label] = results[t.label].trajectory
+        res.files.extend(results[t.label].files)
+    res.phase_wall_s["runs"] = time.perf_counter() - t0
+    if "table1" in which:
+        res.table1_rows = [table1.analyse(res.runs[lab], settings) for lab in ident_jobs]
+        res.table1_complete = True
     bar.note("analysis, plots, report")
     from experiments import report  # matplotlib only here
 
@@ -164,10 +152,54 @@ def run_suite(
     return res
 
 
-def _collect(res: SuiteResult, results: list[JobResult]) -> None:
-    for r in results:
-        res.runs[r.trajectory.label] = r.trajectory
-        res.files.extend(r.files)
+def _given(job: Job) -> Callable[[dict[str, Trajectory]], Job]:
+    def make(_runs: dict[str, Trajectory]) -> Job:
+        return job
+    return make
+
+
+def _free_motion_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> list[Task]:
+    ident = table1.label(DOOR_IDENTIFICATION_SCENE)
+
+    def record(runs: dict[str, Trajectory]) -> Job:
+        res.free_constraint = _constraint_for(
+            FREE_MOTION_SCENE, DOOR_IDENTIFICATION_SCENE, runs, settings)
+        return free_motion.record_job(settings, res.free_constraint.line, runs_dir)
+
+    def replay(controller: str) -> Callable[[dict[str, Trajectory]], Job]:
+        def make(runs: dict[str, Trajectory]) -> Job:
+            assert res.free_constraint is not None
+            return free_motion.replay_job(runs[free_motion.label("N1")], controller, settings,
+                                          res.free_constraint.line, runs_dir)
+        return make
+
+    n1 = free_motion.label("N1")
+    return [Task(n1, (ident,), record, 0)] + [
+        Task(free_motion.label(c), (n1,), replay(c), 1) for c in FREE_MOTION_CONTROLLERS[1:]
+    ]
+
+
+def _interaction_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> list[Task]:
+    tasks: list[Task] = []
+    for i, scene in enumerate(settings.interaction_scenes):
+
+        def record(runs: dict[str, Trajectory], scene: str = scene, i: int = i) -> Job:
+            cu = _constraint_for(scene, scene, runs, settings)
+            res.interaction_constraints[scene] = cu
+            return interaction.record_job(scene, i, settings, cu.line, runs_dir)
+
+        def replay(controller: str, scene: str = scene) -> Callable[[dict[str, Trajectory]], Job]:
+            def make(runs: dict[str, Trajectory]) -> Job:
+                cu = res.interaction_constraints[scene]
+                c4 = runs[interaction.label(scene, "C4")]
+                return interaction.replay_job(c4, controller, settings, cu.line, runs_dir)
+            return make
+
+        c4 = interaction.label(scene, "C4")
+        tasks.append(Task(c4, (table1.label(scene),), record, 0))
+        tasks += [Task(interaction.label(scene, c), (c4,), replay(c), 1)
+                  for c in INTERACTION_CONTROLLERS[1:]]
+    return tasks
 
 
 def to_jsonable(x: Any) -> Any:

@@ -39,8 +39,15 @@ def _paper_rows() -> dict[int, dict[str, object]]:
     return {int(r["id"]): r for r in data["rows"]}
 
 
+PREFIX = "table1_"
+
+
 def label(scene: str) -> str:
-    return f"table1_{scene}"
+    return PREFIX + scene
+
+
+def scene_of(run_label: str) -> str:
+    return run_label.removeprefix(PREFIX)
 
 
 def jobs(settings: Settings, out_dir: Path | None) -> list[Job]:
