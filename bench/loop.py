@@ -18,6 +18,7 @@ trips it, and measures while it runs:
   between two Python processes on loopback.
 
     .venv/bin/python -m bench.loop [--seconds 10] [--pings 3000] [--loop-only]
+                                   [--switch-interval 1e-4]
 
 Prints one JSON object (times in ms). Aims (issue 9): stack round-trip p50 <= 1.5x the Zenoh
 ping-pong's; deadline-miss rate <= 1.5x the bare timer loop's.
@@ -128,6 +129,7 @@ class Watch:
         self.recording = False
         self.state_t: dict[int, float] = {}
         self.rtt: list[float] = []
+        self.states_seen = 0
         self.sim_stats: NodeStats | None = None
         self.last_status = ""
 
@@ -138,6 +140,7 @@ class Watch:
                 self.last_status = msg.status
                 if self.recording and msg.seq not in self.state_t:
                     self.state_t[msg.seq] = now
+                    self.states_seen += 1
             elif isinstance(msg, TorqueCommand):
                 t0 = self.state_t.pop(msg.answers_state_seq, None)
                 if t0 is not None:
@@ -236,18 +239,52 @@ def udp_ping_pong(n: int) -> dict[str, float]:
 LOOP_ONLY = ("reshaper", "identifier", "operator_bridge", "emulated_operator")
 
 
-def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = False) -> dict[
-        str, Any]:
+WITH_INTERVAL = (
+    "import sys; sys.setswitchinterval(float(sys.argv.pop(1))); "
+    "from screwrail.runtime.cli import main; sys.exit(main())"
+)
+
+
+def spawn_stack(ep: str, oport: int, loop_only: bool, switch_interval: float,
+                env: dict[str, str]) -> list[subprocess.Popen[bytes]]:
+    """The `screwrail up` topology, each process with sys.setswitchinterval(switch_interval)
+    (the router first; it is procs[0], so the wait-for-router logic is the same)."""
+    common = ["--connect", ep, "--clock", "realtime"]
+    scenario = ["--scenario", "door_free"]
+    services: list[list[str]] = [
+        ["run", "router", "--listen", ep],
+        ["run", "simulator", *common, *scenario],
+        ["run", "controller", *common],
+    ]
+    if not loop_only:
+        services += [
+            ["run", "reshaper", *common], ["run", "identifier", *common],
+            ["run", "operator_bridge", *common, "--port", str(oport)],
+            ["run", "emulated_operator", "--port", str(oport), "--clock", "realtime",
+             *scenario],
+        ]
+    return [subprocess.Popen([sys.executable, "-c", WITH_INTERVAL, str(switch_interval), *a],
+                             cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+            for a in services]
+
+
+def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = False,
+        switch_interval: float = 0.0) -> dict[str, Any]:
     zport, oport = free_port(), free_port()
     ep = f"tcp/127.0.0.1:{zport}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    up = subprocess.Popen(
-        [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
-         "--scenario", "door_free", "--port", str(zport), "--operator-port", str(oport),
-         "--duration", str(startup_timeout + seconds + 120),
-         *(a for s in (LOOP_ONLY if loop_only else ()) for a in ("--without", s))],
-        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
+    if switch_interval > 0:
+        procs = spawn_stack(ep, oport, loop_only, switch_interval, env)
+    else:
+        procs = [subprocess.Popen(
+            [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
+             "--scenario", "door_free", "--port", str(zport), "--operator-port", str(oport),
+             "--duration", str(startup_timeout + seconds + 120),
+             *(a for s in (LOOP_ONLY if loop_only else ()) for a in ("--without", s))],
+            cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)]
+    up = procs[0]
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -290,6 +327,7 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
             with w.lock:
                 w.recording = False
                 rtt = list(w.rtt)
+                seen = w.states_seen
             c1 = sim_counters(w)
             out_timer, _ = timer.communicate(timeout=seconds * 10 + 60)
             tl = json.loads(out_timer)
@@ -301,19 +339,21 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
             zen_busy_si = zenoh_ping_pong(ep, pings // 3, busy=True, switch_interval=1e-4)
             udp = udp_ping_pong(pings)
     finally:
-        if up.poll() is None:
-            up.terminate()
-            try:
-                up.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(up.pid, 9)
-                up.wait(10)
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, 9)
+                    p.wait(10)
     rt = stats_ms(rtt)
     miss = overruns / steps if steps else float("nan")
     timer_miss = tl["misses"] / tl["steps"]
     return {
         "stack": {
             "round_trip_ms": rt,
+            "answered_fraction": len(rtt) / seen if seen else float("nan"),
             "realtime_loop": {
                 "steps": steps, "overruns": overruns, "miss_rate": miss,
                 "resyncs": c1.get("resyncs", 0) - c0.get("resyncs", 0),
@@ -339,6 +379,7 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
         "aims": {"round_trip_p50_within_1.5x": rt.get("p50", 1e9) <= 1.5 * zen["p50"],
                  "miss_rate_within_1.5x": miss <= 1.5 * timer_miss},
         "services": "router, simulator, controller" if loop_only else "all (7 processes)",
+        "switch_interval_s": switch_interval or sys.getswitchinterval(),
         "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0]},
     }
 
@@ -350,9 +391,12 @@ def main() -> None:
     ap.add_argument("--startup-timeout", type=float, default=150.0)
     ap.add_argument("--loop-only", action="store_true",
                     help="only router, simulator and controller (where the process count goes)")
+    ap.add_argument("--switch-interval", type=float, default=0.0,
+                    help="start every service with sys.setswitchinterval(S) (0: default "
+                    "5 ms, via `screwrail up`)")
     args = ap.parse_args()
-    print(json.dumps(run(args.seconds, args.pings, args.startup_timeout, args.loop_only),
-                     indent=2))
+    print(json.dumps(run(args.seconds, args.pings, args.startup_timeout, args.loop_only,
+                         args.switch_interval), indent=2))
 
 
 if __name__ == "__main__":
