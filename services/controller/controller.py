@@ -115,6 +115,12 @@ class Controller:
         T, _ = self.evaluator.tcp_state(q, np.zeros(6))
         self._hold_setpoint = ControlSetpoint(pose_des=T)
 
+    def prime_torque(self, tau_measured: Array) -> None:
+        """Tell the controller the torque the robot applies now (e.g. the driver's safe-hold
+        torque at start): the first command is then rate-limited from it like a switch."""
+        self.limiter.prime(_vector(tau_measured, "tau_measured"))
+        self.limiter.start()
+
     def set_mode(self, mode: str) -> None:
         """Switch configuration; the torque is rate-limited until the new law catches up.
 

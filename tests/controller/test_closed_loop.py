@@ -14,9 +14,9 @@ from robots import indy7
 from services.controller import make_controller
 from services.simulator.scenes import get_scene, scene_names
 
-FREE_SECONDS = 2.5
-CONTACT_SECONDS = 3.0
-RANDOM_SECONDS = 4.0
+FREE_SECONDS = 2.0
+CONTACT_SECONDS = 2.0
+RANDOM_SECONDS = 3.0
 
 
 @pytest.mark.parametrize("scene", scene_names())

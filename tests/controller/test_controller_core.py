@@ -136,3 +136,12 @@ def test_joint_limit_slowdown_stops_short_of_the_limit() -> None:
         seen |= out.status.joint_limit_slowdown
     assert seen
     assert np.all(q < indy7.POSITION_LIMITS[:, 1]) and np.all(q > indy7.POSITION_LIMITS[:, 0])
+
+
+def test_prime_torque_rate_limits_the_first_command() -> None:
+    ctl = make_controller("C4")
+    q = indy7.HOME_Q.copy()
+    ctl.prime_torque(np.zeros(6))  # robot applies nothing yet: gravity must ramp in
+    out = ctl.step(RobotSample(q, np.zeros(6), np.zeros(6)), None)
+    assert out.status.mode_blending
+    assert np.all(np.abs(out.tau) <= 0.02 * indy7.TORQUE_LIMITS + 1e-12)
