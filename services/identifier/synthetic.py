@@ -12,16 +12,16 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import se3
+from screwrail.reference import PAPER_TABLE1_PATH
 
 Array = NDArray[np.float64]
 
-TABLE1_PATH = Path("/work/shared/data/paper_table1.json")
+TABLE1_PATH = PAPER_TABLE1_PATH
 START_POSITION = np.array([0.55, 0.05, 0.35])  # [m] a TCP pose in front of an Indy7-class arm
 START_RPY = (np.pi, 0.1, 0.3)  # tool pointing down, slightly tilted and yawed
 
