@@ -79,12 +79,13 @@ def _driver_pool(
     router: str, bus: ZenohBus, settings: DriverSettings,
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Iterator[_Pool]:
-    """Start (once per configuration) a driver process; all are stopped at session end,
-    real-time ones already at the end of their test module (see `drivers`)."""
+    """Start (once per configuration) a driver process; shared ones are stopped at session
+    end, the others at the end of their test module (see `drivers`)."""
     running: dict[DriverConfig, Driver] = {}
     log_dir = tmp_path_factory.mktemp("contract_drivers")
 
     def get(cfg: DriverConfig) -> Driver:
+        cfg = cfg.resolved(settings.capabilities)
         if cfg in running:
             return running[cfg]
         if cfg.clock not in settings.capabilities:
@@ -127,18 +128,18 @@ class _Pool:
         self.get = get
         self.running = running
 
-    def stop_realtime(self) -> None:
-        for cfg in [c for c in self.running if c.clock != "lockstep"]:
+    def stop_unshared(self) -> None:
+        for cfg in [c for c in self.running if not c.shared]:
             stop(self.running.pop(cfg).proc)
 
 
 @pytest.fixture(scope="module")
 def drivers(_driver_pool: _Pool) -> Iterator[DriverFactory]:
     """`drivers(cfg)` -> the running driver of that configuration (started on first use).
-    Lock-step drivers idle between tests and are shared by all modules; a real-time driver
-    spins at 1 kHz, so it is stopped when its module ends."""
+    A shared (idle lock-step) driver serves every module; the others are stopped when their
+    module ends (a real-time or faulted driver spins at 1 kHz)."""
     try:
         yield _driver_pool.get
     finally:
-        _driver_pool.stop_realtime()
+        _driver_pool.stop_unshared()
 

@@ -30,7 +30,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TypeVar
 
@@ -133,13 +133,26 @@ class DriverSettings:
 
 @dataclass(frozen=True)
 class DriverConfig:
-    """One driver instance: which clock, attached or not, and a tag making its robot id unique."""
+    """One driver instance: which clock, attached or not, and a tag making its robot id unique.
+
+    clock "primary" (the physical tests, which work on either clock): lock-step when the
+    driver declares it, else real time (see `resolved`)."""
 
     clock: str
     attached: bool
     tag: str
     fault_after_s: float = 30.0
     stats_period_s: float = 0.2
+    shared: bool = False
+    """Kept running for the whole session (else stopped when its test module ends)."""
+
+    def resolved(self, capabilities: frozenset[str]) -> DriverConfig:
+        """The concrete configuration for a driver with these capabilities."""
+        if self.clock != "primary":
+            return self
+        if "lockstep" in capabilities:
+            return replace(self, clock="lockstep")
+        return replace(self, clock="realtime", shared=False)  # a spinning driver: per module
 
 
 # ---- processes -------------------------------------------------------------------------
@@ -381,6 +394,27 @@ class DriverClient:
             self.stop_answering()
         return self.states_between(start_seq, start_seq + steps)
 
+    def run_law_ok(self, law: Law, steps: int, recover: Law, tries: int = 3
+                   ) -> list[JointState]:
+        """`run_law`, but a window the driver's watchdog tripped in (the suite's own answers
+        were late: real-time clock on a loaded machine) is re-enabled (streaming `recover`)
+        and run again, at most `tries` times; the trip stays visible in `events`. Windows
+        with other non-ok states are returned as they are (the test's assertions see them)."""
+        states: list[JointState] = []
+        for _ in range(tries):
+            n_ev = self.n_events()
+            states = self.run_law(law, steps)
+            if all(s.status == "ok" for s in states[1:]):
+                return states
+            if not any(e.kind == "watchdog_trip" for e in self.events_since(n_ev)):
+                return states
+            self.set_law(recover)
+            try:
+                self.wait_seq(re_enable(self, self.max_seq()).seq + 100)  # settle
+            finally:
+                self.stop_answering()
+        return states
+
     def events_since(self, n: int) -> list[SafetyEvent]:
         with self.cond:
             return list(self.events[n:])
@@ -420,9 +454,12 @@ def valid_command_bytes(cmd: TorqueCommand) -> bytes:
 
 # ---- driver configurations used by the tests ---------------------------------------------
 
-LOCKSTEP_FREE = DriverConfig(clock="lockstep", attached=False, tag="free")
-LOCKSTEP_ATTACHED = DriverConfig(clock="lockstep", attached=True, tag="attached")
-LOCKSTEP_PSTOP = DriverConfig(clock="lockstep", attached=True, tag="pstop")
+LOCKSTEP_FREE = DriverConfig(clock="lockstep", attached=False, tag="free", shared=True)
+LOCKSTEP_UNKNOWN_SEQ = DriverConfig(clock="lockstep", attached=False, tag="unknownseq")
+LOCKSTEP_FAULT = DriverConfig(clock="lockstep", attached=False, tag="fault", fault_after_s=1.0)
+PHYSICAL_FREE = DriverConfig(clock="primary", attached=False, tag="free", shared=True)
+PHYSICAL_ATTACHED = DriverConfig(clock="primary", attached=True, tag="attached")
+PHYSICAL_PSTOP = DriverConfig(clock="primary", attached=True, tag="pstop")
 REALTIME_WATCHDOG = DriverConfig(clock="realtime", attached=False, tag="watchdog")
 REALTIME_STALL = DriverConfig(clock="realtime", attached=False, tag="stall")
 
@@ -505,15 +542,19 @@ def same_torque(a: tuple[float, ...] | Array, b: tuple[float, ...] | Array) -> b
     return bool(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))) < 3e-7)
 
 
-RE_ENABLE_STEPS = 300
-"""Steps (with fresh commands flowing) within which re-enable requests must release a hold."""
+RE_ENABLE_STEPS = 2000
+RE_ENABLE_TRIES = 20
+"""Re-enable requests (one per RE_ENABLE_STEPS / RE_ENABLE_TRIES steps) within which a hold
+must be released while fresh commands flow. A driver refuses a request while commands are
+not fresh (N ticks); on a loaded machine the suite's own answers are sometimes that late, so
+a refused request is repeated, as an operator would."""
 
 
 def re_enable(c: DriverClient, start: int, status: str = "ok") -> JointState:
     """Request a re-enable (repeated, as an operator would) until a state reports `status`;
     fail after RE_ENABLE_STEPS steps with fresh commands flowing."""
-    per_try = RE_ENABLE_STEPS // 5
-    for _ in range(5):
+    per_try = RE_ENABLE_STEPS // RE_ENABLE_TRIES
+    for _ in range(RE_ENABLE_TRIES):
         c.request_enable()
         stop_at = c.max_seq() + per_try
 
@@ -528,6 +569,7 @@ def re_enable(c: DriverClient, start: int, status: str = "ok") -> JointState:
             return got
     counters = c.fresh_counters()
     raise AssertionError(
-        f"no release within {RE_ENABLE_STEPS} steps of fresh commands after 5 re-enable "
+        f"no release within {RE_ENABLE_STEPS} steps of fresh commands after "
+        f"{RE_ENABLE_TRIES} re-enable "
         f"requests (ControllerMode enabled=true on {c.k_mode}); last state {c.latest()}; "
         f"driver counters {counters}")

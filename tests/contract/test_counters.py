@@ -7,11 +7,11 @@ import time
 
 import numpy as np
 from conftest import DriverFactory
-from contract_harness import CONTRACT_COUNTERS, LOCKSTEP_FREE, ModelLaws
+from contract_harness import CONTRACT_COUNTERS, LOCKSTEP_FREE, PHYSICAL_FREE, ModelLaws
 
 
 def test_node_stats_carry_the_contract_counters(drivers: DriverFactory) -> None:
-    c = drivers(LOCKSTEP_FREE).client
+    c = drivers(PHYSICAL_FREE).client
     c.run_law(ModelLaws().hold, 20)
     counters = c.fresh_counters()
     missing = [k for k in CONTRACT_COUNTERS if k not in counters]
@@ -21,7 +21,7 @@ def test_node_stats_carry_the_contract_counters(drivers: DriverFactory) -> None:
 
 
 def test_steps_counter_counts_steps(drivers: DriverFactory) -> None:
-    c = drivers(LOCKSTEP_FREE).client
+    c = drivers(PHYSICAL_FREE).client
     laws = ModelLaws()
     c.run_law(laws.hold, 5)
     before = c.fresh_counters()

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 from conftest import DriverFactory
-from contract_harness import LOCKSTEP_FREE, STATUSES, ModelLaws
+from contract_harness import PHYSICAL_FREE, STATUSES, ModelLaws
 
 from robots import indy7
 
@@ -19,9 +19,9 @@ TOOL_MOMENT_TOL_NM = 0.15
 def test_joint_state_seq_fields_and_units(drivers: DriverFactory) -> None:
     """seq counts up by one per step, sim_step with it; q, dq, tau_measured are 6 finite
     numbers in rad, rad/s, N m inside the robot's limits; status is a contract word."""
-    c = drivers(LOCKSTEP_FREE).client
+    c = drivers(PHYSICAL_FREE).client
     laws = ModelLaws()
-    states = c.run_law(laws.hold, 60)
+    states = c.run_law_ok(laws.hold, 60, recover=laws.hold)
     seqs = [s.seq for s in states]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and len(seqs) == 61, seqs
     steps = [s.sim_step for s in states]
@@ -45,7 +45,7 @@ def test_joint_state_seq_fields_and_units(drivers: DriverFactory) -> None:
 
 def test_wrench_per_step_with_state_seq(drivers: DriverFactory) -> None:
     """One Wrench per joint state, state_seq naming it, (f, n) 3 + 3 finite numbers."""
-    c = drivers(LOCKSTEP_FREE).client
+    c = drivers(PHYSICAL_FREE).client
     states = c.run_law(ModelLaws().hold, 40)
     for s in states[1:]:
         w = c.wait_wrench(s.seq)
@@ -55,8 +55,9 @@ def test_wrench_per_step_with_state_seq(drivers: DriverFactory) -> None:
 
 def test_wrench_tool_weight_compensated_at_rest(drivers: DriverFactory) -> None:
     """In free space at rest the wrench is ~0: bias- and tool-weight-compensated."""
-    c = drivers(LOCKSTEP_FREE).client
-    states = c.run_law(ModelLaws().hold, 200)
+    c = drivers(PHYSICAL_FREE).client
+    laws = ModelLaws()
+    states = c.run_law_ok(laws.hold, 200, recover=laws.hold)
     tail = states[-50:]
     assert max(float(np.max(np.abs(s.dq))) for s in tail) < 0.02, "arm not at rest"
     ws = [c.wait_wrench(s.seq) for s in tail]

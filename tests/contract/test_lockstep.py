@@ -7,18 +7,21 @@ import time
 
 import numpy as np
 from conftest import DriverFactory
-from contract_harness import LOCKSTEP_FREE, ModelLaws, same_torque
+from contract_harness import (
+    LOCKSTEP_FREE,
+    LOCKSTEP_UNKNOWN_SEQ,
+    DriverClient,
+    ModelLaws,
+    same_torque,
+)
 
 QUIET_S = 0.5
 """How long the suite watches for a step that must not happen (no assertion on time: a
 longer wait can only find more violations)."""
 
 
-def _pending(c: object) -> int:
+def _pending(c: DriverClient) -> int:
     """Stop answering and return the seq of the state now waiting for its answer."""
-    from contract_harness import DriverClient
-
-    assert isinstance(c, DriverClient)
     answered = c.stop_answering()
     c.wait_seq(answered + 1)
     return answered + 1
@@ -52,22 +55,31 @@ def test_no_step_without_the_answering_command(drivers: DriverFactory) -> None:
     assert c.max_seq() == p + 1, "one answer, more than one step"
 
 
-def test_stale_or_unknown_seq_not_applied(drivers: DriverFactory) -> None:
-    """Commands answering an older state (late) or a state that does not exist yet are not
-    applied: no step, and the next applied torque is the valid answer's."""
-    c = drivers(LOCKSTEP_FREE).client
+def _not_applied_then_valid(c: DriverClient, answers_offset: int) -> None:
+    """At the pending state p, a command answering p + answers_offset is not applied (no
+    step); the valid answer to p that follows is applied."""
     laws = ModelLaws()
     c.run_law(laws.hold, 5)
     p = _pending(c)
     st = c.by_seq[p]
-    bad = laws.hold(st) + np.array([0.0, 0.0, 0.0, 5.0, 5.0, 5.0])
-    late = c.send(bad, p - 1)
-    time.sleep(QUIET_S / 2)
-    future = c.send(bad + 1.0, p + 5)
-    time.sleep(QUIET_S / 2)
-    assert c.max_seq() == p, f"a command answering {late.answers_state_seq} or " \
-        f"{future.answers_state_seq} made state {p} step"
+    bad = c.send(laws.hold(st) + np.array([0.0, 0.0, 0.0, 5.0, 5.0, 5.0]), p + answers_offset)
+    time.sleep(QUIET_S)
+    assert c.max_seq() == p, (
+        f"a command answering {bad.answers_state_seq} made state {p} step")
     good = c.send(laws.hold(st), p)
-    nxt = c.wait_seq(p + 1)
+    nxt = c.wait(lambda: c.by_seq.get(p + 1), (
+        f"state {p + 1}: the valid answer to state {p}, sent after a command answering "
+        f"{bad.answers_state_seq}, was not applied (driver wedged?)"), timeout=10.0)
     assert same_torque(nxt.tau_measured, good.tau), "applied torque is not the valid answer's"
     c.run_law(laws.hold, 3)  # leave it running normally
+
+
+def test_late_answer_not_applied(drivers: DriverFactory) -> None:
+    """A command answering an older state (late) is not applied; the valid one is."""
+    _not_applied_then_valid(drivers(LOCKSTEP_FREE).client, -1)
+
+
+def test_unknown_future_answer_not_applied(drivers: DriverFactory) -> None:
+    """A command answering a state not published yet is not applied and does not block the
+    valid answer (its own driver: a driver failing this may stay wedged)."""
+    _not_applied_then_valid(drivers(LOCKSTEP_UNKNOWN_SEQ).client, +5)

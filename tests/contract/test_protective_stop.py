@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from conftest import DriverFactory
-from contract_harness import LOCKSTEP_PSTOP, ModelLaws, re_enable, same_torque
+from contract_harness import PHYSICAL_PSTOP, ModelLaws, re_enable, same_torque
 
 PUSH_N = 160.0  # ramped: crosses the 100 N limit part-way
 FORCE_LIMIT_N = 100.0
@@ -16,7 +16,7 @@ LATCH_STEPS = 150
 
 
 def test_protective_stop_latches_until_re_enabled(drivers: DriverFactory) -> None:
-    c = drivers(LOCKSTEP_PSTOP).client
+    c = drivers(PHYSICAL_PSTOP).client
     laws = ModelLaws()
     c.run_law(laws.hold, 100)
     n_ev = c.n_events()
@@ -35,13 +35,12 @@ def test_protective_stop_latches_until_re_enabled(drivers: DriverFactory) -> Non
     assert ev.values.get("force_norm_N", 0.0) > FORCE_LIMIT_N or \
         ev.values.get("moment_norm_Nm", 0.0) > MOMENT_LIMIT_NM, ev
     assert "force_norm_N" in ev.values and "moment_norm_Nm" in ev.values, ev.values
-    sent = {cmd.answers_state_seq: cmd for cmd in c.sent}
+    pushing = [cmd.tau for cmd in c.sent if cmd.answers_state_seq >= first.seq - 5]
     after = c.states_between(first.seq + 1, first.seq + 50)
     for s in after:
         assert s.status == "protective_stop", f"not latched at state {s.seq}: {s.status}"
-        cmd = sent.get(s.seq - 1)
-        assert cmd is None or not same_torque(s.tau_measured, cmd.tau), (
-            f"state {s.seq}: the pushing command was applied during the protective stop")
+        assert not any(same_torque(s.tau_measured, t) for t in pushing), (
+            f"state {s.seq}: a pushing command was applied during the protective stop")
     # harmless commands: still latched (no automatic release)
     calm = c.run_law(laws.hold, LATCH_STEPS)
     assert all(s.status == "protective_stop" for s in calm[1:]), \
@@ -57,7 +56,9 @@ def test_protective_stop_latches_until_re_enabled(drivers: DriverFactory) -> Non
         c.wait(lambda: c.max_seq() >= ok.seq + 5, "steps after the release")
     finally:
         c.stop_answering()
-    sent = {cmd.answers_state_seq: cmd for cmd in c.sent}
+    # applied again: lock-step applies the answer to the previous state, real time the
+    # newest command received
+    recent = [cmd.tau for cmd in c.sent[-400:]]
     for s in c.states_between(ok.seq + 1, ok.seq + 5):
-        assert s.status == "ok" and same_torque(s.tau_measured, sent[s.seq - 1].tau), s
+        assert s.status == "ok" and any(same_torque(s.tau_measured, t) for t in recent), s
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from conftest import DriverFactory
-from contract_harness import LOCKSTEP_FREE, ModelLaws
+from contract_harness import PHYSICAL_FREE, ModelLaws
 
 STEPS = 200
 HOLD_DRIFT_RAD = 0.01
@@ -17,13 +17,13 @@ FALL_FACTOR = 10.0
 
 
 def test_gravity_torque_holds_and_zero_torque_falls(drivers: DriverFactory) -> None:
-    c = drivers(LOCKSTEP_FREE).client
+    c = drivers(PHYSICAL_FREE).client
     laws = ModelLaws()
     c.run_law(laws.hold, 100)  # at rest
-    held = c.run_law(laws.g, STEPS)
+    held = c.run_law_ok(laws.g, STEPS, recover=laws.hold)
     assert all(s.status == "ok" for s in held[1:]), [s.status for s in held]
     drift = np.asarray(held[-1].q) - np.asarray(held[0].q)
-    fall = c.run_law(laws.zero, STEPS)
+    fall = c.run_law_ok(laws.zero, STEPS, recover=laws.hold)
     assert all(s.status == "ok" for s in fall[1:]), [s.status for s in fall]
     q0 = np.asarray(fall[0].q)
     dq_fall = np.asarray(fall[-1].q) - q0

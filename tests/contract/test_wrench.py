@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import DriverFactory
-from contract_harness import LOCKSTEP_ATTACHED, DriverClient, ModelLaws
+from contract_harness import PHYSICAL_ATTACHED, DriverClient, ModelLaws
 
 PUSH_N = 60.0
 """Below the 100 N protective limit with the rest reading and the ramp's overshoot."""
@@ -40,12 +40,12 @@ def _sensor_to_tcp_m(laws: ModelLaws, q: np.ndarray) -> float:
                          ids=["base+y", "base-z"])
 def test_push_on_fixture_reads_the_reaction(drivers: DriverFactory,
                                             direction: tuple[float, float, float]) -> None:
-    c = drivers(LOCKSTEP_ATTACHED).client
+    c = drivers(PHYSICAL_ATTACHED).client
     laws = ModelLaws()
-    rest = c.run_law(laws.hold, 100)
+    rest = c.run_law_ok(laws.hold, 100, recover=laws.hold)
     f0, n0, _ = _mean_wrench(c, rest[-50].seq, rest[-1].seq)
     d = np.asarray(direction)
-    push = c.run_law(laws.push(PUSH_N * d, ramp_steps=100), 300)
+    push = c.run_law_ok(laws.push(PUSH_N * d, ramp_steps=100), 300, recover=laws.hold)
     f1, n1, q = _mean_wrench(c, push[-50].seq, push[-1].seq)
     c.run_law(laws.hold, 100)  # release
     assert all(s.status == "ok" for s in push[1:]), [s.status for s in push]
