@@ -100,3 +100,35 @@ def get_scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except KeyError:
         raise KeyError(f"unknown scenario {name!r}; available: {sorted(SCENARIOS)}") from None
+
+
+# ---- the demo (screwrail/demo.py): the Table I door r = 30 cm, robot ATTACHED --------------
+DEMO_DOOR_TRAVEL = math.radians(40.0)  # [rad] opened toward the robot (reach: -84 deg)
+
+
+def _demo_door(duration: float) -> Callable[[Array], TaskParams]:
+    """The revolute_r30 fixture's door as an operator task: hinge 30 cm to the robot's left
+    (+y) of the handle, axis -z (opening toward the robot, the fixture's demo direction)."""
+
+    def make(T: Array) -> TaskParams:
+        return door_task(T, radius=0.30, axis=(0.0, 0.0, -1.0), travel=DEMO_DOOR_TRAVEL,
+                         duration=duration, name="demo_door")
+
+    return make
+
+
+CARELESS_CONSTRAINED = replace(PROFILES["careless"], name="careless_constrained",
+                               constrain=True)
+"""The careless operator who presses `constrain` when starting to move (C4 projects)."""
+
+SCENARIOS.update({
+    s.name: s
+    for s in (
+        Scenario("demo_identify", "revolute_r30", _demo_door(3.0), "careful", "IDENT",
+                 "attached door r 30 cm; a careful operator opens it by 40 degrees with "
+                 "identify pressed (modified admittance, eq. 24 gains)"),
+        Scenario("demo_careless", "revolute_r30", _demo_door(2.5), CARELESS_CONSTRAINED, "C4",
+                 "attached door r 30 cm; a careless operator (constrain pressed) opens it by "
+                 "40 degrees; C4 by default, the demo replays the stream under C3"),
+    )
+})
