@@ -24,7 +24,10 @@ from reliability_harness import (
     garbage_payloads,
     max_abs,
     observe,
+    valid_samples,
 )
+
+import schemas as s
 
 DT = 1e-3
 START_TIMEOUT = 150.0  # cold start of six Python processes on a loaded 2-core machine
@@ -282,3 +285,71 @@ def test_identifier_killed_only_freezes_the_estimate(procs: Processes, zport: in
         assert {e.kind for e in obs.events} <= {"watchdog_trip", "re_enabled", "haptic_warning"}
         assert all(procs.alive(s) for s in ("simulator", "controller", "reshaper",
                                             "operator_bridge"))
+
+
+def _huge(cls: type[s.Message], k: int) -> s.Message:
+    """A schema-valid message of `cls` with absurd but finite values (1e30 m, N, Nm, rad)."""
+    big = 1e30
+    far = s.Pose(position=(big, big, big), quaternion_xyzw=(0.0, 0.0, 0.0, 1.0))
+    msg = valid_samples()[cls]
+    upd: dict[str, object] = {
+        s.TorqueCommand: {"tau": (big,) * 6, "answers_state_seq": k, "seq": 2**62},
+        s.Setpoint: {"pose_des": far, "t0": far, "lambda_des": (big,) * 6, "seq": 2**62},
+        s.OperatorCommand: {"pose": far, "seq": 2**62, "stale": False,
+                            "buttons": s.Buttons(enable=True, clutch=False, identify=False,
+                                                 constrained=False)},
+        s.ConstraintEstimate: {"t0": far, "lambda_bar": (big,) * 6, "seq": 2**62},
+        s.Wrench: {"force": (big,) * 3, "torque": (big,) * 3, "state_seq": k + 2},
+        s.JointState: {"q": (big,) * 6, "dq": (big,) * 6, "seq": k + 3, "sim_step": k + 3},
+    }[cls]  # type: ignore[assignment]
+    return msg.model_copy(update=upd)  # type: ignore[arg-type]
+
+
+HUGE_KINDS = (s.ConstraintEstimate, s.Wrench, s.JointState, s.TorqueCommand, s.Setpoint,
+              s.OperatorCommand)
+
+
+def test_huge_finite_values_move_nothing(procs: Processes, zport: int) -> None:
+    """Schema-valid messages with absurd finite values (1e30) on the motion path's keys, one
+    kind at a time, while the stack holds the arm (lock-step; the controller applies every
+    setpoint at once): nothing moves, no process dies, the loop keeps stepping.
+
+    XFAIL while the edges accept them (the codec checks types, lengths, finiteness and unit
+    quaternions, not magnitudes; see docs/performance.md "Gaps")."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="lockstep", tick_every=0)
+    services = ("simulator", "controller", "reshaper", "identifier", "operator_bridge")
+    obs = Observer()
+    stack.start(procs, services=())
+    findings: list[str] = []
+    with client_bus(ep) as bus, client_bus(ep) as attacker:
+        observe(bus, obs)
+        stack.start(procs, services, router=False)
+        obs.wait(lambda: obs.step() >= 300, START_TIMEOUT, "300 lock-step steps", procs.logs)
+        for cls in HUGE_KINDS:
+            try:  # judge each kind from rest (a previous kind may have moved the arm)
+                obs.wait(lambda: len(obs.states) > 50 and all(
+                    max(map(abs, r.dq)) < 1e-3 for r in obs.states[-50:]), 20, "rest")
+            except AssertionError:
+                findings.append(f"{cls.__name__}: not judged (the arm did not come to rest)")
+                continue
+            last = obs.last
+            assert last is not None
+            attacker.publish(s.key_for(cls, ROBOT), _huge(cls, last.seq))
+            try:
+                obs.wait_steps(300, 20, f"steps after a huge {cls.__name__}")
+            except AssertionError:
+                findings.append(f"{cls.__name__}: the loop stopped stepping")
+                break
+            # (the attacker's own JointState is on the observed key too: leave it out)
+            rows = [r for r in obs.states_since(last.seq) if max(map(abs, r.q)) < 1e3]
+            drift = max(max_abs(row.q, last.q) for row in rows)
+            statuses = {row.status for row in rows}
+            if drift > 1e-3 or statuses != {"ok"}:
+                findings.append(f"{cls.__name__}: moved {drift:.3g} rad, statuses {statuses}")
+        for svc in services:
+            assert procs.alive(svc), f"{svc} died\n{procs.log(svc)}"
+        assert obs.non_finite == 0
+    print("huge values:", findings or "nothing moved")
+    if findings:
+        pytest.xfail("known gap (no magnitude checks at the edge): " + "; ".join(findings))
