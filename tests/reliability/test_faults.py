@@ -353,3 +353,40 @@ def test_huge_finite_values_move_nothing(procs: Processes, zport: int) -> None:
     print("huge values:", findings or "nothing moved")
     if findings:
         pytest.xfail("known gap (no magnitude checks at the edge): " + "; ".join(findings))
+
+
+def test_one_command_answering_a_future_state_does_not_lock_out_the_controller(
+    procs: Processes, zport: int
+) -> None:
+    """Real time, arm holding: one TorqueCommand (zero torque, seq 2^62) answering a state a
+    million steps ahead. The simulator has not published that state, so it must not count as
+    fresh, and the real controller's next answers must still be accepted: the arm keeps
+    running ok, or at worst a re-enable brings it back.
+
+    XFAIL while the simulator accepts answers to future states (docs/performance.md "Gaps"):
+    then every honest command is 'out of order' (or stale) and no re-enable can recover."""
+    ep = f"tcp/127.0.0.1:{zport}"
+    stack = Stack(ep, clock="realtime", scenario="hold")
+    obs = Observer()
+    stack.start(procs, services=())
+    with client_bus(ep) as bus, client_bus(ep) as attacker:
+        observe(bus, obs)
+        en = Enabler(bus)
+        stack.start(procs, ("simulator", "controller"), router=False)
+        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
+        en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
+        k = obs.step()
+        attacker.publish(s.key_for(s.TorqueCommand, ROBOT), s.TorqueCommand(
+            seq=2**62, stamp=0.0, tau=(0.0,) * 6, answers_state_seq=k + 10**6))
+        obs.wait_steps(500, 60)
+        try:
+            en.until_ok(obs, 30)
+        except AssertionError:
+            obs.wait_steps(1500, 60)  # a NodeStats period
+            sim = obs.stats["simulator"].counters
+            pytest.xfail(
+                "known gap: one command answering state k + 1e6 locked the controller out "
+                f"(commands_out_of_order {sim.get('commands_out_of_order', 0)}, "
+                f"stale_commands {sim.get('stale_commands', 0)}, re_enable_refused "
+                f"{sim.get('re_enable_refused', 0)}); status {obs.last}")
+        assert procs.alive("simulator") and procs.alive("controller")
