@@ -212,3 +212,15 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("acl", help="write Zenoh access-control + credential configs")
     add_arguments(p)
     p.set_defaults(handler=run)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m screwrail.runtime.access_control DIR ...`` (until `screwrail acl` is wired)."""
+    parser = argparse.ArgumentParser(prog="screwrail acl", description=__doc__.split("\n")[0])
+    add_arguments(parser)
+    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -8,6 +8,7 @@ import ipaddress
 import json
 import shutil
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -265,3 +266,29 @@ def test_tls_with_authentication_and_access_control(
     with pytest.raises(ConnectionError):
         ZenohBus(ZenohSettings(connect=(tls_ep,), config_file=str(no_ca),
                                connect_timeout_s=2.0))
+
+
+def test_acl_cli_writes_private_files_for_every_service(tmp_path: Path) -> None:
+    """`python -m screwrail.runtime.access_control DIR --robot indy7`: router.json5,
+    credentials.txt and one file per service, all mode 0600, each service's file holding only
+    its own credentials, the rules scoped to the robot, torque publishable only by the
+    controller."""
+    out = tmp_path / "acl"
+    res = subprocess.run([sys.executable, "-m", "screwrail.runtime.access_control", str(out),
+                          "--robot", ROBOT], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    files = {p.name for p in out.iterdir()}
+    assert files == {"router.json5", "credentials.txt", *(f"{svc}.json5" for svc in SERVICES)}
+    for p in out.iterdir():
+        assert p.stat().st_mode & 0o777 == 0o600, p
+    users = [line.split(":", 1)[0] for line in (out / "credentials.txt").read_text().split()]
+    assert sorted(users) == sorted(SERVICES)
+    for svc in SERVICES:
+        cfg = json.loads((out / f"{svc}.json5").read_text())
+        assert cfg["transport"]["auth"]["usrpwd"]["user"] == svc
+    acl = json.loads((out / "router.json5").read_text())["access_control"]
+    assert acl["default_permission"] == "deny"
+    torque = f"screwrail/{ROBOT}/cmd/torque"
+    allowed = {p["subjects"][0] for p in acl["policies"] for r in acl["rules"]
+               if r["id"] in p["rules"] and torque in r["key_exprs"] and r["flows"] == ["ingress"]}
+    assert allowed == {"user_controller"}
