@@ -16,6 +16,7 @@ from experiments.free_motion import DeviationSeries  # noqa: E402
 from experiments.lockstep import Trajectory  # noqa: E402
 from services.metrics import track_closest_alphas  # noqa: E402
 
+STYLES = {"N4": "--", "C3": "--"}  # dashed: visible where they coincide with N3 / C1
 COLORS = {"N1": "tab:red", "N2": "tab:orange", "N3": "tab:blue", "N4": "tab:green",
           "C1": "tab:red", "C2": "tab:orange", "C3": "tab:purple", "C4": "tab:green"}
 
@@ -43,7 +44,8 @@ def fig8_paths(
     ax.plot(cmd[:, 0], cmd[:, 1], ":", color="grey", lw=1.2, label="operator command (N1 rec.)")
     for tr in runs:
         p = tr.position[::10]
-        ax.plot(p[:, 0], p[:, 1], color=COLORS.get(tr.controller), lw=1.4, label=tr.controller)
+        ax.plot(p[:, 0], p[:, 1], STYLES.get(tr.controller, "-"), color=COLORS.get(tr.controller),
+                lw=1.4, label=tr.controller)
     ax.set_xlabel("x [m] (base)")
     ax.set_ylabel("y [m] (base)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -63,9 +65,11 @@ def fig9_deviation(series: list[DeviationSeries], path: Path) -> Path:
     """Position deviation from the ground-truth path over time, per controller."""
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     for s in series:
-        axes[0].plot(s.t, s.truth_mm, color=COLORS.get(s.controller), lw=1.2, label=s.controller)
+        ls = STYLES.get(s.controller, "-")
+        axes[0].plot(s.t, s.truth_mm, ls, color=COLORS.get(s.controller), lw=1.2,
+                     label=s.controller)
         if s.identified_mm is not None:
-            axes[1].plot(s.t, s.identified_mm, color=COLORS.get(s.controller), lw=1.2,
+            axes[1].plot(s.t, s.identified_mm, ls, color=COLORS.get(s.controller), lw=1.2,
                          label=s.controller)
     axes[0].set_ylabel("deviation, ground truth [mm]")
     axes[1].set_ylabel("deviation, identified [mm]")
@@ -86,9 +90,9 @@ def fig10_contact(runs_by_scene: dict[str, list[Trajectory]], path: Path) -> Pat
         for tr in runs_by_scene[scene]:
             f = np.linalg.norm(tr.wrench[:, :3], axis=1)
             n = np.linalg.norm(tr.wrench[:, 3:], axis=1)
-            c = COLORS.get(tr.controller)
-            axes[0, j].plot(tr.t, f, color=c, lw=0.9, label=tr.controller)
-            axes[1, j].plot(tr.t, n, color=c, lw=0.9, label=tr.controller)
+            c, ls = COLORS.get(tr.controller), STYLES.get(tr.controller, "-")
+            axes[0, j].plot(tr.t, f, ls, color=c, lw=0.9, label=tr.controller)
+            axes[1, j].plot(tr.t, n, ls, color=c, lw=0.9, label=tr.controller)
             for ev in tr.events:
                 if ev.kind == "protective_stop":
                     axes[0, j].axvline(ev.t, color=c, ls="--", lw=0.8)

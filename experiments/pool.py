@@ -78,6 +78,7 @@ class Task:
     after: tuple[str, ...]
     make: Callable[[dict[str, Trajectory]], Job]
     priority: int = 0  # among ready tasks, lower runs first (put the critical path first)
+    expected_seconds: float = 10.0  # [s simulated]; among equal priorities, longest first
 
 
 class Runner:
@@ -147,7 +148,7 @@ class Runner:
 
         def ready(limit: int) -> list[Task]:
             out = [t for t in waiting if all(d in done for d in t.after)]
-            out = sorted(out, key=lambda t: t.priority)[:limit]
+            out = sorted(out, key=lambda t: (t.priority, -t.expected_seconds))[:limit]
             for t in out:
                 waiting.remove(t)
             return out

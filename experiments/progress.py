@@ -38,8 +38,9 @@ class ProgressBar:
         self._draw(force=False)
 
     def note(self, text: str) -> None:
+        changed = text != self.text
         self.text = text
-        self._draw(force=True)
+        self._draw(force=changed)
 
     def close(self) -> None:
         self._draw(force=True)

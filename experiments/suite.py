@@ -111,7 +111,8 @@ def run_suite(
                   table1.jobs(replace(settings, table1_scenes=ident_scenes), runs_dir)}
     needed = set(_needed_identifications(which - {"table1"}, settings))
     tasks: list[Task] = [
-        Task(lab, (), _given(job), 0 if table1.scene_of(lab) in needed else 2)
+        Task(lab, (), _given(job), 0 if table1.scene_of(lab) in needed else 1,
+             job.expected_seconds)
         for lab, job in ident_jobs.items()
     ]
     # the plan in simulated seconds (the bar's total grows if runs take longer)
@@ -174,8 +175,9 @@ def _free_motion_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> 
         return make
 
     n1 = free_motion.label("N1")
-    return [Task(n1, (ident,), record, 0)] + [
-        Task(free_motion.label(c), (n1,), replay(c), 1) for c in FREE_MOTION_CONTROLLERS[1:]
+    return [Task(n1, (ident,), record, 0, PLANNED_TELEOP_RUN_S)] + [
+        Task(free_motion.label(c), (n1,), replay(c), 1, PLANNED_TELEOP_RUN_S)
+        for c in FREE_MOTION_CONTROLLERS[1:]
     ]
 
 
@@ -196,8 +198,8 @@ def _interaction_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> 
             return make
 
         c4 = interaction.label(scene, "C4")
-        tasks.append(Task(c4, (table1.label(scene),), record, 0))
-        tasks += [Task(interaction.label(scene, c), (c4,), replay(c), 1)
+        tasks.append(Task(c4, (table1.label(scene),), record, 0, PLANNED_TELEOP_RUN_S))
+        tasks += [Task(interaction.label(scene, c), (c4,), replay(c), 1, PLANNED_TELEOP_RUN_S)
                   for c in INTERACTION_CONTROLLERS[1:]]
     return tasks
 
