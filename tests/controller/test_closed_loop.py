@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from closed_loop import ground_truth_line, path_deviation, run_loop
-from commands import JumpingCommands, WorkspaceCommands
+from ctl_closed_loop import ground_truth_line, path_deviation, run_loop
+from ctl_commands import JumpingCommands, WorkspaceCommands
 
 from robots import indy7
 from services.controller import make_controller

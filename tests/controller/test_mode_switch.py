@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
-from closed_loop import ground_truth_line
+from ctl_closed_loop import ground_truth_line
 
 import se3
 from robots import indy7
