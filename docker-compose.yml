@@ -39,6 +39,8 @@ services:
     command: ["screwrail", "run", "simulator"]
     environment:
       <<: *stack-env
+      # the first step waits until these are up, so no service misses the start
+      SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge}
 
   controller:
     <<: *service

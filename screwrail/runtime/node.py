@@ -102,6 +102,10 @@ class Node:
         """Publish NodeStats every cfg.stats_period_s on a daemon thread until stopped."""
 
         def loop() -> None:
+            try:
+                self.publish_stats()  # at once: "this node is up" (simulator --wait-for)
+            except Exception:
+                log.exception("%s: publishing NodeStats failed", self.cfg.service)
             while not self.stop_event.wait(self.cfg.stats_period_s):
                 try:
                     self.publish_stats()

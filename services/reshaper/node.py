@@ -99,6 +99,8 @@ class ReshaperNode(Node):
 
     def _on_command(self, msg: OperatorCommand) -> None:
         with self._lock_core:
+            if msg.seq < self._last_cmd_seq:
+                self._restart_source(msg)
             last = self._last_setpoint
             replay = msg.seq == self._last_cmd_seq and (
                 last is not None and last.answers_command_seq == msg.seq
@@ -119,6 +121,20 @@ class ReshaperNode(Node):
             self.count("commands_duplicate")
             return
         self._process(msg)
+
+    def _restart_source(self, msg: OperatorCommand) -> None:
+        """The bridge restarted (its seq went back): a fresh core that holds the last setpoint
+        pose, so the new stream blends in from there (the core accepts increasing seq only)."""
+        log.warning("operator command seq %d after %d: the bridge restarted", msg.seq,
+                    self._last_cmd_seq)
+        self.count("source_restarts")
+        old = self.core
+        self.core = Reshaper(old.config)
+        if self._last_setpoint is not None:
+            t = msg.stamp if self.lockstep else time.monotonic()
+            self.core.seed(pose_matrix(self._last_setpoint.pose_des), max(t, self._t_last))
+        self._last_cmd_seq = -1
+        self._queue = []
 
     def _process(self, msg: OperatorCommand) -> None:
         t = msg.stamp if self.lockstep else time.monotonic()

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from schemas import (
     ControllerMode,
     JointState,
+    Message,
+    NodeStats,
     SafetyEvent,
     SimGroundTruth,
     TorqueCommand,
@@ -66,6 +68,7 @@ class SimNodeConfig:
     max_steps: int = 0  # 0 = run until stopped
     pace: bool = True
     attached: bool | None = None
+    wait_for: tuple[str, ...] = ()  # services whose NodeStats must be seen before stepping
 
 
 class SimulatorNode(Node):
@@ -82,7 +85,7 @@ class SimulatorNode(Node):
         self._cond = threading.Condition()
         self._cmd: TorqueCommand | None = None  # newest command received
         self._cmd_new = False  # newest not applied yet
-        self._last_cmd_seq = -1
+        self._last_answer = -1  # newest answers_state_seq received
         self._re_enable = False
         self._k_state_seq = self.key(JointState)
         self._k_wrench = self.key(Wrench)
@@ -90,6 +93,8 @@ class SimulatorNode(Node):
         self._k_event = self.key(SafetyEvent)
         self.subscribe(TorqueCommand, self._on_command)
         self.subscribe(ControllerMode, self._on_mode)
+        self._present: set[str] = set()
+        self.bus.subscribe(f"screwrail/{cfg.robot}/stats/*", self._on_stats)
         self.fault = False
         self._fault_watchdog = Watchdog(limit_steps=sim_cfg.watchdog_steps)
         self._rt_watchdog = Watchdog(limit_steps=sim_cfg.watchdog_steps)
@@ -99,14 +104,43 @@ class SimulatorNode(Node):
     # ---- inputs (Zenoh threads) ----------------------------------------------------
     def _on_command(self, msg: TorqueCommand) -> None:
         with self._cond:
-            if self._cmd is not None and msg.seq <= self._last_cmd_seq:
+            # ordered by the state they answer (our own counter), never by the sender's seq:
+            # a restarted controller's seq starts again at 0
+            if msg.answers_state_seq < self._last_answer:
                 self.count("commands_out_of_order")
                 return
-            self._last_cmd_seq = msg.seq
+            if msg.answers_state_seq == self._last_answer:
+                self.count("commands_duplicate")  # a replayed answer: already have it
+                return
+            self._last_answer = msg.answers_state_seq
             self._cmd = msg
             self._cmd_new = True
             self._cond.notify_all()
         self.count("commands_received")
+
+    def _on_stats(self, key: str, msg: Message) -> None:
+        if isinstance(msg, NodeStats):
+            with self._cond:
+                self._present.add(msg.service)
+                self._cond.notify_all()
+
+    def wait_for_services(self) -> bool:
+        """Block until every service of `wait_for` has published NodeStats (it is up and
+        subscribed), so a late starter misses no step. False when stopped first."""
+        want = set(self.sim_cfg.wait_for)
+        last_log = time.monotonic()
+        with self._cond:
+            while not want <= self._present:
+                if self.stop_event.is_set():
+                    return False
+                if time.monotonic() - last_log > 5.0:
+                    last_log = time.monotonic()
+                    log.info("waiting for %s before the first step",
+                             ", ".join(sorted(want - self._present)))
+                self._cond.wait(0.1)
+        if want:
+            log.info("%s up: starting", ", ".join(sorted(want)))
+        return True
 
     def _on_mode(self, msg: ControllerMode) -> None:
         if msg.enabled:
@@ -329,6 +363,8 @@ class SimulatorNode(Node):
 
     def run(self) -> None:
         self.start_stats()
+        if not self.wait_for_services():
+            return
         if self.cfg.clock == "realtime":
             self.run_realtime()
         else:
@@ -404,6 +440,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lock-step as fast as possible (no 1 kHz wall-clock pacing)",
     )
     parser.add_argument("--attached", choices=("scene", "yes", "no"), default="scene")
+    parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR", ""),
+                        help="comma-separated services that must be up (NodeStats seen) before "
+                        "the first step (env SIM_WAIT_FOR)")
 
 
 def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
@@ -416,6 +455,7 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         max_steps=args.max_steps,
         pace=args.pace,
         attached=None if args.attached == "scene" else args.attached == "yes",
+        wait_for=tuple(s.strip() for s in args.wait_for.split(",") if s.strip()),
     )
 
 

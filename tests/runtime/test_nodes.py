@@ -91,3 +91,48 @@ def test_nodes_on_the_in_memory_bus_equal_the_in_process_composition() -> None:
     q = np.array([rec[k].q for k in range(steps + 1)])
     assert np.array_equal(q, ref.q)
     assert sim.counter("steps") == steps
+
+
+def test_simulator_accepts_a_restarted_controllers_commands() -> None:
+    """Commands are ordered by the state they answer, not by the sender's seq (which a
+    restarted controller starts again at 0)."""
+    bus = InMemoryBus()
+    sim = SimulatorNode(NodeConfig("simulator"), bus, SimNodeConfig(scenario="hold"))
+    key = key_for(TorqueCommand, R)
+    tau = (0.0,) * 6
+    bus.publish(key, TorqueCommand(seq=500, stamp=0.0, tau=tau, answers_state_seq=5))
+    bus.publish(key, TorqueCommand(seq=0, stamp=0.0, tau=tau, answers_state_seq=6))
+    assert sim._cmd is not None and sim._cmd.answers_state_seq == 6
+    bus.publish(key, TorqueCommand(seq=1, stamp=0.0, tau=tau, answers_state_seq=4))  # older
+    bus.publish(key, TorqueCommand(seq=2, stamp=0.0, tau=tau, answers_state_seq=6))  # replay
+    assert sim._cmd.answers_state_seq == 6 and sim._cmd.seq == 0
+    assert sim.counter("commands_out_of_order") == 1
+    assert sim.counter("commands_duplicate") == 1
+
+
+def test_reshaper_follows_a_restarted_bridge() -> None:
+    from schemas import Buttons, OperatorCommand
+    from services.reshaper.node import ReshaperNode
+
+    bus = InMemoryBus()
+    node = ReshaperNode(NodeConfig("reshaper"), bus)
+    seen = collect(bus)
+    T = get_scenario("hold").start_pose()
+    buttons = Buttons(enable=True, clutch=False, identify=False, constrained=False)
+
+    def cmd(seq: int, t: float, dx: float) -> OperatorCommand:
+        T2 = T.copy()
+        T2[0, 3] += dx
+        return OperatorCommand(seq=seq, stamp=t, pose=pose_msg(T2), buttons=buttons,
+                               stale=False, device_seq=seq)
+
+    key = key_for(OperatorCommand, R)
+    for i in range(50):
+        bus.publish(key, cmd(i, 0.02 * i, 0.0))
+    bus.publish(key, cmd(0, 1.0, 0.01))  # the bridge restarted: seq back to 0
+    for i in range(1, 60):
+        bus.publish(key, cmd(i, 1.0 + 0.02 * i, 0.01))
+    sps = [m for m in seen if isinstance(m, Setpoint)]
+    assert node.counter("source_restarts") == 1
+    assert sps[-1].answers_command_seq == 59
+    assert abs(sps[-1].pose_des.position[0] - (T[0, 3] + 0.01)) < 1e-9  # follows the new stream

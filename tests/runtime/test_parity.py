@@ -50,7 +50,8 @@ def test_lockstep_over_zenoh_equals_in_process(
     moved = np.abs(ref.q[-1] - ref.q[0]).max()
     assert moved > 1e-3, f"the reference run barely moves ({moved} rad): not a useful check"
     env = {"SCREWRAIL_SCENARIO": scenario, "SCREWRAIL_SEED": str(SEED),
-           "SCREWRAIL_TICK_EVERY": "20", "OPERATOR_PORT": str(port)}
+           "SCREWRAIL_TICK_EVERY": "20", "OPERATOR_PORT": str(port),
+           "SIM_WAIT_FOR": "controller,reshaper,identifier,operator_bridge"}
     common = ["--connect", router]
     rec = Recorder()
     with ZenohBus.connect(router) as bus:
@@ -74,7 +75,14 @@ def test_lockstep_over_zenoh_equals_in_process(
     dq = np.array([states[k].dq for k in range(steps + 1)])
     assert n_setpoints > 5, "the operator chain produced no motion"
     diff = float(np.abs(q - ref.q).max())
-    assert np.array_equal(q, ref.q), f"max |q_zenoh - q_inprocess| = {diff} rad"
+    first = np.flatnonzero(np.any(q != ref.q, axis=1))[:1]
+    with rec.lock:
+        ests = [(e.stamp, e.line) for e in rec.estimates]
+    want = [(k, c.line) for k, c in zip(ref.constraint_steps, ref.constraints, strict=True)]
+    assert np.array_equal(q, ref.q), (
+        f"max |q_zenoh - q_inprocess| = {diff} rad, first differing step {first}, estimates "
+        f"{ests} vs {want}"
+    )
     assert np.array_equal(dq, ref.dq)
     with rec.lock:
         lines = [constraint_line(e) for e in rec.estimates]
