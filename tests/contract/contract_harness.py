@@ -454,10 +454,13 @@ def valid_command_bytes(cmd: TorqueCommand) -> bytes:
 
 # ---- driver configurations used by the tests ---------------------------------------------
 
-LOCKSTEP_FREE = DriverConfig(clock="lockstep", attached=False, tag="free", shared=True)
+# the shared driver idles between modules: its peer-silence limit must outlast the session
+LOCKSTEP_FREE = DriverConfig(clock="lockstep", attached=False, tag="free", shared=True,
+                             fault_after_s=3600.0)
 LOCKSTEP_UNKNOWN_SEQ = DriverConfig(clock="lockstep", attached=False, tag="unknownseq")
 LOCKSTEP_FAULT = DriverConfig(clock="lockstep", attached=False, tag="fault", fault_after_s=1.0)
-PHYSICAL_FREE = DriverConfig(clock="primary", attached=False, tag="free", shared=True)
+PHYSICAL_FREE = DriverConfig(clock="primary", attached=False, tag="free", shared=True,
+                             fault_after_s=3600.0)
 PHYSICAL_ATTACHED = DriverConfig(clock="primary", attached=True, tag="attached")
 PHYSICAL_PSTOP = DriverConfig(clock="primary", attached=True, tag="pstop")
 REALTIME_WATCHDOG = DriverConfig(clock="realtime", attached=False, tag="watchdog")
