@@ -8,7 +8,7 @@ from pydantic import Field
 
 from schemas.base import CLOSED_MAPPING, Label, Message, ServiceName
 
-ModeName = Literal["N1", "N2", "N3", "N4", "C1", "C2", "C3", "C4", "hold"]
+ModeName = Literal["N1", "N2", "N3", "N4", "C1", "C2", "C3", "C4", "IDENT", "hold"]
 
 SafetyEventKind = Literal[
     "haptic_warning",
@@ -30,7 +30,7 @@ class ControllerMode(Message):
         description=(
             "N1 task PD, N2 + virtual fixture, N3 Lie control + projection, N4 = N3 + bounded "
             "energy flow; C1 admittance, C2 + VF, C3 modified admittance, C4 proposed; "
-            "hold = safe hold."
+            "IDENT = C3 with the identification gains of eq. 24; hold = safe hold."
         )
     )
     enabled: bool = Field(description="True when the robot may move (re-enable after a trip).")
