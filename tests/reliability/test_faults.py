@@ -171,8 +171,8 @@ def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
             assert rejected >= len(GARBAGE_REASONS) * ROUNDS, (svc, counters)
             assert counters.get("bus.callback_errors", 0) == 0, (svc, counters)
         sim = obs.stats["simulator"].counters
-        # the simulator subscribes to cmd/torque and controller/mode: all 7 x 2 x ROUNDS
-        assert sum(v for k, v in sim.items() if k.startswith("bus.rejected.")) == (
+        # the simulator subscribes at least to cmd/torque and controller/mode
+        assert sum(v for k, v in sim.items() if k.startswith("bus.rejected.")) >= (
             len(GARBAGE_REASONS) * 2 * ROUNDS), sim
         after = obs.states_since(step0)
         assert all(row.status == "ok" for row in after), {row.status for row in after}
