@@ -59,13 +59,31 @@ class Node:
         """Publish `msg` on its table key for this robot."""
         self.bus.publish(self.key(type(msg), service), msg)
 
-    def subscribe(self, cls: type[M], handler: Callable[[M], None]) -> None:
-        """Call `handler` with every valid `cls` message for this robot."""
+    def subscribe(
+        self,
+        cls: type[M],
+        handler: Callable[[M], None],
+        check: Callable[[M], str | None] | None = None,
+    ) -> None:
+        """Call `handler` with every valid `cls` message for this robot; `check` (e.g. a
+        screwrail.runtime.limits function) names why a decoded message is still rejected."""
 
         def cb(key: str, msg: Message) -> None:
+            if check is not None:
+                why = check(msg)  # type: ignore[arg-type]
+                if why is not None:
+                    self.reject(key, msg, why)
+                    return
             handler(msg)  # type: ignore[arg-type]
 
         self.bus.subscribe(self.key(cls), cb)
+
+    def reject(self, key: str, msg: Message, why: str, reason: str = "out_of_range") -> None:
+        """Count (``rejected.<reason>``) and log (rate-limited) a message refused at the edge."""
+        self.count(f"rejected.{reason}")
+        if self.bus.stats.should_log(f"node.{reason}.{key}"):
+            log.warning("%s: rejected %s seq %d on %s: %s (%d so far)", self.cfg.service,
+                        msg.type, msg.seq, key, why, self.counter(f"rejected.{reason}"))
 
     def subscribe_raw(self, key_expr: str, cb: Callback) -> None:
         """Subscribe to any key expression (telemetry-like nodes)."""

@@ -43,6 +43,12 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.limits import (
+    check_constraint,
+    check_joint_state,
+    check_setpoint,
+    check_wrench,
+)
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from se3 import ConstraintLine
@@ -111,10 +117,10 @@ class ControllerNode(Node):
         self._work = threading.Event()
         self._k_tcp = self.key(TcpState)
         self._k_tau = self.key(TorqueCommand)
-        self.subscribe(Wrench, self._on_wrench)
-        self.subscribe(JointState, self._on_state)
-        self.subscribe(Setpoint, self._on_setpoint)
-        self.subscribe(ConstraintEstimate, self._on_constraint)
+        self.subscribe(Wrench, self._on_wrench, check_wrench)
+        self.subscribe(JointState, self._on_state, check_joint_state)
+        self.subscribe(Setpoint, self._on_setpoint, check_setpoint)
+        self.subscribe(ConstraintEstimate, self._on_constraint, check_constraint)
         self.subscribe(ControllerMode, self._on_mode)
 
     # ---- inputs ------------------------------------------------------------------

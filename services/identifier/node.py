@@ -33,6 +33,7 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.limits import check_tcp, check_wrench
 from screwrail.runtime.node import Node, serve
 from services.identifier.estimate import ConstraintEstimate as CoreEstimate
 from services.identifier.identify import IdentificationError, identify
@@ -187,8 +188,8 @@ class IdentifierNode(Node):
         self._identify_prev = False
         self._since_fit = 0
         self._k = self.key(ConstraintEstimate)
-        self.subscribe(Wrench, self._on_wrench)
-        self.subscribe(TcpState, self._on_tcp)
+        self.subscribe(Wrench, self._on_wrench, check_wrench)
+        self.subscribe(TcpState, self._on_tcp, check_tcp)
         self.subscribe(OperatorCommand, self._on_command)
 
     def _on_wrench(self, msg: Wrench) -> None:

@@ -39,6 +39,7 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import pose_matrix, pose_msg
+from screwrail.runtime.limits import check_tcp
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.operator_bridge.mapping import (
@@ -123,7 +124,7 @@ class BridgeNode(Node):
             ServerConfig(host=bcfg.host, port=bcfg.port),
             clock=self._clock,
         )
-        self.subscribe(TcpState, self._on_tcp)
+        self.subscribe(TcpState, self._on_tcp, check_tcp)
         self.subscribe(HapticFeedback, self._on_haptic)
         self.subscribe(SafetyEvent, self._on_event)
         self.subscribe(ControllerMode, self._on_mode)

@@ -18,6 +18,7 @@ from schemas import ConstraintEstimate, OperatorCommand, Setpoint
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg
+from screwrail.runtime.limits import check_constraint, check_operator_command
 from screwrail.runtime.node import Node, serve
 from se3 import ConstraintLine
 from services.reshaper import OperatorInput, ReshapedSetpoint, Reshaper, ReshaperError
@@ -73,8 +74,8 @@ class ReshaperNode(Node):
         self._queue: list[OperatorCommand] = []
         self.identify_wait_s = IDENTIFY_WAIT_S
         self._k = self.key(Setpoint)
-        self.subscribe(OperatorCommand, self._on_command)
-        self.subscribe(ConstraintEstimate, self._on_constraint)
+        self.subscribe(OperatorCommand, self._on_command, check_operator_command)
+        self.subscribe(ConstraintEstimate, self._on_constraint, check_constraint)
 
     def _on_constraint(self, msg: ConstraintEstimate) -> None:
         try:

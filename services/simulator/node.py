@@ -43,6 +43,7 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_msg, vec
+from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
@@ -86,12 +87,13 @@ class SimulatorNode(Node):
         self._cmd: TorqueCommand | None = None  # newest command received
         self._cmd_new = False  # newest not applied yet
         self._last_answer = -1  # newest answers_state_seq received
+        self._published_k = -1  # newest state seq published
         self._re_enable = False
         self._k_state_seq = self.key(JointState)
         self._k_wrench = self.key(Wrench)
         self._k_truth = self.key(SimGroundTruth)
         self._k_event = self.key(SafetyEvent)
-        self.subscribe(TorqueCommand, self._on_command)
+        self.subscribe(TorqueCommand, self._on_command, check_torque)
         self.subscribe(ControllerMode, self._on_mode)
         self._present: set[str] = set()
         self.bus.subscribe(f"screwrail/{cfg.robot}/stats/*", self._on_stats)
@@ -106,6 +108,11 @@ class SimulatorNode(Node):
         with self._cond:
             # ordered by the state they answer (our own counter), never by the sender's seq:
             # a restarted controller's seq starts again at 0
+            if msg.answers_state_seq > self._published_k:
+                # answers a state we never published: not a real answer (would otherwise
+                # lock every honest command out as "older")
+                self.count("commands_future")
+                return
             if msg.answers_state_seq < self._last_answer:
                 self.count("commands_out_of_order")
                 return
@@ -151,6 +158,8 @@ class SimulatorNode(Node):
 
     # ---- outputs -------------------------------------------------------------------
     def _publish_state(self, state: JointStateSample, wrench: WrenchSample, status: str) -> None:
+        with self._cond:
+            self._published_k = max(self._published_k, state.seq)
         self.bus.publish(
             self._k_wrench,
             Wrench(

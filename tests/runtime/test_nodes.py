@@ -100,6 +100,7 @@ def test_simulator_accepts_a_restarted_controllers_commands() -> None:
     sim = SimulatorNode(NodeConfig("simulator"), bus, SimNodeConfig(scenario="hold"))
     key = key_for(TorqueCommand, R)
     tau = (0.0,) * 6
+    sim._published_k = 10  # as if states 0..10 had been published
     bus.publish(key, TorqueCommand(seq=500, stamp=0.0, tau=tau, answers_state_seq=5))
     bus.publish(key, TorqueCommand(seq=0, stamp=0.0, tau=tau, answers_state_seq=6))
     assert sim._cmd is not None and sim._cmd.answers_state_seq == 6
@@ -136,3 +137,26 @@ def test_reshaper_follows_a_restarted_bridge() -> None:
     assert node.counter("source_restarts") == 1
     assert sps[-1].answers_command_seq == 59
     assert abs(sps[-1].pose_des.position[0] - (T[0, 3] + 0.01)) < 1e-9  # follows the new stream
+
+
+def test_simulator_refuses_future_answers_and_out_of_range_torques() -> None:
+    bus = InMemoryBus()
+    sim = SimulatorNode(NodeConfig("simulator"), bus, SimNodeConfig(scenario="hold"))
+    key = key_for(TorqueCommand, R)
+    sim._publish_state(sim._state, sim._wrench, "ok")  # state 0 is out
+    bus.publish(key, TorqueCommand(seq=9, stamp=0.0, tau=(0.0,) * 6, answers_state_seq=10**6))
+    assert sim._cmd is None and sim.counter("commands_future") == 1
+    huge = (1e6, 0.0, 0.0, 0.0, 0.0, 0.0)
+    bus.publish(key, TorqueCommand(seq=10, stamp=0.0, tau=huge, answers_state_seq=0))
+    assert sim._cmd is None and sim.counter("rejected.out_of_range") == 1
+    bus.publish(key, TorqueCommand(seq=0, stamp=0.0, tau=(1.0,) * 6, answers_state_seq=0))
+    assert sim._cmd is not None and sim._cmd.answers_state_seq == 0  # honest answer accepted
+
+
+def test_controller_refuses_a_setpoint_beyond_reach() -> None:
+    bus = InMemoryBus()
+    node = ControllerNode(NodeConfig("controller"), bus, ControllerNodeConfig(tick_every=20))
+    T = np.eye(4)
+    T[:3, 3] = (1e6, 0.0, 0.0)
+    bus.publish(key_for(Setpoint, R), setpoint(0.0, T))
+    assert node.counter("rejected.out_of_range") == 1 and node.counter("setpoints") == 0
