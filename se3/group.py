@@ -30,6 +30,14 @@ Array = NDArray[np.float64]
 
 COMPLEX_STEP = 1e-30  # complex-step size for dexp_dot: exact to round-off, no cancellation
 PIN_LOG_MAX_ANGLE = np.pi - 1e-3  # [rad] single-element dexp_inv via Pinocchio's Jlog6 below this
+# Pinocchio 4.1's Jexp6/Jlog6 lose accuracy at small angles (measured: 1.8e-6 absolute error
+# at |w| = 5e-4 rad, 3e-8 at 1e-3, 8e-11 at 1e-2, against the series oracle); below this
+# angle single elements take the numpy closed form, which is accurate to 1e-15 everywhere.
+PIN_JACOBIAN_MIN_ANGLE = 0.05  # [rad]
+# dexp_dot by central differences of Pinocchio's Jexp6 above this angle (measured error
+# <= 1.3e-8 at 0.1 rad, ~2e-10 beyond 0.5 rad); exact complex step below.
+PIN_DEXP_DOT_MIN_ANGLE = 0.1  # [rad]
+DEXP_DOT_STEP = 1e-5
 PIN_LOOP_MAX_STACK = 64  # stacks up to this size: a loop over Pinocchio beats numpy's overhead
 
 
@@ -146,7 +154,7 @@ def dexp(xi: ArrayLike) -> Array:
     """dexp_xi = sum_k ad_xi^k/(k+1)! (6x6), closed form [[J, Q], [0, J]] (eqs. 19, 22)."""
     xi = np.asarray(xi)
     xi = xi.astype(np.result_type(xi, np.float64))
-    if _single_real(xi, (6,)):
+    if _single_real(xi, (6,)) and np.linalg.norm(xi[3:]) >= PIN_JACOBIAN_MIN_ANGLE:
         return np.array(pin.Jexp6(pin.Motion(-xi)))  # Jexp6(x) = dexp_{-x}
     J = so3_dexp(xi[..., 3:])
     out = np.zeros(xi.shape[:-1] + (6, 6), dtype=J.dtype)
@@ -159,7 +167,8 @@ def dexp(xi: ArrayLike) -> Array:
 def dexp_inv(xi: ArrayLike) -> Array:
     """dexp_xi^{-1} = [[J^-1, -J^-1 Q J^-1], [0, J^-1]] (eq. 19)."""
     xi = np.asarray(xi, dtype=np.float64)
-    if _single_real(xi, (6,)) and np.linalg.norm(xi[3:]) < PIN_LOG_MAX_ANGLE:
+    angle = float(np.linalg.norm(xi[3:])) if xi.shape == (6,) else 0.0
+    if _single_real(xi, (6,)) and PIN_JACOBIAN_MIN_ANGLE <= angle < PIN_LOG_MAX_ANGLE:
         return np.array(pin.Jlog6(pin.exp6(pin.Motion(-xi))))  # Jlog6(exp x) = dexp_{-x}^-1
     Jinv = so3_dexp_inv(xi[..., 3:])
     out = np.zeros(xi.shape[:-1] + (6, 6))
@@ -172,11 +181,17 @@ def dexp_inv(xi: ArrayLike) -> Array:
 def dexp_dot(xi: ArrayLike, xi_dot: ArrayLike) -> Array:
     """d/dt dexp_{xi(t)} for xi moving at xi_dot (eq. 22 uses dexp_dot(-lam, -lam_dot)).
 
-    Computed by complex-step differentiation of the closed-form `dexp`, which is
-    analytic in xi: exact to round-off, one complex evaluation.
+    Complex-step differentiation of the closed-form `dexp`, which is analytic in xi: exact
+    to round-off. A single element whose rotation exceeds PIN_DEXP_DOT_MIN_ANGLE takes a
+    central difference of Pinocchio's Jexp6 instead (10x faster, error <= 1.3e-8).
     """
     xi = np.asarray(xi, dtype=np.float64)
     xi_dot = np.asarray(xi_dot, dtype=np.float64)
+    if xi.shape == (6,) and np.linalg.norm(xi[3:]) >= PIN_DEXP_DOT_MIN_ANGLE:
+        h = DEXP_DOT_STEP / max(1.0, float(np.linalg.norm(xi_dot)))
+        plus = pin.Jexp6(pin.Motion(-(xi + h * xi_dot)))
+        minus = pin.Jexp6(pin.Motion(-(xi - h * xi_dot)))
+        return np.asarray((plus - minus) / (2 * h))
     return np.imag(dexp(xi + 1j * COMPLEX_STEP * xi_dot)) / COMPLEX_STEP
 
 

@@ -10,7 +10,8 @@ import scipy.linalg as sl
 import se3
 
 RNG_SEED = 7
-CORNER_ANGLES = [0.0, 1e-12, 1e-8, 1e-4, 0.019, 0.021, 1.0, np.pi - 1e-6]
+CORNER_ANGLES = [0.0, 1e-12, 1e-8, 1e-4, 5e-4, 1e-3, 0.019, 0.021, 0.049, 0.051, 0.099, 0.101,
+                 1.0, np.pi - 1e-6]
 
 
 def random_twists(n: int, seed: int = RNG_SEED, max_angle: float = 3.0) -> np.ndarray:
@@ -93,11 +94,28 @@ def test_dexp_equals_series_and_pinocchio(xi: np.ndarray) -> None:
     for D in both_paths(se3.dexp, xi):
         assert np.all(np.isfinite(D))
         np.testing.assert_allclose(D, series_dexp(xi), atol=1e-12)
-        # ARCHITECTURE.md: pin.Jexp6(x) = dexp_{-x}, pin.Jlog6(exp x) = dexp_{-x}^{-1}.
-        np.testing.assert_allclose(pin.Jexp6(pin.Motion(-xi)), D, atol=1e-12)
-    if np.linalg.norm(xi[3:]) < np.pi - 1e-3:
+    # ARCHITECTURE.md: pin.Jexp6(x) = dexp_{-x}, pin.Jlog6(exp x) = dexp_{-x}^{-1}; Pinocchio
+    # 4.1 loses accuracy below ~0.05 rad (see se3.group.PIN_JACOBIAN_MIN_ANGLE).
+    angle = np.linalg.norm(xi[3:])
+    if angle >= 0.05:
+        np.testing.assert_allclose(pin.Jexp6(pin.Motion(-xi)), series_dexp(xi), atol=1e-12)
+    if 0.05 <= angle < np.pi - 1e-3:
         for Dinv in both_paths(se3.dexp_inv, xi):
             np.testing.assert_allclose(pin.Jlog6(pin.SE3(se3.exp(-xi))), Dinv, atol=1e-8)
+    for Dinv in both_paths(se3.dexp_inv, xi):
+        np.testing.assert_allclose(Dinv, np.linalg.inv(series_dexp(xi)), atol=1e-10)
+
+
+def test_pinocchio_jacobians_are_inaccurate_at_small_angles() -> None:
+    """Why se3 does not hand small angles to Pinocchio: Jexp6 errs by > 1e-7 at 5e-4 rad."""
+    rng = np.random.default_rng(2)
+    worst = 0.0
+    for _ in range(20):
+        xi = rng.normal(size=6)
+        xi[3:] *= 5e-4 / np.linalg.norm(xi[3:])
+        worst = max(worst, float(np.abs(pin.Jexp6(pin.Motion(-xi)) - series_dexp(xi)).max()))
+        np.testing.assert_allclose(se3.dexp(xi), series_dexp(xi), atol=1e-14)
+    assert worst > 1e-7
 
 
 @pytest.mark.parametrize("xi", ALL_TWISTS)
@@ -119,6 +137,9 @@ def test_dexp_dot_matches_central_differences(xi: np.ndarray) -> None:
     analytic = se3.dexp_dot(xi, xi_dot)
     assert np.all(np.isfinite(analytic))
     np.testing.assert_allclose(analytic, numeric, atol=1e-7)
+    # the single-element fast path agrees with the exact complex step of the stack path
+    exact = se3.dexp_dot(xi[None], xi_dot[None])[0]
+    np.testing.assert_allclose(analytic, exact, atol=5e-8)
 
 
 def test_left_trivialised_derivative_of_exp() -> None:
