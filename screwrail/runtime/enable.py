@@ -1,5 +1,6 @@
 """`screwrail enable`: the supervisor's re-enable (after a watchdog trip, fault or protective
-stop). Publishes ControllerMode(enabled=true, requested_by="supervisor") a few times; the
+stop). Publishes ControllerMode(enabled=true, requested_by="re_enable": the controller keeps
+its configuration; with --mode, requested_by="supervisor" and that mode) a few times; the
 simulator re-enables at its next step if fresh commands are flowing again (watchdog rule),
 else it refuses (counted) and the request must be repeated. The operator's way is a press of
 the device's enable button (the operator bridge publishes the same message)."""
@@ -29,7 +30,9 @@ def request_enable(bus: Bus, robot: str, mode: str, seq: int, requested_by: str 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--mode", default="N1", help="controller configuration to run")
+    parser.add_argument("--mode", default=None,
+                        help="also switch the controller to this configuration (default: "
+                        "re-enable only, the configuration stays)")
     parser.add_argument("--repeat", type=int, default=5, help="requests, 0.2 s apart")
 
 
@@ -38,7 +41,10 @@ def run(args: argparse.Namespace) -> int:
     with cfg.open_bus() as bus:
         time.sleep(0.5)  # let the subscription interest reach us through the router
         for i in range(args.repeat):
-            request_enable(bus, cfg.robot, args.mode, i)
+            if args.mode is None:
+                request_enable(bus, cfg.robot, "hold", i, requested_by="re_enable")
+            else:
+                request_enable(bus, cfg.robot, args.mode, i)
             time.sleep(0.2)
     log.info("re-enable requested %d times (mode %s)", args.repeat, args.mode)
     return 0

@@ -58,6 +58,8 @@ from services.controller.records import ControllerError, ControlSetpoint, RobotS
 log = logging.getLogger(__name__)
 
 SERVICE = "controller"
+RE_ENABLE_ONLY = ("operator", "re_enable")
+"""ControllerMode requesters whose enabled=true is a re-enable, not a mode change."""
 DT = 1e-3
 WRENCH_BUFFER = 64
 
@@ -114,6 +116,7 @@ class ControllerNode(Node):
         self._line: ConstraintLine | None = None
         self._mode: str | None = None
         self._haptic = False
+        self._run_mode = self.core.mode if self.core.mode != "hold" else node_cfg.mode
         self._work = threading.Event()
         self._k_tcp = self.key(TcpState)
         self._k_tau = self.key(TorqueCommand)
@@ -188,9 +191,18 @@ class ControllerNode(Node):
                      msg.seq, msg.stamp, self._last_k)
 
     def _on_mode(self, msg: ControllerMode) -> None:
+        """enabled=false -> hold; enabled=true from a re-enable-only requester (the
+        operator's enable press, `screwrail enable` without --mode) changes nothing here
+        (the simulator re-enables); otherwise the named configuration is switched to."""
         with self._lock:
-            self._mode = msg.mode if msg.enabled else "hold"
             self.count("mode_requests")
+            if not msg.enabled:
+                self._mode = "hold"
+            elif msg.requested_by in RE_ENABLE_ONLY:
+                if self.core.mode == "hold" or self._mode == "hold":
+                    self._mode = self._run_mode  # leave a requested hold
+            else:
+                self._mode = self._run_mode = msg.mode
 
     def _now(self) -> float:
         return float(self._clock())  # type: ignore[operator]

@@ -27,6 +27,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
+from typing import get_args
 
 from schemas import (
     Buttons,
@@ -36,6 +37,7 @@ from schemas import (
     SafetyEvent,
     TcpState,
 )
+from schemas.supervision import ModeName
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import pose_matrix, pose_msg
@@ -57,6 +59,8 @@ SERVICE = "operator_bridge"
 CLOCK_TYPE = "clock"
 DT = 1e-3
 NEEDS_RE_ENABLE = ("watchdog_trip", "fault", "protective_stop")
+MODE_NAMES = get_args(ModeName)
+"""The controller ignores the mode of an operator's re-enable; it must only be valid."""
 
 
 def clock_line(tick: int, t: float) -> bytes:
@@ -208,7 +212,8 @@ class BridgeNode(Node):
         self.bus.publish(
             k,
             ControllerMode(
-                seq=self.next_seq(k), stamp=t, mode=self._mode,  # type: ignore[arg-type]
+                seq=self.next_seq(k), stamp=t,
+                mode=self._mode if self._mode in MODE_NAMES else "hold",  # type: ignore[arg-type]
                 enabled=True, requested_by="operator",
             ),
         )
