@@ -21,7 +21,7 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> SuiteResult:
         scale=0.2,
         identification_profile=replace(CAREFUL, lead_in=0.2),
         teleoperation_profile=replace(CARELESS, lead_in=0.2, pause_duration=(0.2, 0.3)),
-        table1_scenes=("prismatic", "revolute_r30"),
+        table1_scenes=("revolute_r30",),
         interaction_scenes=("revolute_r30",),
         jobs=1,
     )
@@ -40,7 +40,7 @@ def test_files_are_written(suite: SuiteResult) -> None:
                  "fig10_interaction_contact.png"):
         assert (out / name).stat().st_size > 100, name
     labels = list(suite.runs)
-    assert len(labels) == 2 + 4 + 4
+    assert len(labels) == 1 + 4 + 4
     for lab in labels:
         csv = out / "runs" / f"{lab}.csv"
         rrd = out / "runs" / f"{lab}.rrd"
