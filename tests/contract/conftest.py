@@ -6,10 +6,9 @@ the environment variables that select the driver under test."""
 from __future__ import annotations
 
 import itertools
-import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,13 +17,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from contract_harness import (  # noqa: E402
     WAIT_S,
+    Driver,
     DriverClient,
     DriverConfig,
+    DriverFactory,
     DriverSettings,
     router_process,
     start,
     stop,
-    tail,
 )
 
 from screwrail.bus import ZenohBus  # noqa: E402
@@ -32,26 +32,6 @@ from screwrail.bus import ZenohBus  # noqa: E402
 _ids = itertools.count()
 STARTUP_S = 3 * WAIT_S
 """Bound on a driver's start-up (imports, model building) on a loaded machine."""
-
-
-class Driver:
-    """A running driver under test with its client."""
-
-    def __init__(self, cfg: DriverConfig, proc: subprocess.Popen[bytes], client: DriverClient,
-                 log_path: Path, settings: DriverSettings) -> None:
-        self.cfg = cfg
-        self.proc = proc
-        self.client = client
-        self.log_path = log_path
-        self.settings = settings
-
-    @property
-    def n(self) -> int:
-        """The watchdog's N the driver was started with."""
-        return self.settings.watchdog_steps
-
-    def log_tail(self) -> str:
-        return tail(self.log_path)
 
 
 @pytest.fixture(scope="session")
@@ -69,9 +49,6 @@ def router(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 def bus(router: str) -> Iterator[ZenohBus]:
     with ZenohBus.connect(router) as b:
         yield b
-
-
-DriverFactory = Callable[[DriverConfig], Driver]
 
 
 @pytest.fixture(scope="session")

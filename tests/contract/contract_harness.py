@@ -45,7 +45,6 @@ from schemas import (
     SafetyEvent,
     TorqueCommand,
     Wrench,
-    encode,
     key_for,
 )
 from screwrail.bus import ZenohBus
@@ -448,8 +447,28 @@ def raw_command(**fields: object) -> bytes:
     return json.dumps(base, allow_nan=True).encode()
 
 
-def valid_command_bytes(cmd: TorqueCommand) -> bytes:
-    return encode(cmd)
+class Driver:
+    """A running driver under test with its client."""
+
+    def __init__(self, cfg: DriverConfig, proc: subprocess.Popen[bytes], client: DriverClient,
+                 log_path: Path, settings: DriverSettings) -> None:
+        self.cfg = cfg
+        self.proc = proc
+        self.client = client
+        self.log_path = log_path
+        self.settings = settings
+
+    @property
+    def n(self) -> int:
+        """The watchdog's N the driver was started with."""
+        return self.settings.watchdog_steps
+
+    def log_tail(self) -> str:
+        return tail(self.log_path)
+
+
+DriverFactory = Callable[[DriverConfig], Driver]
+"""`drivers(cfg)`: the running driver of a configuration (the `drivers` fixture)."""
 
 
 # ---- driver configurations used by the tests ---------------------------------------------

@@ -6,8 +6,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from conftest import DriverFactory
-from contract_harness import CONTRACT_COUNTERS, LOCKSTEP_FREE, PHYSICAL_FREE, ModelLaws
+from contract_harness import (
+    CONTRACT_COUNTERS,
+    LOCKSTEP_FREE,
+    PHYSICAL_FREE,
+    DriverFactory,
+    ModelLaws,
+)
 
 
 def test_node_stats_carry_the_contract_counters(drivers: DriverFactory) -> None:
@@ -59,9 +64,12 @@ def test_torque_clipping_counted(drivers: DriverFactory) -> None:
     st = c.wait_seq(p)
     before = c.fresh_counters()
     tau = laws.hold(st)
-    tau[5] = 10.0 * indy7.TORQUE_LIMITS[5]  # one step only: the wrist roll barely turns
+    tau[5] = 1.5 * indy7.TORQUE_LIMITS[5]  # one step only: the wrist roll barely turns
     c.send(tau, p)
-    nxt = c.wait_seq(p + 1)
+    nxt = c.wait(lambda: c.by_seq.get(p + 1), (
+        f"state {p + 1}: a command with tau[5] = {tau[5]} N m (limit "
+        f"{indy7.TORQUE_LIMITS[5]}) was not applied clipped (contract: the driver clips each "
+        "joint to its limit and counts it); rejected instead?"), timeout=10.0)
     c.run_law(laws.hold, 100)
     after = c.fresh_counters()
     assert abs(nxt.tau_measured[5] - indy7.TORQUE_LIMITS[5]) < 1e-9, nxt.tau_measured

@@ -8,10 +8,10 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-from conftest import DriverFactory
 from contract_harness import (
     LOCKSTEP_FREE,
     DriverClient,
+    DriverFactory,
     ModelLaws,
     raw_command,
     same_torque,

@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import DriverFactory
-from contract_harness import PHYSICAL_FREE, STATUSES, ModelLaws
+from contract_harness import PHYSICAL_FREE, STATUSES, DriverFactory, ModelLaws
 
 from robots import indy7
 

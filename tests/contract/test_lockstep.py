@@ -6,11 +6,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from conftest import DriverFactory
 from contract_harness import (
     LOCKSTEP_FREE,
     LOCKSTEP_UNKNOWN_SEQ,
     DriverClient,
+    DriverFactory,
     ModelLaws,
     same_torque,
 )

@@ -4,11 +4,11 @@ safe hold, status fault; recovery needs fresh answers again AND an explicit re-e
 from __future__ import annotations
 
 import numpy as np
-from conftest import DriverFactory
 from contract_harness import (
     HOLD_DAMPING,
     LOCKSTEP_FAULT,
     DriverClient,
+    DriverFactory,
     ModelLaws,
     re_enable,
     same_torque,

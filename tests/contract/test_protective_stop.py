@@ -5,8 +5,7 @@ re-enable (ControllerMode enabled=true on controller/mode) releases it."""
 from __future__ import annotations
 
 import numpy as np
-from conftest import DriverFactory
-from contract_harness import PHYSICAL_PSTOP, ModelLaws, re_enable, same_torque
+from contract_harness import PHYSICAL_PSTOP, DriverFactory, ModelLaws, re_enable, same_torque
 
 PUSH_N = 160.0  # ramped: crosses the 100 N limit part-way
 FORCE_LIMIT_N = 100.0

@@ -4,8 +4,7 @@ g(q) holds the arm, commanding zero lets it fall the way gravity pulls."""
 from __future__ import annotations
 
 import numpy as np
-from conftest import DriverFactory
-from contract_harness import PHYSICAL_FREE, ModelLaws
+from contract_harness import PHYSICAL_FREE, DriverFactory, ModelLaws
 
 STEPS = 200
 HOLD_DRIFT_RAD = 0.01

@@ -15,12 +15,13 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from conftest import Driver, DriverFactory
 from contract_harness import (
     HOLD_DAMPING,
     REALTIME_STALL,
     REALTIME_WATCHDOG,
+    Driver,
     DriverClient,
+    DriverFactory,
     ModelLaws,
     re_enable,
     same_torque,

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import DriverFactory
-from contract_harness import PHYSICAL_ATTACHED, DriverClient, ModelLaws
+from contract_harness import PHYSICAL_ATTACHED, DriverClient, DriverFactory, ModelLaws
 
 PUSH_N = 60.0
 """Below the 100 N protective limit with the rest reading and the ramp's overshoot."""
