@@ -109,3 +109,19 @@ def test_spec_validation() -> None:
     with pytest.raises(ValueError, match="FIXED needs"):
         RunSpec("door_free", "N3", EmulatedSource(task, CARELESS), 1.0,
                 constraint_source=ConstraintSource.FIXED)
+
+
+def test_haptic_warning_reaches_the_emulated_operator() -> None:
+    """A fast careless door opening under C1 passes 30 N: the warning goes back to the
+    operator, who stops (haptic_wait) after its reaction delay; a replay cannot react."""
+    task = task_for_scene("revolute_r30", duration=1.0, travel=1.0)
+    prof = replace(CARELESS, lead_in=0.2, pauses=0, haptic_wait=0.5)
+    tr = run(RunSpec("revolute_r30", "C1", EmulatedSource(task, prof, 2), duration=4.0,
+                     tail=0.2))
+    assert tr.counters.haptic_warnings >= 1
+    assert tr.counters.haptics_delivered == tr.counters.haptic_warnings
+    t_warn = next(e.t for e in tr.events if e.kind == "haptic_warning")
+    waits = [t for t, ph in zip(tr.tick_t, tr.phase, strict=True) if ph == "haptic_wait"]
+    assert waits and waits[0] >= t_warn + prof.reaction_delay - 0.02
+    rep = run(replace(RunSpec("revolute_r30", "C1", replay_of(tr), float(tr.t[-1]) + 1e-6)))
+    assert rep.counters.haptics_delivered == 0

@@ -91,3 +91,18 @@ def test_cli_registers_the_experiment_command() -> None:
 def test_cli_main_needs_an_experiment() -> None:
     with pytest.raises(SystemExit):
         main([])
+
+
+def test_recordings_verify_with_the_rerun_cli(suite: SuiteResult) -> None:
+    import shutil
+    import subprocess
+    import sys
+
+    rerun = Path(sys.executable).parent / "rerun"
+    exe = str(rerun) if rerun.exists() else shutil.which("rerun")
+    if exe is None:
+        pytest.skip("no rerun CLI in this environment")
+    rrd = suite.out_dir / "runs" / "free_N3.rrd"
+    done = subprocess.run([exe, "rrd", "verify", str(rrd)], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
