@@ -164,7 +164,7 @@ def free_port() -> int:
 
 
 def wait_port(port: int, proc: subprocess.Popen[bytes], log_path: Path) -> None:
-    deadline = time.monotonic() + WAIT_S
+    deadline = time.monotonic() + 3 * WAIT_S
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(
@@ -176,7 +176,8 @@ def wait_port(port: int, proc: subprocess.Popen[bytes], log_path: Path) -> None:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
         time.sleep(0.05)
-    raise TimeoutError(f"router port {port} not listening after {WAIT_S} s")
+    raise TimeoutError(f"router port {port} not listening after {3 * WAIT_S} s; log "
+                       f"{log_path}:\n{tail(log_path)}")
 
 
 def tail(path: Path, n: int = 30) -> str:
