@@ -29,6 +29,7 @@ from schemas import (
     NodeStats,
     SafetyEvent,
     SimGroundTruth,
+    TcpState,
     TorqueCommand,
     Wrench,
     all_keys_for,
@@ -41,6 +42,8 @@ log = logging.getLogger(__name__)
 
 NEEDS_RE_ENABLE = ("protective_stop", "fault", "watchdog_trip")
 RE_ENABLE_RETRY_S = 0.5
+TICK_EVERY = 20  # lock-step operator tick [steps] (compose SCREWRAIL_TICK_EVERY)
+TELEMETRY_EVERY = 10  # 1 kHz streams -> 100 Hz into the recording
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,8 @@ class PhaseData:
     events: list[EventRecord] = field(default_factory=list)
     estimates: list[ConstraintEstimate] = field(default_factory=list)
     stats: dict[str, dict[str, int]] = field(default_factory=dict)
-    state_to_torque_ms: list[float] = field(default_factory=list)
+    state_to_torque_ms: list[float] = field(default_factory=list)  # controller only
+    tick_state_to_torque_ms: list[float] = field(default_factory=list)  # + the 50 Hz chain
     state_period_ms: list[float] = field(default_factory=list)
     last_state_seq: int = -1
     last_stamp: float = 0.0
@@ -105,7 +109,7 @@ class Observer:
             self._collect(msg, now)
         if isinstance(msg, JointState):
             self._maybe_re_enable(msg.stamp)
-        if self.telemetry is not None:
+        if self.telemetry is not None and _keep_for_telemetry(msg):
             stamp = self.phase.last_stamp if isinstance(msg, NodeStats) else msg.stamp
             with self.tel_lock:
                 self.telemetry.stream.set_time("demo_time", duration=self.time_offset + stamp)
@@ -128,8 +132,11 @@ class Observer:
                 ph.statuses[msg.status] = ph.statuses.get(msg.status, 0) + 1
         elif isinstance(msg, TorqueCommand):
             t0 = self._state_rx.pop(msg.answers_state_seq, None)
-            if t0 is not None:
-                ph.state_to_torque_ms.append((now - t0) * 1e3)
+            k = msg.answers_state_seq
+            if t0 is not None and k > 0:  # state 0 waits for the operator to connect
+                ms = (now - t0) * 1e3
+                (ph.tick_state_to_torque_ms if k % TICK_EVERY == 0
+                 else ph.state_to_torque_ms).append(ms)
         elif isinstance(msg, Wrench):
             f = float(np.linalg.norm(msg.force))
             n = float(np.linalg.norm(msg.torque))
@@ -185,6 +192,18 @@ class Observer:
                     return False
                 self.stats_seen.wait(min(left, 0.5))
         return True
+
+
+def _keep_for_telemetry(msg: Message) -> bool:
+    """Every TELEMETRY_EVERY-th state of the 1 kHz streams (the telemetry core decimates
+    further; the peaks and latencies above use every message)."""
+    if isinstance(msg, JointState):
+        return msg.seq % TELEMETRY_EVERY == 0
+    if isinstance(msg, Wrench):
+        return msg.state_seq % TELEMETRY_EVERY == 0
+    if isinstance(msg, (TcpState, TorqueCommand)):
+        return msg.answers_state_seq % TELEMETRY_EVERY == 0
+    return True
 
 
 def log_phase(telemetry: Telemetry | None, tel_lock: threading.Lock, name: str,

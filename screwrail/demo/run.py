@@ -52,8 +52,8 @@ IDENTIFY_SCENARIO = "demo_identify"
 CARELESS_SCENARIO = "demo_careless"
 TAIL_S = 0.5  # [s] simulated, after the operator finished / the estimate arrived
 RE_ENABLE_AFTER_S = 2.0  # [s] simulated, as the experiments' operator
-STARTUP_TIMEOUT_S = 120.0
-PHASE_WALL_LIMIT_S = 90.0
+STARTUP_TIMEOUT_S = 300.0  # [s] wall: the shared machines are slow to start 6 processes
+PHASE_WALL_LIMIT_S = 900.0
 CORE_SERVICES = ("simulator", "controller", "reshaper", "operator_bridge")
 
 

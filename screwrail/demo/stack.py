@@ -13,7 +13,8 @@ from typing import Self
 
 from screwrail.bus import ZenohBus
 from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT
-from screwrail.runtime.launcher import build
+from screwrail.runtime.compose import services as compose_services
+from screwrail.runtime.launcher import process_specs, stack_variables
 from screwrail.runtime.supervisor import Supervisor, SupervisorReport
 
 log = logging.getLogger(__name__)
@@ -32,7 +33,13 @@ class Stack:
             scenario=scenario, clock=clock, record=None, duration=None, steps=0, seed=seed,
             mode=mode, port=0, operator_port=0, compose_file=COMPOSE_FILE, without=list(without),
         )
-        procs, self.variables = build(self.args)
+        self.variables = stack_variables(self.args)
+        # the simulator waits for these before its first step; the compose default lists every
+        # service, so a run --without one of them must say so (else the simulator waits)
+        waits = ("controller", "reshaper", "identifier", "operator_bridge")
+        self.variables["SIM_WAIT_FOR"] = ",".join(s for s in waits if s not in without)
+        specs = compose_services(self.variables, (), path=self.args.compose_file)
+        procs = process_specs(specs, self.variables, tuple(without))
         self.services = tuple(p.name for p in procs)
         self.supervisor = Supervisor(procs, cwd=str(REPO_ROOT))
         self.report: SupervisorReport | None = None

@@ -86,6 +86,7 @@ def phase_summary(d: PhaseData, wall_s: float, restarts: dict[str, int],
         "door_angle_end_deg": None if d.door_angle is None else math.degrees(d.door_angle),
         "joint_status_counts": dict(d.statuses),
         "latency_state_to_torque_ms": _pct(d.state_to_torque_ms),
+        "latency_tick_state_to_torque_ms": _pct(d.tick_state_to_torque_ms),
         "state_period_ms": _pct(d.state_period_ms),
         "bus_rejected": rejected,
         "service_restarts": restarts,
@@ -109,22 +110,30 @@ def text(summary: dict[str, Any]) -> str:
         f"{_f(s['pitch_m_per_rad'], '.5f')} m/rad (true {_f(s['pitch_true_m_per_rad'], '.5f')})"
         f" -> {'within' if s['within_tolerance'] else 'NOT within'} 1 deg / 5 mm",
         "phase      sim[s]  steps/s  |f|peak[N] |f|rms[N] |n|peak[Nm] prot.stops haptic "
-        "wd.trips faults re-enabled  state->torque p50/p99/max [ms]",
+        "wd.trips faults re-enabled",
     ]
     for name, p in summary["phases"].items():
-        lat = p["latency_state_to_torque_ms"]
         lines.append(
             f"{name:9s} {p['simulated_s']:7.2f} {_f(p['steps_per_s'], '8.0f')} "
             f"{p['force_peak_N']:10.1f} {p['force_rms_N']:9.1f} {p['moment_peak_Nm']:11.2f} "
             f"{p['protective_stops']:10d} {p['haptic_warnings']:6d} {p['watchdog_trips']:8d} "
-            f"{p['faults']:6d} {p['re_enabled']:10d}  {_f(lat['p50'], '.2f')}/"
-            f"{_f(lat['p99'], '.2f')}/{_f(lat['max'], '.1f')}")
+            f"{p['faults']:6d} {p['re_enabled']:10d}")
+    lines.append("latency at the orchestrator, p50/p99/max [ms]: state -> torque (controller) | "
+                 "tick state -> torque (bridge, operator, reshaper, controller) | step period")
+    for name, p in summary["phases"].items():
+        lines.append(f"  {name:9s} " + " | ".join(
+            _lat(p[k]) for k in ("latency_state_to_torque_ms", "latency_tick_state_to_torque_ms",
+                                 "state_period_ms")))
     c = summary["comparison"]
     lines.append(f"C4 vs C3: peak contact force {c['force_peak_C4_N']:.1f} N vs "
                  f"{c['force_peak_C3_N']:.1f} N; protective stops {c['protective_stops_C4']} vs "
                  f"{c['protective_stops_C3']}")
     lines.append(f"wrote {summary['files']['summary']} and {summary['files']['recording']}")
     return "\n".join(lines)
+
+
+def _lat(p: dict[str, Any]) -> str:
+    return f"{_f(p['p50'], '.2f')}/{_f(p['p99'], '.2f')}/{_f(p['max'], '.1f')}"
 
 
 def _f(v: float | None, fmt: str) -> str:
