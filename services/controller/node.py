@@ -34,6 +34,7 @@ from schemas import (
     ControllerMode,
     HapticFeedback,
     JointState,
+    OperatorCommand,
     SafetyEvent,
     Setpoint,
     TcpState,
@@ -62,6 +63,7 @@ RE_ENABLE_ONLY = ("operator", "re_enable")
 """ControllerMode requesters whose enabled=true is a re-enable, not a mode change."""
 DT = 1e-3
 WRENCH_BUFFER = 64
+ESTIMATE_WAIT_S = 10.0  # [s] lock-step: longest wait for an identification's estimate
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,10 @@ class ControllerNode(Node):
         self._line: ConstraintLine | None = None
         self._mode: str | None = None
         self._haptic = False
+        self._identify_prev = False
+        self._awaited: set[int] = set()  # lock-step: ticks whose identification ended
+        self._estimates_seen: set[int] = set()  # ticks (stamps) of the estimates received
+        self._estimate_wait_since: tuple[int, float] | None = None
         self._run_mode = self.core.mode if self.core.mode != "hold" else node_cfg.mode
         self._work = threading.Event()
         self._k_tcp = self.key(TcpState)
@@ -125,6 +131,8 @@ class ControllerNode(Node):
         self.subscribe(Setpoint, self._on_setpoint, check_setpoint)
         self.subscribe(ConstraintEstimate, self._on_constraint, check_constraint)
         self.subscribe(ControllerMode, self._on_mode)
+        if node_cfg.tick_every > 0 and cfg.clock == "lockstep":
+            self.subscribe(OperatorCommand, self._on_operator)
 
     # ---- inputs ------------------------------------------------------------------
     def _on_wrench(self, msg: Wrench) -> None:
@@ -149,6 +157,7 @@ class ControllerNode(Node):
                 self.core.reset()
                 self._last_k, self._last_answer, self._tcp_published = -1, None, -1
                 self._pending, self._setpoints = None, {}
+                self._awaited, self._estimates_seen = set(), set()
                 self._wrenches = {s: w for s, w in self._wrenches.items() if s == 0}
             if k <= self._last_k:
                 self.count("old_states")
@@ -186,9 +195,20 @@ class ControllerNode(Node):
             return
         with self._lock:
             self._line = line
+            self._estimates_seen.add(tick_of(msg.stamp))
             self.count("constraints")
             log.info("constraint estimate seq %d (stamp %.3f) in force from the state after %d",
                      msg.seq, msg.stamp, self._last_k)
+            self._try_pending()
+
+    def _on_operator(self, msg: OperatorCommand) -> None:
+        """Lock-step: a falling identify level at tick j means an estimate stamped t_j is
+        coming; the next tick waits for it (as the reshaper does), so the line applies from
+        tick j+1 in every run whatever order the router delivers the two in."""
+        with self._lock:
+            prev, self._identify_prev = self._identify_prev, msg.buttons.identify
+            if prev and not msg.buttons.identify:
+                self._awaited.add(tick_of(msg.stamp))
 
     def _on_mode(self, msg: ControllerMode) -> None:
         """enabled=false -> hold; enabled=true from a re-enable-only requester (the
@@ -241,6 +261,9 @@ class ControllerNode(Node):
             self._publish_tcp(st)
         tick = self.node_cfg.tick_every
         if tick > 0 and self.cfg.clock == "lockstep" and k % tick == 0:
+            missing = [j for j in self._awaited if j < k and j not in self._estimates_seen]
+            if missing and not self._estimate_wait_over(k):
+                return  # an identification ended: its estimate applies from this tick on
             sp = self._setpoints.pop(k, None)
             if sp is None:
                 return  # wait for this tick's setpoint (the chain is keyed to step k)
@@ -250,6 +273,21 @@ class ControllerNode(Node):
             self._setpoint = control_setpoint(sp, self._line)
         self._pending = None
         self._answer(st, w)
+
+    def _estimate_wait_over(self, k: int) -> bool:
+        """True (give up, counted) after ESTIMATE_WAIT_S of waiting at tick k."""
+        now = time.monotonic()
+        if self._estimate_wait_since is None or self._estimate_wait_since[0] != k:
+            self._estimate_wait_since = (k, now)
+            self.count("estimates_awaited")
+            return False
+        if now - self._estimate_wait_since[1] > ESTIMATE_WAIT_S:
+            self.count("estimate_wait_timeouts")
+            log.warning("no constraint estimate for the identification that ended before "
+                        "step %d: going on without", k)
+            self._awaited.clear()
+            return True
+        return False
 
     def _publish_tcp(self, st: JointState) -> None:
         T, V = self.core.evaluator.tcp_state(vec(st.q), vec(st.dq))

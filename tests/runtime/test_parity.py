@@ -87,5 +87,5 @@ def test_lockstep_over_zenoh_equals_in_process(
     with rec.lock:
         lines = [constraint_line(e) for e in rec.estimates]
     assert len(lines) == len(ref.constraints)
-    for got, want in zip(lines, ref.constraints, strict=True):
-        assert np.array_equal(got.line, want.line) and np.array_equal(got.T0, want.T0)
+    for got, line in zip(lines, ref.constraints, strict=True):
+        assert np.array_equal(got.line, line.line) and np.array_equal(got.T0, line.T0)
