@@ -24,10 +24,11 @@ from experiments.lockstep import EmulatedSource, RunSpec, Trajectory
 from experiments.pool import Job
 from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
 from experiments.settings import IDENTIFICATION_CONTROLLER, Settings
+from screwrail.reference import PAPER_TABLE1_PATH
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.simulator.fixtures import FixtureKind
 
-PAPER_TABLE1 = Path("/work/shared/data/paper_table1.json")
+PAPER_TABLE1 = PAPER_TABLE1_PATH
 LEAD_IN_AND_TAIL = 3.0  # [s] lead-in, closing press, tail (for the progress estimate)
 
 

@@ -85,7 +85,7 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("identifier/constraint", ConstraintEstimate, ("identifier",),
             ("reshaper", "controller", "telemetry"), "on each refit"),
     KeySpec("controller/mode", ControllerMode, ("supervisor", "operator_bridge"),
-            ("controller", "telemetry"), "on change"),
+            ("controller", "simulator", "telemetry"), "on change"),
     KeySpec("events/safety", SafetyEvent, ("controller", "simulator"),
             ("operator_bridge", "telemetry", "supervisor"), "on event"),
     KeySpec("sim/ground_truth", SimGroundTruth, ("simulator",),
