@@ -6,8 +6,9 @@ A task is a screw motion of the grasped handle, in the robot base frame:
 
 with theta in metres (prismatic) or radians (revolute, helical). In T_start's body frame this
 is the straight line lambda(theta) = theta * Ad(T_start^-1) S of the paper (a line in se(3)).
-Pitch h is in m/rad (lead = 2 pi h per revolution); the paper's printed h has no stated unit,
-we read its numbers as m/rad... no: see `paper_table1_tasks` for the reading we take.
+Pitch h is in m/rad (lead = 2 pi h per revolution). The paper's printed h has no stated
+unit; like the simulator's scenes, we read it as the lead per revolution (3 cm/rev =
+4.77 mm/rad; the per-radian reading would advance a 7.7 cm valve 0.94 m per turn).
 """
 
 from __future__ import annotations
@@ -146,7 +147,7 @@ def door_task(
 def valve_task(
     T_start: Array,
     radius: float = 0.077,
-    pitch: float = 0.03,
+    pitch: float = 0.03 / (2 * math.pi),
     axis: tuple[float, float, float] = (0.0, 0.0, -1.0),
     center_direction: tuple[float, float, float] = (0.0, 1.0, 0.0),
     travel: float | None = None,
@@ -173,15 +174,16 @@ def paper_table1_tasks(T_start: Array) -> tuple[TaskParams, ...]:
     """The eight constraints of the paper's Table I, axes as in its ground truth (base frame).
 
     The paper prints h in cm without a unit per angle; we read (7.7 cm, 3 cm) as
-    r = 0.077 m, h = 0.03 m/rad (lead 18.8 cm/rev), and say so wherever compared.
+    r = 0.077 m and a lead of 3 cm/rev, h = 0.03 / 2 pi m/rad (as services.simulator.scenes).
     """
+    per_rev = 1.0 / (2 * math.pi)
     return (
         drawer_task(T_start, direction=(-1.0, 0.0, 0.0), name="t1_prismatic"),
         door_task(T_start, radius=0.25, name="t2_revolute_r25"),
         door_task(T_start, radius=0.30, name="t3_revolute_r30"),
         door_task(T_start, radius=0.35, name="t4_revolute_r35"),
-        valve_task(T_start, radius=0.077, pitch=0.03, name="t5_helical_r7.7_h3"),
-        valve_task(T_start, radius=0.077, pitch=0.15, name="t6_helical_r7.7_h15"),
-        valve_task(T_start, radius=0.105, pitch=0.03, name="t7_helical_r10.5_h3"),
-        valve_task(T_start, radius=0.105, pitch=0.15, name="t8_helical_r10.5_h15"),
+        valve_task(T_start, radius=0.077, pitch=0.03 * per_rev, name="t5_helical_r7.7_h3"),
+        valve_task(T_start, radius=0.077, pitch=0.15 * per_rev, name="t6_helical_r7.7_h15"),
+        valve_task(T_start, radius=0.105, pitch=0.03 * per_rev, name="t7_helical_r10.5_h3"),
+        valve_task(T_start, radius=0.105, pitch=0.15 * per_rev, name="t8_helical_r10.5_h15"),
     )

@@ -92,7 +92,8 @@ def test_paper_table1_has_eight_constraints() -> None:
     tasks = paper_table1_tasks(T0)
     assert [t.kind for t in tasks].count(TaskKind.HELICAL) == 4
     assert [round(t.radius or 0, 3) for t in tasks[1:4]] == [0.25, 0.3, 0.35]
-    assert {(round(t.radius or 0, 3), t.pitch) for t in tasks[4:]} == {
+    # the paper's printed h read as lead per revolution (cm/rev), like the simulator's scenes
+    assert {(round(t.radius or 0, 3), round(2 * np.pi * t.pitch, 6)) for t in tasks[4:]} == {
         (0.077, 0.03), (0.077, 0.15), (0.105, 0.03), (0.105, 0.15)
     }
 
