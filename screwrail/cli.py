@@ -14,7 +14,8 @@ from collections.abc import Sequence
 
 # Modules exposing `register(subparsers: argparse._SubParsersAction) -> None`.
 COMMAND_MODULES: tuple[str, ...] = (
-    "screwrail.runtime.cli",  # run <service>, up
+    "screwrail.runtime.cli",  # run <service>, up, enable
+    "screwrail.demo",  # demo (the README's main job)
     "schemas.cli",  # schemas export
     "services.identifier.cli",  # identify FILE.csv
     "experiments.cli",  # experiment table1|free-motion|interaction|all
