@@ -204,8 +204,9 @@ def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
         assert obs.non_finite == 0
 
 
-MISSING_DRIFT = 0.05
-"""[rad] Bound on the settling motion while a chain service is missing (see the test)."""
+MISSING_DRIFT = 0.1
+"""[rad] Bound on the settling motion while a chain service is missing (see the test); the
+operator keeps moving meanwhile (the door's 60 degrees), which following would far exceed."""
 
 HOLD_SIGN = {"reshaper": ("controller", "setpoint_stale"),
              "operator_bridge": ("reshaper", "stale_holds")}
@@ -250,13 +251,16 @@ def test_operator_chain_outage_holds_and_resumes(
         obs.wait(lambda: obs.counter(who, counter) > before, 30, f"{who}'s {counter}",
                  procs.logs)
         hold_from = obs.step()
-        obs.wait_steps(1000, 60, "steps without the " + victim)
+        obs.wait_steps(1500, 60, "steps without the " + victim)
         missing = obs.states_since(hold_from)
         drift = max(max_abs(row.q, missing[0].q) for row in missing)
         # the controller's stale rule latches the measured pose (no motion); the reshaper's
         # holds the last setpoint, so the arm settles onto it by its tracking lag (a few
         # 0.01 rad under this load): bounded, and at rest at the end
         assert drift < MISSING_DRIFT, f"moved {drift} rad while the {victim} was missing"
+        late = missing[len(missing) // 2:]  # not following the operator: at rest by then
+        late_drift = max(max_abs(row.q, late[0].q) for row in late)
+        assert late_drift < 5e-3, f"still moving {late_drift} rad without the {victim}"
         assert max(abs(v) for v in missing[-1].dq) < 0.01, missing[-1]
         sp_before = obs.setpoints
         back_from = obs.step()
