@@ -16,6 +16,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "screwrail.runtime.cli",  # run <service>, up, enable
     "screwrail.demo",  # demo (the README's main job)
+    "screwrail.runtime.access_control",  # acl DIR (Zenoh access control, TLS)
     "schemas.cli",  # schemas export
     "services.identifier.cli",  # identify FILE.csv
     "experiments.cli",  # experiment table1|free-motion|interaction|all
