@@ -9,7 +9,8 @@ to the telemetry core (services/telemetry) on one Rerun stream, with the extra t
 
 It is also the supervisor of the run: after a protective stop, fault or watchdog trip it
 requests a re-enable (`screwrail.runtime.enable.request_enable`, requested_by=supervisor)
-`re_enable_after` s of simulated time later, and again every 0.5 s until re-enabled.
+`re_enable_after` s of simulated time later, and again every 0.5 s until re-enabled
+(`maybe_re_enable`, polled by the orchestrator).
 """
 
 from __future__ import annotations
@@ -107,8 +108,6 @@ class Observer:
         now = time.monotonic()
         with self._lock:
             self._collect(msg, now)
-        if isinstance(msg, JointState):
-            self._maybe_re_enable(msg.stamp)
         if self.telemetry is not None and _keep_for_telemetry(msg):
             stamp = self.phase.last_stamp if isinstance(msg, NodeStats) else msg.stamp
             with self.tel_lock:
@@ -159,8 +158,11 @@ class Observer:
         elif isinstance(msg, SimGroundTruth):
             ph.door_angle = msg.fixture_q.get("fx_hinge", ph.door_angle)
 
-    def _maybe_re_enable(self, t: float) -> None:
+    def maybe_re_enable(self) -> None:
+        """Publish a due re-enable request. Called from the orchestrator's thread, never from
+        a Zenoh callback (publishing from one can block the session's delivery)."""
         with self._lock:
+            t = self.phase.last_stamp
             due = self._enable_at is not None and t >= self._enable_at
             if due:
                 self._enable_at = t + RE_ENABLE_RETRY_S

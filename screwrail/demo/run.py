@@ -207,7 +207,7 @@ class Demo:
             op = _operator(cfg, scenario, duration, stack.operator_address, replay,
                            cfg.seed + 101)
             op.start()
-            self._wait_end(name, data, op, identify, end_stamp, wall0)
+            self._wait_end(name, data, obs, op, identify, end_stamp, wall0)
         finally:
             if op is not None:
                 op.stop()
@@ -236,12 +236,14 @@ class Demo:
                 return
         raise StackError("the reshaper / controller never counted the published estimate")
 
-    def _wait_end(self, name: str, data: PhaseData, op: _OperatorHandle, identify: bool,
+    def _wait_end(self, name: str, data: PhaseData, obs: Observer, op: _OperatorHandle,
+                  identify: bool,
                   end_stamp: float | None, wall0: float) -> None:
         t_finished: float | None = None
         next_progress = time.monotonic() + 2.0
         while True:
             time.sleep(0.05)
+            obs.maybe_re_enable()
             now = time.monotonic()
             t = data.last_stamp
             if now >= next_progress:
@@ -255,8 +257,10 @@ class Demo:
             if now - wall0 > PHASE_WALL_LIMIT_S:
                 raise StackError(f"phase {name}: not done after {PHASE_WALL_LIMIT_S:.0f} s wall "
                                  f"(simulated t = {t:.2f} s)")
-            if identify:
-                if data.estimates and t >= data.estimates[-1].stamp + TAIL_S:
+            if identify:  # the estimate's stamp is the simulator's only in lock-step
+                if t_finished is None and data.estimates:
+                    t_finished = t
+                if t_finished is not None and t >= t_finished + TAIL_S:
                     return
                 continue
             if end_stamp is not None:
