@@ -9,14 +9,19 @@ Parsimony: the simplest model that the data do not reject, each test at level
 3. unknown "not one-dimensional": sigma2/sigma1 > dimension_ratio_floor AND F_2 > dimension_f_max
    (the second direction carries more variance than the noise explains). The ratio alone
    cannot decide: vision-grade noise gives sigma2/sigma1 ~ 0.3 on a clean line.
-4. rotation present iff xi^T Cov(xi)^-1 xi > chi2_3(1 - significance) AND the rotation along
-   the line over the demonstration >= min_line_rotation; otherwise prismatic.
-5. rotating: helical iff |h| > z(1 - significance/2) sigma_h AND |h| >= min_pitch; otherwise
+4. rotation present iff xi^T Cov(xi)^-1 xi > T^2_3,nu(1 - significance) (Hotelling; chi2_3 for
+   white residuals) AND the rotation along the line over the demonstration >=
+   min_line_rotation; otherwise prismatic.
+5. rotating: helical iff |h| > t_nu(1 - significance/2) sigma_h AND |h| >= min_pitch; otherwise
    revolute (h consistent with 0 -> the line is snapped to h = 0: no spurious pitch).
    A small pitch is kept whenever the data resolve it: the test is on |h|/sigma_h, not on |h|.
 6. unknown "too noisy": the 95 % axis interval exceeds max_axis_uncertainty (10 deg), or, when
    rotating, the 95 % pitch interval exceeds max_pitch_uncertainty (+-25 mm/rad): revolute
    and a helix of large pitch cannot be told apart.
+
+nu = fit.dof = G - 1, G the blocks of the delete-block jackknife covariance (fit.py): with
+correlated residuals the covariance rests on few independent blocks, and the reference
+distributions are Student t / Hotelling T^2 instead of normal / chi^2.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ import numpy as np
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintKind
 from services.identifier.fit import LineFit
-from services.identifier.screw_params import chi2_critical, normal_quantile
+from services.identifier.screw_params import hotelling_critical, t_quantile
 
 
 class Gate(NamedTuple):
@@ -69,7 +74,7 @@ class RotationTest(NamedTuple):
 
 
 def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
-    """Check 4: H0 xi = 0 (prismatic), chi^2 with 3 dof, plus the practical floor."""
+    """Check 4: H0 xi = 0 (prismatic), Hotelling T^2 (3, fit.dof), plus the practical floor."""
     xi = fit.line[3:]
     cov = fit.cov[3:6, 3:6]
     ev, vec = np.linalg.eigh(cov)  # pseudo-inverse of the 3x3 covariance
@@ -78,7 +83,7 @@ def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
     chi2 = float(np.sum(proj**2 / ev[keep]))
     if not np.isfinite(chi2):
         chi2 = float("inf")
-    critical = chi2_critical(config.significance, 3)
+    critical = hotelling_critical(config.significance, 3, fit.dof)
     line_rotation = float(np.ptp(fit.alpha) * np.linalg.norm(xi))
     present = chi2 > critical and line_rotation >= config.min_line_rotation
     return RotationTest(chi2, critical, line_rotation, present)
@@ -90,9 +95,14 @@ class PitchTest(NamedTuple):
     kind: ConstraintKind
 
 
-def pitch_test(pitch: float, sigma: float, config: IdentifierConfig) -> PitchTest:
+def pitch_critical(dof: int, config: IdentifierConfig) -> float:
+    """Two-sided critical |h|/sigma_h at level `significance` (t with dof degrees of freedom)."""
+    return t_quantile(1.0 - config.significance, dof)
+
+
+def pitch_test(pitch: float, sigma: float, dof: int, config: IdentifierConfig) -> PitchTest:
     """Check 5: helical iff |h| is significantly non-zero and above the practical floor."""
-    critical = normal_quantile(1.0 - config.significance)
+    critical = pitch_critical(dof, config)
     z = abs(pitch) / sigma if sigma > 0 else float("inf")
     helical = z > critical and abs(pitch) >= config.min_pitch
     return PitchTest(z, critical, ConstraintKind.HELICAL if helical else ConstraintKind.REVOLUTE)

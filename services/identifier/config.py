@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import se3
+from services.identifier.fit import BLOCK_FACTOR, MIN_BLOCKS
 
 MAX_ANCHOR_ANGLE = 2.5  # [rad] anchors must come well before the principal log's branch cut (pi)
 
@@ -40,6 +41,8 @@ class IdentifierConfig:
     dimension_f_max: float = 3.0  # variance along v2 / noise variance along v2 above this ...
     dimension_ratio_floor: float = 0.05  # ... and sigma2/sigma1 above this -> not one-dimensional
     significance: float = 1e-3  # test level of "rotation present" and "pitch present"
+    block_factor: float = BLOCK_FACTOR  # jackknife block length / residual autocorrelation time
+    min_blocks: int = MIN_BLOCKS  # fewest jackknife blocks (dof = blocks - 1)
     min_line_rotation: float = np.deg2rad(1.0)  # [rad] rotation along the line, practical floor
     min_pitch: float = 1e-4  # [m/rad] |h| below this is never called helical (practical floor)
     max_axis_uncertainty: float = 10.0  # [deg] 95 % axis interval above this -> too noisy
@@ -61,5 +64,10 @@ class IdentifierConfig:
             raise ValueError(f"anchor_window must be >= 1, got {self.anchor_window}")
         if not 0 < self.confidence < 1 or not 0 < self.significance < 1:
             raise ValueError("confidence and significance must be in (0, 1)")
+        if not self.block_factor > 0 or self.min_blocks < 2:
+            raise ValueError(
+                f"block_factor must be > 0 and min_blocks >= 2, got {self.block_factor}, "
+                f"{self.min_blocks}"
+            )
         if self.force_floor <= 0 or self.moment_floor <= 0:
             raise ValueError("force_floor and moment_floor must be positive (they guard 1/|f|)")

@@ -57,12 +57,12 @@ class TypeEvidence:
     f_motion: float  # variance along l / noise variance along l
     f_second: float  # variance along v_2 / noise variance along v_2
     singular_value_ratio: float  # sigma_2 / sigma_1 (eq. 8)
-    rotation_chi2: float  # xi^T Cov(xi)^-1 xi (H0: no rotation, chi^2 with 3 dof)
+    rotation_chi2: float  # xi^T Cov(xi)^-1 xi (H0: no rotation; Hotelling T^2, 3 and fit dof)
     rotation_chi2_critical: float
     line_rotation: float  # [rad] rotation along the fitted line over the demonstration
     pitch_fit: float | None  # [m/rad] fitted pitch before snapping to the decided kind
     pitch_z: float | None  # |h| / sigma_h
-    pitch_z_critical: float
+    pitch_z_critical: float  # t quantile with the fit's dof (block covariance, fit.py)
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,22 @@ sample farthest (along the line) from the first one. For a monotone demonstratio
 is the ARCHITECTURE's l^T W (lam_last - lam_bar) > 0; it stays stable when the operator
 returns towards the start.
 
-Covariance: the infinitesimal jackknife (sandwich, HC-type) of the weighted eigenvector
-problem. Perturbing sample i's weight changes the weighted scatter C by w_i (z_i z_i^T - C),
-hence v_1 by  IF_i = sum_{k>1} v_k w_i (z_i.v_k)(z_i.v_1) / (mu_1 - mu_k),  and the mean by
-w_i (lam_i - lam_bar); Cov = n/(n-2) sum_i IF_i IF_i^T. It needs no noise model and
-accounts for the weights and for heteroscedastic residuals; it assumes the residuals of
-different samples are independent.
+Covariance: the infinitesimal delete-block jackknife of the weighted eigenvector problem.
+Perturbing sample i's weight changes the weighted scatter C by w_i (z_i z_i^T - C), hence v_1
+by  IF_i = sum_{k>1} v_k w_i (z_i.v_k)(z_i.v_1) / (mu_1 - mu_k),  and the mean by
+w_i (lam_i - lam_bar). The samples are cut into G contiguous blocks (in time order) and
+Cov = G/(G-1) sum_b S_b S_b^T with S_b = sum_{i in b} IF_i (sum_b S_b = 0 exactly): the
+cluster-robust sandwich with blocks as clusters, i.e. the linearised delete-one-block
+jackknife. Residuals correlated within a block (grasp compliance, controller dynamics, an
+operator's slow wobble) are accounted for; with G = n it is the delete-one sandwich.
+The block length is L = block_factor * tau, tau the integrated autocorrelation time of the
+residuals (Sokal's automatic window), so white residuals keep (almost) one sample per block
+and all the power; at most n // min_blocks. Inference with a block covariance estimated from
+G blocks uses Student t / Hotelling T^2 with G - 1 degrees of freedom (`LineFit.dof`;
+Bester, Conley & Hansen 2011, J. Econometrics 165: fixed G contiguous groups).
+Limit: a systematic error that grows with the motion itself (e.g. a tool tilt proportional
+to the door angle) is indistinguishable from the model's parameters and no resampling of
+the residuals can see it.
 
 Noise level: from second differences of the (time-ordered) samples, which cancel any
 motion that is locally linear in time: E[d2 d2^T] = 6 Sigma for white noise Sigma. The
@@ -31,6 +41,9 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 _TINY = 1e-300
+BLOCK_FACTOR = 3.0  # block length in units of the residuals' integrated autocorrelation time
+MIN_BLOCKS = 10  # fewest blocks (G - 1 = 9 dof: t_9(1 - 5e-4) = 4.78)
+SOKAL_WINDOW = 5.0  # autocorrelation summed up to the smallest lag M >= SOKAL_WINDOW * tau(M)
 
 
 @dataclass(frozen=True)
@@ -47,6 +60,9 @@ class LineFit:
     noise_cov: Array  # (6, 6) per-sample noise covariance, rho-scaled coordinates
     f_ratios: Array  # (6,) variance along v_k / noise variance along v_k
     basis: Array  # (6, 6) rows v_k: right singular vectors, rho-scaled coordinates
+    correlation_time: float  # [samples] integrated autocorrelation time of the residuals
+    blocks: int  # G: contiguous blocks of the delete-block jackknife
+    dof: int  # G - 1: degrees of freedom of `cov` (Student t / Hotelling T^2)
 
     @property
     def singular_value_ratio(self) -> float:
@@ -70,13 +86,58 @@ def _second_difference_noise(zc: Array, w: Array) -> Array:
     return (d2 * wt[:, None]).T @ d2 / (6.0 * max(float(wt.sum()), _TINY))
 
 
-def fit_line(lambdas: Array, weights: Array, rho: float) -> LineFit:
+def correlation_time(residual: Array) -> float:
+    """Integrated autocorrelation time [samples] of a time-ordered (n, d) residual series.
+
+    tau = 1 + 2 sum_{j=1..M} r_j, r_j = sum_i x_i.x_{i+j} / sum_i x_i.x_i, summed up to the
+    smallest M >= SOKAL_WINDOW tau(M) (Sokal's automatic window); 1 for white residuals.
+    """
+    x = np.asarray(residual, dtype=np.float64)
+    n = len(x)
+    if n < 4:
+        return 1.0
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    spec = np.fft.rfft(x, size, axis=0)
+    acov = np.fft.irfft(np.sum(np.abs(spec) ** 2, axis=1), size)[:n]
+    if not acov[0] > _TINY:
+        return 1.0
+    tau = 1.0 + 2.0 * np.cumsum(acov[1 : n // 2] / acov[0])
+    lags = np.arange(1, len(tau) + 1)
+    ok = lags >= SOKAL_WINDOW * tau
+    t = float(tau[int(np.argmax(ok))]) if np.any(ok) else float(tau[-1])
+    return max(t, 1.0)
+
+
+def block_count(n: int, tau: float, block_factor: float, min_blocks: int) -> int:
+    """G = n // L with L = ceil(block_factor tau) samples, but at least min(min_blocks, n)."""
+    length = max(1, int(np.ceil(block_factor * tau)))
+    return int(min(n, max(min_blocks, n // length)))
+
+
+def block_covariance(influence: Array, blocks: int) -> Array:
+    """G/(G-1) sum_b S_b S_b^T over G contiguous blocks, S_b = sum of the rows of block b."""
+    n = len(influence)
+    g = min(max(blocks, 2), n)
+    edges = np.round(np.linspace(0, n, g + 1)).astype(np.int64)[:-1]
+    sums = np.add.reduceat(influence, edges, axis=0)
+    return np.asarray(g / (g - 1.0) * sums.T @ sums, dtype=np.float64)
+
+
+def fit_line(
+    lambdas: Array,
+    weights: Array,
+    rho: float,
+    block_factor: float = BLOCK_FACTOR,
+    min_blocks: int = MIN_BLOCKS,
+) -> LineFit:
     """Weighted mean (eq. 9), weighted SVD (eq. 8) and MED (eq. 13) of lam (n, 6).
 
     `weights` (n,) are eq. 7's (normalised here to sum 1). The samples must be in time
     order (for the noise estimate and the orientation of l).
     MED is the weighted mean distance sum w_i d_i / sum w_i; the paper's eq. 13 has an
     extra factor 1/N (its weights already sum to 1), which we drop so that MED is a distance.
+    Covariance: delete-block jackknife, block length block_factor x the residuals'
+    autocorrelation time, at least min_blocks blocks (module docstring).
     """
     lam = np.asarray(lambdas, dtype=np.float64)
     n = len(lam)
@@ -112,10 +173,11 @@ def fit_line(lambdas: Array, weights: Array, rho: float) -> LineFit:
     if_l = if_v / scale
     if_bar = w[:, None] * (lam - lambda_bar)
     influence = np.concatenate([if_l, if_bar], axis=1)
-    correction = n / (n - 2.0)
-    cov = correction * influence.T @ influence
+    tau = correlation_time(residual)
+    g = block_count(n, tau, block_factor, min_blocks)
+    cov = block_covariance(influence, g)
 
     noise = _second_difference_noise(zc, w)
     noise_along = np.einsum("ki,ij,kj->k", vt, noise, vt)
     f = mu / np.maximum(noise_along, _TINY)
-    return LineFit(lambda_bar, line, rho, s, med, a, cov, noise, f, vt)
+    return LineFit(lambda_bar, line, rho, s, med, a, cov, noise, f, vt, tau, g, g - 1)

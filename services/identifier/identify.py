@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import se3
-from services.identifier.classify import motion_gate, pitch_test, rotation_test
+from services.identifier.classify import motion_gate, pitch_critical, pitch_test, rotation_test
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import (
     ConstraintEstimate,
@@ -23,7 +23,7 @@ from services.identifier.estimate import (
     TypeEvidence,
 )
 from services.identifier.fit import LineFit, fit_line
-from services.identifier.screw_params import normal_quantile, screw_with_uncertainty
+from services.identifier.screw_params import screw_with_uncertainty
 from services.identifier.unwrap import AnchorPlan, plan_anchors, unwrapped_lambdas
 from services.identifier.weights import wrench_weights
 
@@ -70,11 +70,13 @@ def fit_samples(
         sub = indices[pick]
         w_sub = _weights(wrenches, sub, config)
         for _ in range(n_iter):
-            rough = fit_line(unwrapped_lambdas(T_ref, poses, plan, sub), w_sub, config.rho)
+            rough = fit_line(unwrapped_lambdas(T_ref, poses, plan, sub), w_sub, config.rho,
+                             config.block_factor, config.min_blocks)
             path = se3.ConstraintLine(T_ref, rough.line, rough.lambda_bar, config.rho)
             T_ref = path.reanchored(0.0).T0
     lam = unwrapped_lambdas(T_ref, poses, plan, indices)
-    fit = fit_line(lam, _weights(wrenches, indices, config), config.rho)
+    fit = fit_line(lam, _weights(wrenches, indices, config), config.rho,
+                   config.block_factor, config.min_blocks)
     return T_ref, fit, lam
 
 
@@ -124,13 +126,14 @@ def estimate_from_fit(
         )
     else:
         assert screw.pitch is not None and screw.pitch_sigma is not None
-        pt = pitch_test(screw.pitch, screw.pitch_sigma, config)
+        pt = pitch_test(screw.pitch, screw.pitch_sigma, fit.dof, config)
         kind = pt.kind
         reason = (
             f"{kind.value}: rotation significant (chi2 = {rot.chi2:.0f}); pitch "
             f"{screw.pitch * 1e3:.3f} mm/rad (sigma {screw.pitch_sigma * 1e3:.3f}), "
             f"|h|/sigma = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
-            f"{pt.critical:.2f}"
+            f"{pt.critical:.2f} (t, {fit.dof} dof: {fit.blocks} blocks, residual "
+            f"autocorrelation time {fit.correlation_time:.1f} samples)"
         )
     unc = screw.uncertainty
     noisy = None
@@ -160,7 +163,7 @@ def estimate_from_fit(
         line_rotation=rot.line_rotation,
         pitch_fit=screw.pitch,
         pitch_z=None if pt is None else pt.z,
-        pitch_z_critical=normal_quantile(1.0 - config.significance),
+        pitch_z_critical=pitch_critical(fit.dof, config),
     )
     line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
     return ConstraintEstimate(

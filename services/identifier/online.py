@@ -16,7 +16,7 @@ Keeping the better line: the paper keeps the fit with the smaller MED (eq. 13). 
 noise level of the residuals; it does not shrink with travel, so it cannot tell a 10-degree
 fit (axis uncertain by degrees) from a 90-degree one, and a short fit with a lucky MED would
 be kept. We keep the candidate with the smaller standard error of the line direction
-(`LineFit.direction_sigma`, from the fit's sandwich covariance), which falls as
+(`LineFit.direction_sigma`, from the fit's block covariance), which falls as
 noise / (travel sqrt(N)) and rises when new data disagree with a line (a second degree of
 freedom, bursts off the path). Every candidate is reported in `last_candidate`.
 """

@@ -76,6 +76,28 @@ def chi2_critical(significance: float, dof: int) -> float:
     return float(stats.chi2.ppf(1.0 - significance, dof))
 
 
+@lru_cache(maxsize=256)
+def t_quantile(confidence: float, dof: int) -> float:
+    """Two-sided Student t quantile for `confidence` with `dof` degrees of freedom (the
+    covariance is estimated from dof + 1 blocks); the normal quantile for dof >= 10^6."""
+    if dof >= 1_000_000:
+        return normal_quantile(confidence)
+    return float(stats.t.ppf(0.5 * (1.0 + confidence), max(dof, 1)))
+
+
+@lru_cache(maxsize=256)
+def hotelling_critical(significance: float, dim: int, dof: int) -> float:
+    """Critical value of Hotelling's T^2 = x^T S^-1 x for `dim` components, S estimated with
+    `dof` degrees of freedom: dof dim / (dof - dim + 1) F(dim, dof - dim + 1); chi^2_dim as
+    dof -> inf. Needs dof >= dim (otherwise inf: no test possible)."""
+    if dof < dim:
+        return float("inf")
+    if dof >= 1_000_000:
+        return chi2_critical(significance, dim)
+    d2 = dof - dim + 1
+    return float(dof * dim / d2 * stats.f.ppf(1.0 - significance, dim, d2))
+
+
 def angle_quantile(cov2: Array, confidence: float) -> float:
     """Quantile of |x| for x ~ N(0, cov2) in 2-D (Welch-Satterthwaite chi^2 match) [same unit]."""
     ev = np.clip(np.linalg.eigvalsh(cov2), 0.0, None)
@@ -114,7 +136,10 @@ def screw_with_uncertainty(
     step = RELATIVE_STEP * np.tile(np.concatenate([np.full(3, fit.rho), np.ones(3)]), 2)
     stacked = np.concatenate([theta[None], theta + np.diag(step)], axis=0)  # (13, 12)
     out = screw_stack(stacked, T_ref, fit.rho, prismatic)
-    z = normal_quantile(confidence)
+    # Student t with the block covariance's degrees of freedom (fit.py): wider than the
+    # normal quantile when the residuals are correlated and few blocks are independent.
+    z = t_quantile(confidence, fit.dof)
+    inflate = z / normal_quantile(confidence)
 
     def jac(values: Array) -> Array:
         """Forward differences (error ~ step / scale = 1e-6 relative: ample for a sigma)."""
@@ -122,7 +147,9 @@ def screw_with_uncertainty(
 
     axis = out.axis[0]
     J_axis = _tangent_basis(axis).T @ jac(out.axis)  # (2, 12)
-    axis_deg = float(np.rad2deg(angle_quantile(J_axis @ fit.cov @ J_axis.T, confidence)))
+    axis_deg = inflate * float(
+        np.rad2deg(angle_quantile(J_axis @ fit.cov @ J_axis.T, confidence))
+    )
     if prismatic:
         eta = fit.line[:3] / np.linalg.norm(fit.line[:3])
         body = ScrewParameters(eta, None, None, None)

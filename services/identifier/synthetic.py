@@ -186,3 +186,47 @@ def synthesize(
 
 def with_travel(truth: GroundTruth, travel: float) -> GroundTruth:
     return replace(truth, travel=travel)
+
+
+@dataclass(frozen=True)
+class CorrelatedNoise:
+    """Time-correlated pose errors: AR(1) noise plus a slow sinusoidal wobble (sigma per axis).
+
+    What a compliant grasp, controller dynamics or a careful operator's slow wobble leave on
+    a demonstration: neighbouring samples err alike, so residuals are not independent.
+    """
+
+    position: float = 0.5e-3  # [m] stationary sigma of the AR(1) position error per axis
+    orientation: float = np.deg2rad(0.2)  # [rad] stationary sigma of the AR(1) rotation error
+    phi: float = 0.95  # AR(1) coefficient from sample to sample (tau = (1 + phi) / (1 - phi))
+    wobble_position: float = 0.5e-3  # [m] amplitude of the wobble (random direction)
+    wobble_orientation: float = np.deg2rad(0.2)  # [rad] amplitude of the rotational wobble
+    wobble_cycles: float = 1.5  # wobble periods over the demonstration (random phase)
+
+
+def _ar1(rng: np.random.Generator, n: int, dim: int, sigma: float, phi: float) -> Array:
+    e = rng.normal(0.0, sigma * np.sqrt(1.0 - phi**2), (n, dim))
+    x = np.empty((n, dim))
+    x[0] = rng.normal(0.0, sigma, dim)
+    for i in range(1, n):
+        x[i] = phi * x[i - 1] + e[i]
+    return x
+
+
+def add_correlated_noise(poses: Array, noise: CorrelatedNoise, rng: np.random.Generator) -> Array:
+    """poses (n, 4, 4) with `noise` added: position in the base frame, rotation in the tool."""
+    n = len(poses)
+    s = np.linspace(0.0, 1.0, n)
+    wave = np.sin(2 * np.pi * noise.wobble_cycles * s + rng.uniform(0.0, 2 * np.pi))
+    dp = _ar1(rng, n, 3, noise.position, noise.phi)
+    dp += noise.wobble_position * wave[:, None] * _unit(rng.normal(size=3))
+    dr = _ar1(rng, n, 3, noise.orientation, noise.phi)
+    dr += noise.wobble_orientation * wave[:, None] * _unit(rng.normal(size=3))
+    out = np.array(poses, dtype=np.float64, copy=True)
+    out[:, :3, 3] += dp
+    out[:, :3, :3] = out[:, :3, :3] @ se3.so3_exp(dr)
+    return out
+
+
+def _unit(v: Array) -> Array:
+    return v / np.linalg.norm(v)
