@@ -16,6 +16,15 @@ Freshness (the controller never acts on stale input):
   from step k on. With N = 0 (no operator chain) the controller holds the pose it was seeded
   at. Real time: a setpoint older than ``--setpoint-max-age`` (receiver clock) is stale: the
   controller latches the measured TCP pose and holds it (counted).
+
+No jump on return (`services.controller.return_limit`): after any hold — the node's start or
+a robot restart, a state that is not ``ok`` (watchdog trip, fault, protective stop: the core
+is re-seeded on the measured state), the core in ``hold`` (requested, or after a core
+error), a stale-setpoint latch — the setpoint the laws see starts at the measured TCP pose
+the arm was held at and moves toward the requested setpoint at most 0.25 m/s and 0.5 rad/s
+(in the setpoint's λ coordinates when it has them, so a setpoint on a constraint line is
+approached along the line), until it has caught up (within one step's limit); from then on
+setpoints pass unchanged. Counted: ``return_engagements``, ``return_limited_steps``.
 """
 
 from __future__ import annotations
@@ -53,8 +62,10 @@ from screwrail.runtime.limits import (
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from se3 import ConstraintLine
+from services.controller.configs import HOLD
 from services.controller.controller import Controller, make_controller
 from services.controller.records import ControllerError, ControlSetpoint, RobotSample
+from services.controller.return_limit import ReturnLimiter
 
 log = logging.getLogger(__name__)
 
@@ -122,6 +133,8 @@ class ControllerNode(Node):
         self._awaited: set[int] = set()  # lock-step: ticks whose identification ended
         self._estimates_seen: set[int] = set()  # ticks (stamps) of the estimates received
         self._estimate_wait_since: tuple[int, float] | None = None
+        self._return = ReturnLimiter()
+        self._started = False  # False until the first state is answered (or after a restart)
         self._run_mode = self.core.mode if self.core.mode != "hold" else node_cfg.mode
         self._work = threading.Event()
         self._k_tcp = self.key(TcpState)
@@ -155,6 +168,7 @@ class ControllerNode(Node):
                             self._last_k)
                 self.count("robot_restarts")
                 self.core.reset()
+                self._started = False
                 self._last_k, self._last_answer, self._tcp_published = -1, None, -1
                 self._pending, self._setpoints = None, {}
                 self._awaited, self._estimates_seen = set(), set()
@@ -314,7 +328,12 @@ class ControllerNode(Node):
             self._setpoint_stale = True
             self.count("setpoint_stale")
             self._setpoint = ControlSetpoint(pose_des=self._T_tcp.copy())
-        return self._setpoint
+        if self._setpoint is None:
+            return None
+        if self._setpoint_stale:
+            self._return.engage(self._setpoint.pose_des)  # the latched hold
+            return self._setpoint
+        return self._return.apply(self._setpoint, DT)
 
     def _answer(self, st: JointState, w: Wrench) -> None:
         sample = RobotSample(
@@ -325,6 +344,9 @@ class ControllerNode(Node):
             # so leaving the hold never jumps (re-seed on the next ok state)
             self.core.reset()
             self.count("states_not_ok")
+        if not self._started or st.status != "ok" or self.core.mode == HOLD:
+            self._return.engage(self._T_tcp)  # held here: the next setpoints start from it
+            self._started = True
         mode, self._mode = self._mode, None
         try:
             out = self.core.step(sample, self._current_setpoint(), mode=mode, dt=DT)
@@ -360,6 +382,8 @@ class ControllerNode(Node):
     def counters(self) -> dict[str, int]:
         out = super().counters()
         out["last_answered_state"] = max(self._last_k, 0)
+        out["return_engagements"] = self._return.engagements
+        out["return_limited_steps"] = self._return.limited_steps
         return out
 
 

@@ -54,12 +54,10 @@ def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
     """Real-time clock, tool welded to the door handle, operator opening the door: SIGKILL the
     controller -> safe hold within the watchdog's step limit, wrench under the protective
     limit, a watchdog_trip event and counter; restart the controller -> a re-enable brings
-    it back (the new controller seeds its nominal robot on the measured state).
-
-    XFAIL while a known gap stands: the restarted controller is locked out until its seq
-    passes the old one's, or the arm runs to where the operator went meanwhile (peak joint
-    speed > JUMP_SPEED after the re-enable, or a protective stop against the door). The
-    protective-limit assertion is strict from the kill until the re-enable."""
+    it back (the new controller seeds its nominal robot on the measured state) without a
+    jump: peak joint speed <= JUMP_SPEED around the re-enable and no protective stop against
+    the door (the controller's return limiter). The protective-limit assertion is strict
+    throughout. XFAIL while the restarted controller is locked out (seq ordering)."""
     ep = f"tcp/127.0.0.1:{zport}"
     stack = Stack(ep, clock="realtime", scenario="door_short", attached=True)
     obs = Observer()
@@ -136,18 +134,18 @@ def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
               f"rad, peak {peak:.3f} rad/s in the 200 steps around the re-enable; restarted "
               f"controller's commands rejected as out of order {locked_out} (old controller's "
               f"last seq {old_seq})")
+        # no jump on return (the controller's return limiter, services/controller/node.py)
+        assert peak <= JUMP_SPEED, (
+            f"{peak:.2f} rad/s after the re-enable: the arm ran to where the operator went")
+        returned_stops = obs.n_events("protective_stop") - stops_before
+        assert returned_stops == 0 and obs.max_force < PROTECTIVE_FORCE_N, (
+            f"after the re-enable |f| reached {obs.max_force:.0f} N, {returned_stops} "
+            "protective stop(s)")
         gaps = []
         if locked_out > 0:
             gaps.append(f"the simulator rejected {locked_out} commands of the restarted "
                         f"controller as out of order (its seq restarts at 0, the old one "
                         f"reached {old_seq}): recovery waits until the new seq passes the old")
-        if peak > JUMP_SPEED:
-            gaps.append(f"{peak:.2f} rad/s after the re-enable (the setpoint is the operator's "
-                        "absolute pose, which moved on while the arm was held)")
-        returned_stops = obs.n_events("protective_stop") - stops_before
-        if returned_stops or obs.max_force >= PROTECTIVE_FORCE_N:
-            gaps.append(f"after the re-enable |f| reached {obs.max_force:.0f} N, "
-                        f"{returned_stops} protective stop(s) (the same jump, into the door)")
         if gaps:
             pytest.xfail("known gaps: " + "; ".join(gaps))
 
@@ -222,9 +220,9 @@ def test_operator_chain_outage_holds_and_resumes(
     the reshaper (stale operator stream) holds the measured pose: no motion. Restarted, the
     chain delivers setpoints again and the arm follows them.
 
-    No jump on return: XFAIL while the known gap stands (the first setpoint after the return is
-    the operator's absolute pose, which moved on during the outage; see docs/performance.md
-    "Gaps"). A bridge restart also needs the device to reconnect: the emulated operator's
+    No jump on return: peak joint speed <= JUMP_SPEED after the return, although the operator's
+    absolute pose moved on during the outage (the controller's return limiter). A bridge
+    restart also needs the device to reconnect: the emulated operator's
     real-time client cannot (its core's clock restarts at 0 -> ValueError), so it is
     restarted with the bridge, as a real device would re-handshake."""
     ep = f"tcp/127.0.0.1:{zport}"
@@ -290,14 +288,13 @@ def test_operator_chain_outage_holds_and_resumes(
         print(f"{victim}: drift while missing {drift:.5f} rad, peak joint speed after the "
               f"return {peak:.3f} rad/s, watchdog trips (stalls) {trips}, emulated operator "
               f"restarts {operator_restarts}")
-        if peak > JUMP_SPEED:
+        if peak > JUMP_SPEED:  # no jump on return (the controller's return limiter)
             at = max(back, key=lambda row: max(abs(v) for v in row.dq)).seq
             with obs.cond:
                 enabled = [round(e.stamp / DT) for e in obs.events if e.kind == "re_enabled"]
             since = at - max([k for k in enabled if k <= at], default=back_from)
-            pytest.xfail(f"known gap: {peak:.2f} rad/s after the {victim} returned, {since} "
-                         "steps after the last re-enable or the return (the setpoint is the "
-                         "operator's absolute pose, which moved on while the arm was held)")
+            pytest.fail(f"{peak:.2f} rad/s after the {victim} returned, {since} steps after "
+                        "the last re-enable or the return")
 
 
 def test_identifier_killed_only_freezes_the_estimate(procs: Processes, zport: int) -> None:
