@@ -4,6 +4,12 @@
 The schemas check types, shapes, finiteness and unit quaternions; they cannot know the
 robot. These bounds are generous physical envelopes of an Indy7-class arm (0.8 m reach),
 its F/T sensor and its torque limits (robots.indy7), not control limits.
+
+Torque commands are the exception to "beyond the limit = rejected": the driver contract
+(docs/driver-contract.md, "Torque command") has the driver clip each joint to its torque
+limit and count the clipped step. Only a magnitude no controller could mean (more than
+TORQUE_REJECT_FACTOR times a joint's limit: a unit or encoding error, or an attack) or a
+non-finite value is rejected here.
 """
 
 from __future__ import annotations
@@ -28,7 +34,10 @@ MAX_JOINT_SPEED = 20.0  # [rad/s] (limit 3 rad/s)
 MAX_FORCE_N = 2000.0  # [N] F/T sensor range envelope
 MAX_MOMENT_NM = 200.0  # [Nm]
 MAX_LAMBDA = 100.0  # exponential coordinates (m, rad): many turns, far beyond any task
-TORQUE_LIMITS = tuple(float(v) for v in indy7.TORQUE_LIMITS)
+TORQUE_LIMITS = tuple(float(v) for v in indy7.TORQUE_LIMITS)  # [N m]
+TORQUE_REJECT_FACTOR = 10.0
+"""|tau_i| above this multiple of joint i's torque limit is rejected; from the limit up to
+it the command is applied clipped to the limit (the driver clips and counts)."""
 
 
 def _norm(v: Iterable[float]) -> float:
@@ -64,9 +73,14 @@ def check_wrench(m: Wrench) -> str | None:
 
 
 def check_torque(m: TorqueCommand) -> str | None:
+    """Reject non-finite torques and any |tau_i| > TORQUE_REJECT_FACTOR x limit_i; a torque
+    between the limit and that bound passes (the driver applies it clipped, counted)."""
     for k, (t, lim) in enumerate(zip(m.tau, TORQUE_LIMITS, strict=True)):
-        if abs(t) > lim:
-            return f"tau[{k}] = {t:.4g} Nm beyond the joint's limit {lim} Nm"
+        if not math.isfinite(t):
+            return f"tau[{k}] = {t} Nm is not finite"
+        if abs(t) > TORQUE_REJECT_FACTOR * lim:
+            return (f"tau[{k}] = {t:.4g} Nm beyond {TORQUE_REJECT_FACTOR:g} x the joint's "
+                    f"limit {lim} Nm")
     return None
 
 

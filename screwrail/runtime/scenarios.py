@@ -87,8 +87,9 @@ SCENARIOS: dict[str, Scenario] = {
                  "free arm; a careful operator opens a 30 cm door by 60 degrees (N1)"),
         Scenario("drawer", "door_free", lambda T: drawer_task(T), "careful", "N1",
                  "free arm; a careful operator pulls a drawer by 25 cm (N1)"),
-        Scenario("valve", "door_free", lambda T: valve_task(T), "careful", "N1",
-                 "free arm; a careful operator turns a valve (r 7.7 cm, h 3 cm/rad)"),
+        Scenario("valve", "door_free", lambda T: valve_task(T, travel=math.pi), "careful",
+                 "N1", "free arm; a careful operator turns a valve by half a turn "
+                 "(r 7.7 cm, lead 3 cm/rev)"),
     )
 }
 DEFAULT_SCENARIO = "door_short"

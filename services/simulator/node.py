@@ -20,6 +20,18 @@ Clocks (docs/runtime.md):
   ``watchdog_trip`` event; recovery after fresh commands and a re-enable. After a stall of
   the loop itself (> ``RESYNC_AFTER`` behind) the schedule is re-based on now (counted as a
   resync), so it does not race to catch up; every late step is counted as an overrun.
+
+Driver contract (docs/driver-contract.md):
+- Start-up: until the first command is applied the robot is held; its joint states report
+  ``safe_hold`` (``ok`` means following commands), with no fault and no event.
+- Torques: the edge (`screwrail.runtime.limits.check_torque`) rejects only non-finite values
+  and magnitudes beyond ``TORQUE_REJECT_FACTOR`` x the limit; the core clips the rest to the
+  joint limits and counts ``torque_clipped_steps``.
+- Protective stop: latched in the core; a re-enable request releases it when the measured
+  wrench is back under its limits and commands flow (lock-step: the answer to the current
+  state is in; real time: the watchdog is running), in either clock.
+- NodeStats carries the contract counters from the first publication (`CONTRACT_COUNTERS`),
+  next to the older detailed ones (``commands_duplicate``, ``sim.*``, ...).
 """
 
 from __future__ import annotations
@@ -53,6 +65,29 @@ from services.simulator.watchdog import Watchdog, WatchdogState
 log = logging.getLogger(__name__)
 
 SERVICE = "simulator"
+CONTRACT_COUNTERS = (
+    "steps",
+    "torque_clipped_steps",
+    "safe_hold_steps",
+    "protective_stops",
+    "rejected_commands",
+    "late_commands",
+    "missing_commands",
+    "watchdog_trips",
+    "overruns",
+)
+"""NodeStats counters the driver contract names (docs/driver-contract.md, safety item 5):
+- rejected_commands: torque payloads refused: by the bus's decoder (every
+  ``bus.rejected.<reason>`` of this node's bus, see `SimulatorNode.counters`), by the edge
+  magnitude check (``rejected.out_of_range``), answering a state never published
+  (``commands_future``), or by the core (wrong shape / non-finite, ``sim.rejected_commands``);
+- late_commands: commands answering an older state (``commands_duplicate``,
+  ``commands_out_of_order``, ``stale_commands``), never applied in lock-step;
+- missing_commands: own ticks after the first command without a fresh command (real time:
+  a step with no new fresh command; lock-step: a safe-hold step of the peer-silence fault);
+- overruns: own 1 kHz clock ticks that started late (real time; lock-step: the fault's
+  safe-hold clock; paced lock-step steps wait for the peer by design and are not counted).
+"""
 REPUBLISH_EVERY_S = 0.1
 RESYNC_AFTER_S = 0.02
 
@@ -89,6 +124,7 @@ class SimulatorNode(Node):
         self._last_answer = -1  # newest answers_state_seq received
         self._published_k = -1  # newest state seq published
         self._re_enable = False
+        self._commanded = False  # a command was applied since start-up (else: held)
         self._k_state_seq = self.key(JointState)
         self._k_wrench = self.key(Wrench)
         self._k_truth = self.key(SimGroundTruth)
@@ -218,10 +254,18 @@ class SimulatorNode(Node):
             self.publish_event(rec)
 
     def _status(self, core_status: str) -> str:
-        return "fault" if self.fault else core_status
+        """The status word of a published state: ``fault`` while faulted; before the first
+        applied command the robot is held at start-up (``safe_hold``, not ``ok``)."""
+        if self.fault:
+            return "fault"
+        if not self._commanded and core_status == "ok":
+            return "safe_hold"
+        return core_status
 
     def _step(self, tau: object, hold: bool) -> None:
         self._state, self._wrench = self.sim.step(None if hold else vec(tau), hold=hold)  # type: ignore[arg-type]
+        if not hold:
+            self._commanded = True
         self._drain_core_events()
         if self.sim_cfg.truth_every and self._state.seq % self.sim_cfg.truth_every == 0:
             self._publish_truth()
@@ -238,6 +282,8 @@ class SimulatorNode(Node):
         if self.sim.protective_stop_latched:
             if not self.sim.re_enable():
                 self.count("re_enable_refused")
+                log.warning("re-enable refused: the wrench is still above the protective "
+                            "limits")
             self._drain_core_events()
         if wd.state is WatchdogState.TRIPPED:
             rec = wd.re_enable(self.sim.sim_step, self.sim.t)
@@ -268,8 +314,12 @@ class SimulatorNode(Node):
                 if self.stop_event.is_set():
                     break
                 self._enter_fault(k)
+                next_deadline = time.perf_counter()  # the fault's own clock starts now
                 continue
             started = True
+            # the answer to the current state is in (commands flow): a re-enable request
+            # may release a latched protective stop before this step applies the command
+            self._handle_re_enable(self._fault_watchdog)
             if self.sim_cfg.pace:
                 next_deadline = _sleep_until(next_deadline + self.dt)
             self._step(cmd.tau, hold=False)
@@ -298,7 +348,8 @@ class SimulatorNode(Node):
                     self.count("state_republished")
                     self._cond.release()
                     try:
-                        self._publish_state(self._state, self._wrench, self._state.status.value)
+                        self._publish_state(self._state, self._wrench,
+                                            self._status(self._state.status.value))
                     finally:
                         self._cond.acquire()
                 self._cond.wait(timeout=0.02)
@@ -324,18 +375,38 @@ class SimulatorNode(Node):
     def _fault_step(self, next_deadline: float) -> float:
         """One safe-hold step of a faulted lock-step run, on the simulator's own 1 kHz clock."""
         wd = self._fault_watchdog
-        next_deadline = _sleep_until(next_deadline + self.dt)
+        next_deadline = self._own_clock(next_deadline + self.dt)
         with self._cond:
             cmd, new = self._cmd, self._cmd_new
             self._cmd_new = False
-        if cmd is not None and new and cmd.answers_state_seq >= self._state.seq - wd.limit_steps:
-            wd.fresh_command()
+        fresh = False
+        if cmd is not None and new:
+            fresh = cmd.answers_state_seq >= self._state.seq - wd.limit_steps
+            if fresh:
+                wd.fresh_command()
+            else:
+                self.count("stale_commands")
         self._handle_re_enable(wd)
         if not self.fault:
             return next_deadline
+        if not fresh:
+            self.count("missing_commands")
         self._step(None, hold=True)
         wd.tick(self._state.seq, self._state.t)
         return next_deadline
+
+    def _own_clock(self, deadline: float) -> float:
+        """Sleep until `deadline` (perf_counter) of the own 1 kHz clock; a late tick counts
+        as an overrun, one more than RESYNC_AFTER_S late re-bases the schedule (resync)."""
+        now = time.perf_counter()
+        if deadline > now:
+            time.sleep(deadline - now)
+            return deadline
+        self.count("overruns")
+        if now - deadline > RESYNC_AFTER_S:
+            self.count("resyncs")
+            return now
+        return deadline
 
     # ---- real time -----------------------------------------------------------------
     def run_realtime(self) -> None:
@@ -343,7 +414,7 @@ class SimulatorNode(Node):
         wd = self._rt_watchdog
         deadline = time.perf_counter()
         while not self._done():
-            self._publish_state(self._state, self._wrench, self._state.status.value)
+            self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
             deadline += self.dt
             now = time.perf_counter()
             if now > deadline:
@@ -357,11 +428,15 @@ class SimulatorNode(Node):
                 cmd, new = self._cmd, self._cmd_new
                 self._cmd_new = False
             k = self._state.seq
+            fresh = False
             if cmd is not None and new:
-                if cmd.answers_state_seq >= k - wd.limit_steps:
+                fresh = cmd.answers_state_seq >= k - wd.limit_steps
+                if fresh:
                     wd.fresh_command()
                 else:
                     self.count("stale_commands")
+            if not fresh and wd.state is not WatchdogState.WAITING:
+                self.count("missing_commands")  # a tick without a fresh command
             self._handle_re_enable(wd)
             hold = wd.hold or cmd is None
             self._step(None if hold else cmd.tau, hold=hold)  # type: ignore[union-attr]
@@ -380,10 +455,26 @@ class SimulatorNode(Node):
             self.run_lockstep()
 
     def counters(self) -> dict[str, int]:
+        """Node, bus and core counters, with the contract's names (`CONTRACT_COUNTERS`)
+        present from the first NodeStats on."""
         out = super().counters()
         c = self.sim.counters
+        n = self.counter
+        # the bus counts rejections per reason, not per key: this bus also decodes
+        # controller/mode and stats/*, whose (rare, hostile) rejections are included
+        bus_rejected = sum(self.bus.stats.rejected().values())
         out.update(
             {
+                "steps": c.steps,
+                "torque_clipped_steps": c.torque_clipped_steps,
+                "safe_hold_steps": c.safe_hold_steps,
+                "protective_stops": c.protective_stops,
+                "rejected_commands": bus_rejected + n("rejected.out_of_range")
+                + n("commands_future") + c.rejected_commands,
+                "late_commands": n("commands_duplicate") + n("commands_out_of_order")
+                + n("stale_commands"),
+                "missing_commands": n("missing_commands"),
+                "overruns": n("overruns"),
                 "sim.steps": c.steps,
                 "sim.torque_clipped_steps": c.torque_clipped_steps,
                 "sim.safe_hold_steps": c.safe_hold_steps,

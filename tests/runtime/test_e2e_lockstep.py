@@ -61,6 +61,8 @@ def test_lockstep_arm_holds_position_over_zenoh(router: str, procs: Any) -> None
     # the arm holds its start position under the constant (hold) setpoint
     drift = np.abs(q - q[0]).max()
     assert drift < 2e-3, f"joint drift {drift} rad"
-    assert all(states[k].status == "ok" for k in range(STEPS + 1))
+    # held at start-up until the first command is applied (driver contract), then following
+    assert states[0].status == "safe_hold", states[0]
+    assert all(states[k].status == "ok" for k in range(1, STEPS + 1))
     assert rec.events == []
     assert {t.answers_state_seq for t in rec.tcp} >= set(range(STEPS))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from robots import indy7
 from schemas import (
     JointState,
     Message,
@@ -20,7 +21,7 @@ from screwrail.runtime.convert import pose_msg
 from screwrail.runtime.inprocess import run_inprocess
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.node import ControllerNode, ControllerNodeConfig
-from services.simulator.node import SimNodeConfig, SimulatorNode
+from services.simulator.node import CONTRACT_COUNTERS, SimNodeConfig, SimulatorNode
 
 R = "indy7"
 
@@ -151,6 +152,32 @@ def test_simulator_refuses_future_answers_and_out_of_range_torques() -> None:
     assert sim._cmd is None and sim.counter("rejected.out_of_range") == 1
     bus.publish(key, TorqueCommand(seq=0, stamp=0.0, tau=(1.0,) * 6, answers_state_seq=0))
     assert sim._cmd is not None and sim._cmd.answers_state_seq == 0  # honest answer accepted
+
+
+def test_simulator_clips_over_limit_torques_held_at_start_contract_counters() -> None:
+    """Driver contract: counters present at 0 before any step, state 0 held (not ok), a
+    torque between the limit and 10x the limit applied clipped and counted, beyond rejected."""
+    bus = InMemoryBus()
+    sim = SimulatorNode(NodeConfig("simulator"), bus, SimNodeConfig(scenario="hold"))
+    counters = sim.counters()
+    assert {k: counters.get(k) for k in CONTRACT_COUNTERS} == dict.fromkeys(CONTRACT_COUNTERS, 0)
+    seen = collect(bus)
+    sim._publish_state(sim._state, sim._wrench, sim._status(sim._state.status.value))
+    assert [m.status for m in seen if isinstance(m, JointState)] == ["safe_hold"]
+    key = key_for(TorqueCommand, R)
+    lim = float(indy7.TORQUE_LIMITS[5])
+    beyond = (0.0,) * 5 + (10.5 * lim,)
+    bus.publish(key, TorqueCommand(seq=0, stamp=0.0, tau=beyond, answers_state_seq=0))
+    assert sim._cmd is None and sim.counters()["rejected_commands"] == 1
+    tau = (0.0,) * 5 + (-1.5 * lim,)
+    bus.publish(key, TorqueCommand(seq=1, stamp=0.0, tau=tau, answers_state_seq=0))
+    assert sim._cmd is not None and sim._cmd.tau == tau
+    sim._step(sim._cmd.tau, hold=False)
+    assert sim._state.tau_measured[5] == -lim
+    assert sim._status(sim._state.status.value) == "ok"
+    after = sim.counters()
+    assert after["torque_clipped_steps"] == 1 and after["steps"] == 1, after
+    assert after["rejected_commands"] == 1 and after["safe_hold_steps"] == 0, after
 
 
 def test_controller_refuses_a_setpoint_beyond_reach() -> None:
