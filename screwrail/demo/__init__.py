@@ -56,7 +56,7 @@ def build_summary(demo: Any, wall_s: float) -> dict[str, Any]:
         "scene": demo.scene.name, "scene_description": demo.scene.description,
         "truth_source": "scene fixture (MuJoCo hinge: exact axis; experiments.scenes."
                         "ground_truth with the simulator's default mismatch)",
-        "screw": screw_comparison(demo.estimate, demo.truth),
+        "screw": screw_comparison(demo.estimate, demo.truth, cfg.travel),
         "estimate": demo.estimate.model_dump(mode="json"),
         "phases": phases,
         "comparison": {

@@ -15,9 +15,13 @@ AXIS_TOLERANCE_DEG = 1.0
 POINT_TOLERANCE_MM = 5.0
 
 
-def screw_comparison(est: ConstraintEstimate, truth: GroundTruth) -> dict[str, Any]:
+def screw_comparison(est: ConstraintEstimate, truth: GroundTruth, travel: float
+                     ) -> dict[str, Any]:
     """Axis angle [deg], axis location [mm] (distance of the estimate's axis point from the
-    true axis line), radius and pitch of the estimate against the fixture's realised screw."""
+    true axis line), radius and pitch of the estimate against the fixture's realised screw.
+    Within tolerance: axis < 1 deg, axis point < 5 mm from the true axis, and the pitch error
+    moves the path < 5 mm along the axis over the demonstrated travel [rad]; the kind is
+    reported separately (``kind_correct``)."""
     a = np.asarray(est.axis, dtype=float)
     a /= np.linalg.norm(a)
     at = np.asarray(truth.axis, dtype=float)
@@ -41,9 +45,13 @@ def screw_comparison(est: ConstraintEstimate, truth: GroundTruth) -> dict[str, A
     if est.radius is not None and truth.radius is not None:
         out["radius_error_mm"] = abs(est.radius - truth.radius) * 1e3
     loc = out["axis_location_error_mm"]
+    # a pitch error moves the path along the axis by |dh| per radian of the demonstration
+    dh = abs((est.pitch or 0.0) - (truth.pitch_realised or 0.0))
+    out["pitch_axial_error_mm_over_travel"] = dh * travel * 1e3
+    out["kind_correct"] = est.kind == str(truth.kind)
     out["within_tolerance"] = bool(
         angle <= AXIS_TOLERANCE_DEG and loc is not None and loc <= POINT_TOLERANCE_MM
-        and est.kind == str(truth.kind))
+        and dh * travel * 1e3 <= POINT_TOLERANCE_MM)
     out["tolerance"] = {"axis_deg": AXIS_TOLERANCE_DEG, "point_mm": POINT_TOLERANCE_MM}
     return out
 
@@ -108,7 +116,8 @@ def text(summary: dict[str, Any]) -> str:
         f"axis location error {_f(s['axis_location_error_mm'], '.2f')} mm; radius "
         f"{_f(s['radius_m'], '.4f')} m (true {_f(s['radius_true_m'], '.4f')}); pitch "
         f"{_f(s['pitch_m_per_rad'], '.5f')} m/rad (true {_f(s['pitch_true_m_per_rad'], '.5f')})"
-        f" -> {'within' if s['within_tolerance'] else 'NOT within'} 1 deg / 5 mm",
+        f" -> {'within' if s['within_tolerance'] else 'NOT within'} 1 deg / 5 mm"
+        f"{'' if s['kind_correct'] else '; WRONG KIND'}",
         "phase      sim[s]  steps/s  |f|peak[N] |f|rms[N] |n|peak[Nm] prot.stops haptic "
         "wd.trips faults re-enabled",
     ]

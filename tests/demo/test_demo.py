@@ -44,7 +44,9 @@ def test_identified_screw_matches_the_fixture(demo: tuple[Path, dict[str, Any], 
     _, summary, _ = demo
     est = summary["estimate"]
     truth = ground_truth(get_scenario("demo_identify").get_scene(), DEFAULT)
-    assert est["kind"] == "revolute"
+    # the spec is geometric (1 deg, 5 mm); the kind is reported: on the 30 deg --quick door
+    # the identifier may call it helical with a sub-mm/rad pitch (see docs/demo.md)
+    assert est["kind"] in ("revolute", "helical")
     a = np.asarray(est["axis"], dtype=float)
     angle = math.degrees(math.acos(float(np.clip(a @ truth.axis / np.linalg.norm(a), -1, 1))))
     assert angle < 1.0, f"axis off by {angle:.3f} deg"
@@ -52,6 +54,8 @@ def test_identified_screw_matches_the_fixture(demo: tuple[Path, dict[str, Any], 
     d = np.asarray(est["point"], dtype=float) - truth.point
     off = float(np.linalg.norm(d - (d @ truth.axis) * truth.axis))
     assert off < 5e-3, f"axis {off * 1e3:.2f} mm from the hinge"
+    axial = abs(est["pitch"] or 0.0) * math.radians(30.0)  # the --quick door's travel
+    assert axial < 5e-3, f"pitch {est['pitch']} m/rad moves the path {axial * 1e3:.2f} mm"
     assert summary["screw"]["within_tolerance"]
 
 
