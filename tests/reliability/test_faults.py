@@ -146,8 +146,7 @@ def test_controller_killed_mid_task_holds_within_watchdog_limit_and_recovers(
             gaps.append(f"the simulator rejected {locked_out} commands of the restarted "
                         f"controller as out of order (its seq restarts at 0, the old one "
                         f"reached {old_seq}): recovery waits until the new seq passes the old")
-        if gaps:
-            pytest.xfail("known gaps: " + "; ".join(gaps))
+        assert not gaps, "; ".join(gaps)
 
 
 def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(
@@ -392,8 +391,7 @@ def test_huge_finite_values_move_nothing(procs: Processes, zport: int) -> None:
             assert procs.alive(svc), f"{svc} died\n{procs.log(svc)}"
         assert obs.non_finite == 0
     print("huge values:", findings or "nothing moved")
-    if findings:
-        pytest.xfail("known gap (no magnitude checks at the edge): " + "; ".join(findings))
+    assert not findings, "magnitude checks at the edge failed: " + "; ".join(findings)
 
 
 def test_one_command_answering_a_future_state_does_not_lock_out_the_controller(
@@ -425,8 +423,8 @@ def test_one_command_answering_a_future_state_does_not_lock_out_the_controller(
         except AssertionError:
             obs.wait_steps(1500, 60)  # a NodeStats period
             sim = obs.stats["simulator"].counters
-            pytest.xfail(
-                "known gap: one command answering state k + 1e6 locked the controller out "
+            pytest.fail(
+                "one command answering state k + 1e6 locked the controller out "
                 f"(commands_out_of_order {sim.get('commands_out_of_order', 0)}, "
                 f"stale_commands {sim.get('stale_commands', 0)}, re_enable_refused "
                 f"{sim.get('re_enable_refused', 0)}); status {obs.last}")
