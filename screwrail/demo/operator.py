@@ -23,16 +23,13 @@ from screwrail.runtime.emulated_operator import (
     LockstepOperatorClient,
     OperatorCore,
 )
-from services.operator_bridge.client import ProtocolClient, RefusedError
+from services.operator_bridge.client import ProtocolClient
 from services.operator_bridge.mapping import Anchor
 from services.operator_bridge.protocol import (
     HAPTIC_TYPE,
     Buttons,
     DeviceFrame,
-    Hello,
     ProtocolError,
-    Refusal,
-    decode_server_message,
 )
 
 log = logging.getLogger(__name__)
@@ -52,54 +49,7 @@ class _Tap:
         self.client.send_frame(frame)
 
 
-def _handshake(client: ProtocolClient) -> None:
-    """The bridge's hello, tolerating clock lines sent before it: the bridge may clock a
-    client it has just accepted before its hello is read here (a race between its TCP
-    accept and the next TcpState). A skipped clock line is re-sent by the bridge while the
-    simulator re-publishes the waiting state."""
-    for _ in range(1000):
-        line = client.recv_line()
-        if line is None:
-            raise ConnectionError("the bridge closed the connection before its hello")
-        try:
-            kind = json.loads(line).get("type")
-        except (ValueError, AttributeError):
-            kind = None
-        if kind == CLOCK_TYPE:
-            continue
-        msg = decode_server_message(line)
-        if isinstance(msg, Refusal):
-            raise RefusedError(msg)
-        if not isinstance(msg, Hello):
-            raise ProtocolError(f"expected hello first, got {msg!r}")
-        return
-    raise ProtocolError("no hello from the bridge")
-
-
-class _Serve(LockstepOperatorClient):
-    """`LockstepOperatorClient.serve` with the tolerant handshake."""
-
-    def serve(self, stop: threading.Event) -> None:
-        client = ProtocolClient(self.address)
-        try:
-            client.sock.settimeout(10.0)
-            _handshake(client)
-            client.sock.settimeout(0.2)
-            log.info("demo operator (lock-step) connected to %s:%d", *self.address)
-            while not stop.is_set():
-                try:
-                    line = client.recv_line()
-                except TimeoutError:
-                    continue
-                if line is None:
-                    log.info("bridge closed the connection")
-                    return
-                self.on_line(client, line)
-        finally:
-            client.close()
-
-
-class RecordingClient(_Serve):
+class RecordingClient(LockstepOperatorClient):
     """The lock-step operator client, keeping the frames it sends (tick -> frame)."""
 
     def __init__(self, operator: OperatorCore, address: tuple[str, int], anchor: Anchor) -> None:
@@ -110,7 +60,7 @@ class RecordingClient(_Serve):
         super().on_line(cast(ProtocolClient, _Tap(client, self.frames)), line)
 
 
-class ReplayClient(_Serve):
+class ReplayClient(LockstepOperatorClient):
     """Answers clock line (tick j, t) with the recorded frame of tick j (seq j, t_device t)."""
 
     def __init__(

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import socket
 
 from services.operator_bridge.protocol import (
+    HAPTIC_TYPE,
+    HELLO_TYPE,
+    REFUSAL_TYPE,
+    REJECT_TYPE,
     DeviceFrame,
     Hello,
     ProtocolError,
@@ -14,6 +19,17 @@ from services.operator_bridge.protocol import (
     decode_server_message,
     encode_frame,
 )
+
+SERVER_MESSAGE_TYPES = (HELLO_TYPE, REFUSAL_TYPE, HAPTIC_TYPE, REJECT_TYPE)
+
+
+def _is_known_server_line(line: bytes) -> bool:
+    """False only for a well-formed JSON object whose `type` this client does not know."""
+    try:
+        kind = json.loads(line).get("type")
+    except (ValueError, UnicodeDecodeError, AttributeError):
+        return True  # let decode_server_message report what is wrong with it
+    return kind in SERVER_MESSAGE_TYPES
 
 
 class RefusedError(ConnectionError):
@@ -32,15 +48,27 @@ class ProtocolClient:
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._buf = b""
 
-    def handshake(self) -> Hello:
-        """Read the bridge's first message: Hello, or raise RefusedError / ProtocolError."""
-        msg = self.recv_message()
-        if isinstance(msg, Refusal):
-            self.close()
-            raise RefusedError(msg)
-        if not isinstance(msg, Hello):
-            raise ProtocolError(f"expected hello first, got {msg!r}")
-        return msg
+    def handshake(self, max_skipped: int = 1000) -> Hello:
+        """Read the bridge's Hello, or raise RefusedError / ProtocolError.
+
+        Lines of a type this client does not know are skipped, as the protocol says clients
+        do: in lock-step the bridge may send a `clock` line to a client it has just accepted
+        before that client reads its hello (the bridge re-sends it while it waits).
+        """
+        for _ in range(max_skipped + 1):
+            line = self.recv_line()
+            if line is None:
+                raise ConnectionError("operator bridge closed the connection before its hello")
+            if not _is_known_server_line(line):
+                continue
+            msg = decode_server_message(line)
+            if isinstance(msg, Refusal):
+                self.close()
+                raise RefusedError(msg)
+            if not isinstance(msg, Hello):
+                raise ProtocolError(f"expected hello first, got {msg!r}")
+            return msg
+        raise ProtocolError(f"no hello from the bridge within {max_skipped} lines")
 
     def send_frame(self, frame: DeviceFrame) -> None:
         self.sock.sendall(encode_frame(frame))
