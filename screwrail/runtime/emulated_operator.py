@@ -5,6 +5,10 @@
   sent on its own, so the operator stream is keyed to simulator steps (deterministic).
 - realtime: streams at 50 Hz of wall-clock time (services.operator_bridge.emulated_client).
 
+A lost connection (bridge restarted, or it dropped us) is retried with backoff
+(`BACKOFF_S`) and streaming goes on with the same operator core: lock-step at the bridge's
+next clock line, real time at the tick the wall clock has reached (`_Streamer`).
+
 The operator core, its profiles and the device-frame inverse mapping are the operator-bridge
 helper's (services/operator_bridge/emulated_*.py); this is only the lock-step adapter.
 """
@@ -14,7 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import socket
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -119,10 +123,10 @@ class LockstepOperatorClient:
         self._last_tick = -1
         self._t = 0.0
 
-    def serve(self, stop: threading.Event) -> None:
-        """One connection: read lines until the bridge closes or `stop` is set."""
+    def serve(self, stop: threading.Event) -> bool:
+        """One connection: read lines until the bridge closes or `stop` is set. True once
+        the handshake succeeded (the connection was made)."""
         client = ProtocolClient(self.address)
-        client.sock.settimeout(0.2)
         try:
             client.sock.settimeout(10.0)
             client.handshake()
@@ -133,10 +137,14 @@ class LockstepOperatorClient:
                     line = client.recv_line()
                 except TimeoutError:
                     continue
+                except OSError as exc:
+                    log.info("bridge connection lost: %s", exc)
+                    return True
                 if line is None:
                     log.info("bridge closed the connection")
-                    return
+                    return True
                 self.on_line(client, line)
+            return True
         finally:
             client.close()
 
@@ -171,45 +179,82 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default=None, help="operator profile (default: scenario's)")
     parser.add_argument("--clock", choices=CLOCK_MODES, default=env("SCREWRAIL_CLOCK", "lockstep"))
     parser.add_argument("--connect-timeout", type=float, default=30.0,
-                        help="keep retrying the bridge this long [s] before giving up")
+                        help="keep retrying the bridge this long [s] before the first "
+                        "connection; once connected, reconnect forever")
 
 
-def _connect_retry(address: tuple[str, int], stop: threading.Event, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not stop.is_set() and time.monotonic() < deadline:
-        try:
-            socket.create_connection(address, timeout=1.0).close()
-            return True
-        except OSError:
-            stop.wait(0.2)
-    return False
+BACKOFF_S = (0.1, 0.2, 0.5, 1.0, 2.0)
+"""[s] waits between connection attempts (the last one repeats): a device retries forever."""
+
+
+class _Streamer:
+    """Real time: one operator core streamed over successive connections.
+
+    The core's clock only goes forward (`EmulatedOperator.step` refuses earlier times), so a
+    new connection goes on at the tick the wall clock has reached since the first frame
+    (the operator's hand moved on while the bridge was away); seq and t keep increasing.
+    """
+
+    def __init__(self, operator: EmulatedOperator, address: tuple[str, int]) -> None:
+        self.operator = operator
+        self.address = address
+        self.origin: float | None = None
+        self.next_tick = 0
+        self.connections = 0
+
+    def serve(self, stop: threading.Event) -> bool:
+        """One connection until it ends or `stop`; True if it got as far as streaming."""
+        client = EmulatedOperatorClient(self.operator, self.address, tail=math.inf)
+        client.start(max_time=1e9, start_tick=self.next_tick, wall_origin=self.origin)
+        while not stop.is_set() and client.running:
+            client.join(0.2)
+        client.stop()
+        client.join(5.0)
+        streamed = client.wall_origin is not None
+        if streamed:
+            self.connections += 1
+            self.origin = client.wall_origin
+            self.next_tick = client.resume_tick()
+        if client.error is not None and not isinstance(client.error, OSError):
+            log.error("emulated operator stream failed: %r", client.error)
+        return streamed
 
 
 def run(args: argparse.Namespace) -> int:
-    """Connect (retrying), serve until stopped; reconnect when the bridge restarts."""
+    """Connect (retrying with backoff), serve until stopped; when the connection ends (the
+    bridge restarted or dropped us), reconnect by itself and go on streaming. Gives up only
+    if no connection was ever made within --connect-timeout."""
     address = (args.bridge_host, args.port)
     stop = threading.Event()
     operator = make_operator(args.scenario, args.seed, args.profile)
+    if args.clock != "lockstep" and not isinstance(operator, EmulatedOperator):
+        raise SystemExit("realtime streaming needs a scenario with a task")
+    streamer = (_Streamer(operator, address) if isinstance(operator, EmulatedOperator)
+                else None)
+    deadline = time.monotonic() + args.connect_timeout
+    connected_once = False
+    attempt = 0
     with stop_on_signals(stop.set):
         while not stop.is_set():
-            if not _connect_retry(address, stop, args.connect_timeout):
-                if stop.is_set():
-                    break
-                log.error("operator bridge at %s:%d not reachable", *address)
-                return 1
+            served = False
             try:
                 if args.clock == "lockstep":
-                    LockstepOperatorClient(operator, address, start_anchor(args.scenario)).serve(
-                        stop
-                    )
+                    served = LockstepOperatorClient(
+                        operator, address, start_anchor(args.scenario)).serve(stop)
                 else:
-                    if not isinstance(operator, EmulatedOperator):
-                        raise SystemExit("realtime streaming needs a scenario with a task")
-                    client = EmulatedOperatorClient(operator, address).start(max_time=1e9)
-                    while not stop.is_set() and client.join(0.2) is None:
-                        pass
-                    client.stop()
+                    assert streamer is not None
+                    served = streamer.serve(stop)
             except (OSError, ConnectionError) as exc:
-                log.warning("emulated operator connection ended: %s", exc)
-            stop.wait(0.5)
+                log.debug("emulated operator: no connection to %s:%d: %s", *address, exc)
+            if served:
+                if connected_once:
+                    log.info("emulated operator reconnected to %s:%d", *address)
+                connected_once, attempt = True, 0
+                stop.wait(BACKOFF_S[0])
+                continue
+            if not connected_once and time.monotonic() > deadline:
+                log.error("operator bridge at %s:%d not reachable", *address)
+                return 1
+            stop.wait(BACKOFF_S[min(attempt, len(BACKOFF_S) - 1)])
+            attempt += 1
     return 0

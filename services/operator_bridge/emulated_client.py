@@ -11,6 +11,7 @@ person, who would correct by eye; the emulated operator does not.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -84,6 +85,12 @@ class EmulatedOperatorClient:
     faster than real time; speedup=None sends as fast as the socket allows. Haptic frames
     from the bridge reach `operator.on_haptic` at the simulated time of the latest frame
     sent. Threads live here, not in the core.
+
+    One client is one connection. To reconnect with the same operator core (whose clock
+    only goes forward), start the next client at `next_tick` of the last one, or at the
+    tick the wall clock has reached since the first one's `wall_origin` (`resume_tick`):
+    frame k is sent at simulated time k / rate_hz with seq k, so seq and t keep increasing
+    across connections.
     """
 
     def __init__(
@@ -111,18 +118,29 @@ class EmulatedOperatorClient:
         self._rejects = 0
         self._thread: threading.Thread | None = None
         self._result: EmulatedRunStats | None = None
+        self.error: BaseException | None = None  # what ended a `start()`ed run, if it raised
+        self.wall_origin: float | None = None  # wall time [s] of tick 0 (set by `run`)
+        self.next_tick = 0  # tick of the next frame to send (= frames sent + start_tick)
 
-    def run(self, max_time: float = 120.0) -> EmulatedRunStats:
-        """Connect, stream until the operator finished (+ tail) or max_time [s, simulated]."""
+    def run(self, max_time: float = 120.0, start_tick: int = 0,
+            wall_origin: float | None = None) -> EmulatedRunStats:
+        """Connect, stream until the operator finished (+ tail) or max_time [s, simulated].
+
+        start_tick: first frame's tick (seq; simulated time start_tick / rate_hz).
+        wall_origin: wall time [s] (time.monotonic) of tick 0; default: now minus the
+            start tick's time, so the first frame goes out at once.
+        """
+        self.next_tick = start_tick
         client = ProtocolClient(self.address)
         try:
             hello = client.handshake()
-            log.info("emulated operator connected to %s", hello.server)
+            log.info("emulated operator connected to %s (from tick %d)", hello.server,
+                     start_tick)
             reader = threading.Thread(
                 target=self._read_loop, args=(client,), name="emulated-operator-rx", daemon=True
             )
             reader.start()
-            sent = self._send_loop(client, max_time)
+            sent = self._send_loop(client, max_time, start_tick, wall_origin)
         finally:
             self._stop.set()
             client.close()
@@ -131,11 +149,26 @@ class EmulatedOperatorClient:
             return EmulatedRunStats(sent, op.haptics_received, op.haptic_stops, self._rejects,
                                     op.finished)
 
-    def start(self, max_time: float = 120.0) -> EmulatedOperatorClient:
-        """Run in a background thread; `join()` returns the stats."""
+    def resume_tick(self, now: float | None = None) -> int:
+        """Tick a next connection starts at: past every frame sent, and at the wall clock's
+        tick since `wall_origin` (the operator's time ran on while disconnected)."""
+        if self.wall_origin is None or self.speedup is None:
+            return self.next_tick
+        now = time.monotonic() if now is None else now
+        elapsed = (now - self.wall_origin) * self.speedup * self.rate_hz
+        return max(self.next_tick, math.ceil(elapsed))
+
+    def start(self, max_time: float = 120.0, start_tick: int = 0,
+              wall_origin: float | None = None) -> EmulatedOperatorClient:
+        """Run in a background thread; `join()` returns the stats (None if it raised: the
+        exception is in `error`)."""
 
         def target() -> None:
-            self._result = self.run(max_time)
+            try:
+                self._result = self.run(max_time, start_tick, wall_origin)
+            except Exception as exc:  # noqa: BLE001 - reported to whoever joins
+                self.error = exc
+                log.warning("emulated operator connection failed: %s", exc)
 
         self._thread = threading.Thread(target=target, name="emulated-operator", daemon=True)
         self._thread.start()
@@ -146,13 +179,22 @@ class EmulatedOperatorClient:
             self._thread.join(timeout)
         return self._result
 
+    @property
+    def running(self) -> bool:
+        """The `start()`ed thread is still streaming."""
+        return self._thread is not None and self._thread.is_alive()
+
     def stop(self) -> None:
         self._stop.set()
 
-    def _send_loop(self, client: ProtocolClient, max_time: float) -> int:
+    def _send_loop(self, client: ProtocolClient, max_time: float, start_tick: int = 0,
+                   wall_origin: float | None = None) -> int:
         dt = 1.0 / self.rate_hz
-        wall0 = time.monotonic()
-        k = 0
+        k = start_tick
+        if wall_origin is None:
+            wall_origin = time.monotonic() - (
+                0.0 if self.speedup is None else k * dt / self.speedup)
+        self.wall_origin = wall0 = wall_origin
         t_finished: float | None = None
         while not self._stop.is_set():
             t = k * dt
@@ -170,11 +212,12 @@ class EmulatedOperatorClient:
                 log.warning("emulated operator: send failed at t=%.3f s: %s", t, exc)
                 break
             k += 1
+            self.next_tick = k
             if self.speedup is not None:
                 delay = wall0 + k * dt / self.speedup - time.monotonic()
                 if delay > 0:
                     self._stop.wait(delay)
-        return k
+        return k - start_tick
 
     def _read_loop(self, client: ProtocolClient) -> None:
         while not self._stop.is_set():
