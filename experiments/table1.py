@@ -25,6 +25,7 @@ from experiments.pool import Job
 from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
 from experiments.settings import IDENTIFICATION_CONTROLLER, Settings
 from screwrail.reference import PAPER_TABLE1_PATH
+from services.identifier.compliance import grasp_config
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.simulator.fixtures import FixtureKind
 
@@ -66,6 +67,8 @@ def jobs(settings: Settings, out_dir: Path | None) -> list[Job]:
             source=EmulatedSource(task, prof, seed=settings.seed + 1 + i),
             duration=settings.max_duration, seed=settings.seed, mismatch=settings.mismatch,
             identify=True, re_enable_after=settings.re_enable_after, name=label(name),
+            # the identifier knows the grasp's stated stiffness (services/identifier/compliance.py)
+            identifier_config=grasp_config(settings.mismatch.attachment_stiffness),
         )
         truth = ground_truth(sc, settings.mismatch).line(start_pose(sc))
         expected = task.duration * prof.time_scale + LEAD_IN_AND_TAIL

@@ -12,9 +12,18 @@ Parsimony: the simplest model that the data do not reject, each test at level
 4. rotation present iff xi^T Cov(xi)^-1 xi > T^2_3,nu(1 - significance) (Hotelling; chi2_3 for
    white residuals) AND the rotation along the line over the demonstration >=
    min_line_rotation; otherwise prismatic.
-5. rotating: helical iff |h| > t_nu(1 - significance/2) sigma_h AND |h| >= min_pitch; otherwise
-   revolute (h consistent with 0 -> the line is snapped to h = 0: no spurious pitch).
-   A small pitch is kept whenever the data resolve it: the test is on |h|/sigma_h, not on |h|.
+5. rotating: helical iff |h| > t_nu(1 - significance/2) sigma_h AND |h| >= min_pitch AND
+   |h| > floor_C; otherwise revolute (h consistent with 0 -> the line is snapped to h = 0: no
+   spurious pitch). A small pitch is kept whenever the data resolve it: the test is on
+   |h|/sigma_h, not on |h|.
+   floor_C (grasp compliance, compliance.py): with a stated grasp stiffness the fit uses the
+   object poses T_tcp exp(C w); the correction removed dh = h(raw TCP poses) - h(corrected)
+   from the pitch, and a stiffness known to a relative `grasp_stiffness_uncertainty` (eps,
+   default 0.5) leaves up to eps |dh| of it. floor_C = eps |dh| is the smallest pitch the data
+   can tell from compliance tilt: a tilt that grows with the angle (the moment through the
+   grasp changing along a door's arc) looks like a pitch r x tilt rate, and its size is
+   measured by the moment trend through dh. Without a stated stiffness floor_C = 0 (nothing
+   to measure it with). A true helix with no moment trend has dh ~ 0 and keeps its pitch.
 6. unknown "too noisy": the 95 % axis interval exceeds max_axis_uncertainty (10 deg), or, when
    rotating, the 95 % pitch interval exceeds max_pitch_uncertainty (+-25 mm/rad): revolute
    and a helix of large pitch cannot be told apart.
@@ -92,6 +101,7 @@ def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
 class PitchTest(NamedTuple):
     z: float
     critical: float
+    floor: float  # [m/rad] max(min_pitch, compliance floor)
     kind: ConstraintKind
 
 
@@ -100,9 +110,20 @@ def pitch_critical(dof: int, config: IdentifierConfig) -> float:
     return t_quantile(1.0 - config.significance, dof)
 
 
-def pitch_test(pitch: float, sigma: float, dof: int, config: IdentifierConfig) -> PitchTest:
-    """Check 5: helical iff |h| is significantly non-zero and above the practical floor."""
+def compliance_floor(pitch_removed: float | None, config: IdentifierConfig) -> float:
+    """floor_C = eps |dh| [m/rad] (check 5); 0 without a grasp-compliance correction."""
+    if pitch_removed is None or not np.isfinite(pitch_removed):
+        return 0.0
+    return config.grasp_stiffness_uncertainty * abs(pitch_removed)
+
+
+def pitch_test(
+    pitch: float, sigma: float, dof: int, config: IdentifierConfig, floor_c: float = 0.0
+) -> PitchTest:
+    """Check 5: helical iff |h| is significantly non-zero and above both floors."""
     critical = pitch_critical(dof, config)
     z = abs(pitch) / sigma if sigma > 0 else float("inf")
-    helical = z > critical and abs(pitch) >= config.min_pitch
-    return PitchTest(z, critical, ConstraintKind.HELICAL if helical else ConstraintKind.REVOLUTE)
+    floor = max(config.min_pitch, floor_c)
+    helical = z > critical and abs(pitch) >= config.min_pitch and abs(pitch) > floor_c
+    kind = ConstraintKind.HELICAL if helical else ConstraintKind.REVOLUTE
+    return PitchTest(z, critical, floor, kind)

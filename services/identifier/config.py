@@ -23,6 +23,13 @@ class IdentifierConfig:
     refine_iterations: int = 1  # re-anchor T0 onto the fitted path and re-fit this many times
     refine_samples: int = 2000  # the refinement fits use at most this many (evenly spaced)
 
+    # --- grasp compliance (compliance.py) ---------------------------------------------------
+    grasp_stiffness: tuple[float, float] | None = None  # [N/m, N m/rad] stated, isotropic, at
+    #   the TCP; None: rigid or unknown grasp, poses are used as measured
+    wrench_origin_in_tcp: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m] F/T sensor origin
+    #   in the TCP frame (sensor axes parallel to the TCP's); Indy7: (0, 0, -0.13)
+    grasp_stiffness_uncertainty: float = 0.5  # relative uncertainty of the stated stiffness
+
     # --- unwrapping beyond 180 degrees ----------------------------------------------------
     anchor_angle: float = np.deg2rad(90.0)  # [rad] new anchor past this rotation from the last
     anchor_window: int = 25  # samples averaged into an anchor pose (noise / 5)
@@ -68,6 +75,22 @@ class IdentifierConfig:
             raise ValueError(
                 f"block_factor must be > 0 and min_blocks >= 2, got {self.block_factor}, "
                 f"{self.min_blocks}"
+            )
+        if self.grasp_stiffness is not None and not (
+            len(self.grasp_stiffness) == 2 and min(self.grasp_stiffness) > 0
+        ):
+            raise ValueError(
+                f"grasp_stiffness must be two positive numbers (N/m, N m/rad), got "
+                f"{self.grasp_stiffness}"
+            )
+        if len(self.wrench_origin_in_tcp) != 3:
+            raise ValueError(
+                f"wrench_origin_in_tcp must have 3 entries, got {self.wrench_origin_in_tcp}"
+            )
+        if not 0 <= self.grasp_stiffness_uncertainty < 1:
+            raise ValueError(
+                f"grasp_stiffness_uncertainty must be in [0, 1), got "
+                f"{self.grasp_stiffness_uncertainty}"
             )
         if self.force_floor <= 0 or self.moment_floor <= 0:
             raise ValueError("force_floor and moment_floor must be positive (they guard 1/|f|)")

@@ -63,6 +63,8 @@ class TypeEvidence:
     pitch_fit: float | None  # [m/rad] fitted pitch before snapping to the decided kind
     pitch_z: float | None  # |h| / sigma_h
     pitch_z_critical: float  # t quantile with the fit's dof (block covariance, fit.py)
+    pitch_floor: float | None = None  # [m/rad] smallest |h| called helical (classify.py, 5)
+    pitch_removed_by_compliance: float | None = None  # [m/rad] h(raw) - h(corrected poses)
 
 
 @dataclass(frozen=True)

@@ -123,6 +123,21 @@ def block_covariance(influence: Array, blocks: int) -> Array:
     return np.asarray(g / (g - 1.0) * sums.T @ sums, dtype=np.float64)
 
 
+def line_pitch(lambdas: Array, weights: Array, rho: float) -> float:
+    """Pitch h = xi.eta/|xi|^2 [m/rad] of the weighted line fit (eqs. 8-9) alone (no covariance).
+
+    For the pitch the grasp-compliance correction removes (classify.py); nan if no rotation.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    scale = np.concatenate([np.full(3, 1.0 / rho), np.ones(3)])
+    zc = (lambdas - w @ lambdas) * scale
+    _, v = np.linalg.eigh((zc * w[:, None]).T @ zc)
+    line = v[:, -1] / scale
+    n2 = float(line[3:] @ line[3:])
+    return float(line[3:] @ line[:3] / n2) if n2 > _TINY else float("nan")
+
+
 def fit_line(
     lambdas: Array,
     weights: Array,

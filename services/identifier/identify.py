@@ -2,10 +2,11 @@
 
 Pipeline: lam_i = log(T0^-1 T_i) (unwrapped beyond 90 degrees, see unwrap.py), wrench
 weights (eq. 7), weighted mean (eq. 9), weighted SVD in rho-scaled coordinates (eq. 8),
-MED (eq. 13); then T0 is moved onto the fitted path (se3.ConstraintLine.reanchored) and the
-fit repeated (`refine_iterations`), so that noise on the first sample does not tilt the
-line; then screw parameters (eqs. 10-11) with their uncertainty and the type decision
-(classify.py).
+MED (eq. 13); with a stated grasp stiffness the poses are first corrected for the grasp's
+deflection under the measured wrench (compliance.py); then T0 is moved onto the fitted path
+(se3.ConstraintLine.reanchored) and the fit repeated (`refine_iterations`), so that noise
+on the first sample does not tilt the line; then screw parameters (eqs. 10-11) with their
+uncertainty and the type decision (classify.py).
 """
 
 from __future__ import annotations
@@ -14,7 +15,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import se3
-from services.identifier.classify import motion_gate, pitch_critical, pitch_test, rotation_test
+from services.identifier.classify import (
+    compliance_floor,
+    motion_gate,
+    pitch_critical,
+    pitch_test,
+    rotation_test,
+)
+from services.identifier.compliance import object_poses
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import (
     ConstraintEstimate,
@@ -22,7 +30,7 @@ from services.identifier.estimate import (
     ScrewParameters,
     TypeEvidence,
 )
-from services.identifier.fit import LineFit, fit_line
+from services.identifier.fit import LineFit, fit_line, line_pitch
 from services.identifier.screw_params import screw_with_uncertainty
 from services.identifier.unwrap import AnchorPlan, plan_anchors, unwrapped_lambdas
 from services.identifier.weights import wrench_weights
@@ -80,6 +88,28 @@ def fit_samples(
     return T_ref, fit, lam
 
 
+def removed_pitch(
+    T_ref: Array,
+    raw_poses: Array,
+    wrenches: Array | None,
+    plan: AnchorPlan,
+    indices: NDArray[np.int64],
+    fit: LineFit,
+    config: IdentifierConfig,
+) -> float | None:
+    """h(measured TCP poses) - h(compliance-corrected poses) [m/rad], same reference and
+    weights: the pitch the grasp-compliance correction removed (None without a correction)."""
+    if config.grasp_stiffness is None or wrenches is None:
+        return None
+    lam = unwrapped_lambdas(T_ref, raw_poses, plan, indices)
+    h_raw = line_pitch(lam, _weights(wrenches, indices, config), config.rho)
+    xi, eta = fit.line[3:], fit.line[:3]
+    n2 = float(xi @ xi)
+    if not (np.isfinite(h_raw) and n2 > 1e-300):
+        return None
+    return h_raw - float(xi @ eta) / n2
+
+
 def _weights(wrenches: Array | None, indices: NDArray[np.int64], c: IdentifierConfig) -> Array:
     """Eq. 7 over the selected samples."""
     selected = None if wrenches is None else wrenches[indices]
@@ -104,8 +134,12 @@ def estimate_from_fit(
     lam: Array,
     config: IdentifierConfig,
     t_last: float | None = None,
+    pitch_removed: float | None = None,
 ) -> ConstraintEstimate:
-    """Screw parameters, uncertainty and type of a fitted line (classify.py's rule)."""
+    """Screw parameters, uncertainty and type of a fitted line (classify.py's rule).
+
+    pitch_removed: `removed_pitch` (grasp-compliance correction), for the pitch floor.
+    """
     # Travel along the fitted line (projections, so bursts pushed off the path do not count).
     span = float(np.ptp(fit.alpha))
     extent_t = span * float(np.linalg.norm(fit.line[:3]))
@@ -126,15 +160,22 @@ def estimate_from_fit(
         )
     else:
         assert screw.pitch is not None and screw.pitch_sigma is not None
-        pt = pitch_test(screw.pitch, screw.pitch_sigma, fit.dof, config)
+        floor = compliance_floor(pitch_removed, config)
+        pt = pitch_test(screw.pitch, screw.pitch_sigma, fit.dof, config, floor)
         kind = pt.kind
         reason = (
             f"{kind.value}: rotation significant (chi2 = {rot.chi2:.0f}); pitch "
             f"{screw.pitch * 1e3:.3f} mm/rad (sigma {screw.pitch_sigma * 1e3:.3f}), "
-            f"|h|/sigma = {pt.z:.1f} {'>' if kind is ConstraintKind.HELICAL else '<='} "
+            f"|h|/sigma = {pt.z:.1f} {'>' if pt.z > pt.critical else '<='} "
             f"{pt.critical:.2f} (t, {fit.dof} dof: {fit.blocks} blocks, residual "
-            f"autocorrelation time {fit.correlation_time:.1f} samples)"
+            f"autocorrelation time {fit.correlation_time:.1f} samples); |h| "
+            f"{'>' if abs(screw.pitch) > pt.floor else '<='} floor {pt.floor * 1e3:.3f} mm/rad"
         )
+        if pitch_removed is not None:
+            reason += (
+                f" (grasp compliance removed {pitch_removed * 1e3:.3f} mm/rad, stiffness known "
+                f"to {config.grasp_stiffness_uncertainty:.0%})"
+            )
     unc = screw.uncertainty
     noisy = None
     if unc.axis_deg > config.max_axis_uncertainty:
@@ -164,6 +205,8 @@ def estimate_from_fit(
         pitch_fit=screw.pitch,
         pitch_z=None if pt is None else pt.z,
         pitch_z_critical=pitch_critical(fit.dof, config),
+        pitch_floor=None if pt is None else pt.floor,
+        pitch_removed_by_compliance=None if pt is None else pitch_removed,
     )
     line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
     return ConstraintEstimate(
@@ -195,7 +238,8 @@ def identify(
     """Identify the constraint from all samples of a demonstration (time order).
 
     poses: (n, 4, 4) T_base_tcp; wrenches: (n, 6) (f [N], n [Nm]) or None (uniform weights);
-    T0: start pose (default: the first sample).
+    T0: start pose (default: the first sample). With `config.grasp_stiffness` and wrenches,
+    the fit uses the grasped object's poses T_tcp exp(C w) (compliance.py).
     """
     cfg = config or IdentifierConfig()
     P = _check_poses(poses, cfg.min_samples)
@@ -203,9 +247,13 @@ def identify(
     if F is not None and F.shape != (len(P), 6):
         raise IdentificationError(f"wrenches must have shape ({len(P)}, 6), got {F.shape}")
     T_start = P[0] if T0 is None else np.asarray(T0, dtype=np.float64)
+    corrected = F is not None and cfg.grasp_stiffness is not None
+    Q = object_poses(P, F, cfg) if corrected and F is not None else P
+    T_ref0 = Q[0] if corrected and T0 is None else T_start  # the object's start pose
     plan = plan_anchors(
-        T_start, P, F, cfg.anchor_angle, cfg.anchor_window, cfg.force_floor, cfg.moment_floor
+        T_ref0, Q, F, cfg.anchor_angle, cfg.anchor_window, cfg.force_floor, cfg.moment_floor
     )
     idx = np.arange(len(P), dtype=np.int64)
-    T_ref, fit, lam = fit_samples(T_start, P, F, plan, idx, cfg)
-    return estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last)
+    T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref0)
+    removed = removed_pitch(T_ref, P, F, plan, idx, fit, cfg) if corrected else None
+    return estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed)

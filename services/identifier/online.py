@@ -29,9 +29,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import se3
+from services.identifier.compliance import object_poses
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate
-from services.identifier.identify import estimate_from_fit, fit_samples
+from services.identifier.identify import estimate_from_fit, fit_samples, removed_pitch
 from services.identifier.unwrap import AnchorTracker, rotation_angles, window_anchor
 
 Array = NDArray[np.float64]
@@ -58,7 +59,8 @@ class OnlineIdentifier:
     def reset(self) -> None:
         """Forget everything; the next sample is the new T0."""
         self._t = np.zeros(_INITIAL_CAPACITY)
-        self._poses = np.zeros((_INITIAL_CAPACITY, 4, 4))
+        self._poses = np.zeros((_INITIAL_CAPACITY, 4, 4))  # fitted: corrected if compliant
+        self._raw: Array | None = None  # measured TCP poses when they differ from _poses
         self._wrenches = np.zeros((_INITIAL_CAPACITY, 6))
         self._n = 0
         self._has_wrench: bool | None = None
@@ -78,12 +80,15 @@ class OnlineIdentifier:
     @property
     def T_start(self) -> Array | None:
         """The first sample's pose (the demonstration's start), None before it."""
-        return None if self._n == 0 else self._poses[0].copy()
+        first = self._poses if self._raw is None else self._raw
+        return None if self._n == 0 else first[0].copy()
 
     def _grow(self) -> None:
         cap = 2 * len(self._t)
         self._t = np.resize(self._t, cap)
         self._poses = np.concatenate([self._poses, np.zeros_like(self._poses)])
+        if self._raw is not None:
+            self._raw = np.concatenate([self._raw, np.zeros_like(self._raw)])
         self._wrenches = np.concatenate([self._wrenches, np.zeros_like(self._wrenches)])
 
     def push(
@@ -117,6 +122,12 @@ class OnlineIdentifier:
         self._t[i], self._poses[i] = t, T
         if wrench is not None:
             self._wrenches[i] = F
+            if self.config.grasp_stiffness is not None:  # fit the grasped object's pose
+                if self._raw is None:
+                    self._raw = np.zeros_like(self._poses)
+                self._raw[i] = T
+                T = object_poses(T, F, self.config)
+                self._poses[i] = T
         self._n += 1
         if self._tracker is None:
             c = self.config
@@ -151,18 +162,23 @@ class OnlineIdentifier:
         idx = np.unique(np.round(np.linspace(0, self._n - 1, n_fit)).astype(np.int64))
         poses = self._poses[: self._n]
         wrenches = self._wrenches[: self._n] if self._has_wrench else None
-        T_start = poses[0]
+        T_start = (poses if self._raw is None else self._raw)[0]
         # After the first fit, the previous fit's path point nearest its reference lies on
         # (nearly) the same path: use it as the reference and skip the refinement fit.
         previous = self._next_reference
         T_ref, fit, lam = fit_samples(
             T_start, poses, wrenches, self._tracker.plan(), idx, self.config,
-            T_ref=previous, iterations=None if previous is None else 0,
+            T_ref=poses[0] if previous is None else previous,
+            iterations=None if previous is None else 0,
         )
         path = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, self.config.rho)
         self._next_reference = path.reanchored(0.0).T0
+        removed = None
+        if self._raw is not None:
+            removed = removed_pitch(T_ref, self._raw[: self._n], wrenches, self._tracker.plan(),
+                                    idx, fit, self.config)
         candidate = estimate_from_fit(
-            T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1])
+            T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1]), removed
         )
         sigma = fit.direction_sigma
         accepted = sigma <= self._best_sigma

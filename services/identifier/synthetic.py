@@ -230,3 +230,46 @@ def add_correlated_noise(poses: Array, noise: CorrelatedNoise, rng: np.random.Ge
 
 def _unit(v: Array) -> Array:
     return v / np.linalg.norm(v)
+
+
+def grasp_deflected(poses: Array, wrenches: Array, stiffness: tuple[float, float]) -> Array:
+    """TCP poses of a compliant grasp: T_object exp(-C w) (compliance.py, wrench at the TCP)."""
+    kt, kr = stiffness
+    W = np.asarray(wrenches, dtype=np.float64)
+    delta = -np.concatenate([W[:, :3] / kt, W[:, 3:] / kr], axis=1)
+    return np.asarray(poses @ se3.exp(delta), dtype=np.float64)
+
+
+def tangent_in_tool(truth: GroundTruth) -> Array:
+    """Unit direction of the start pose's velocity along the truth, in the tool frame."""
+    R = truth.T_start[:3, :3]
+    V = truth.twist
+    v = V[:3] + np.cross(V[3:], truth.T_start[:3, 3])  # velocity of the TCP's origin, base
+    return np.asarray(R.T @ (v / np.linalg.norm(v)), dtype=np.float64)
+
+
+def compliant_demonstration(
+    truth: GroundTruth,
+    stiffness: tuple[float, float],
+    moment_slope: float,
+    rng: np.random.Generator,
+    n: int = 600,
+    position_noise: float = 0.1e-3,
+    orientation_noise: float = np.deg2rad(0.05),
+) -> Demonstration:
+    """A demonstration through a compliant grasp whose moment grows with the travel.
+
+    The moment about the tool's tangent direction is moment_slope [N m per unit of travel]
+    times the travel (a door's hinge friction and the operator's push changing along the arc),
+    plus 1 N / 0.1 N m sensor noise; the TCP is deflected by -C w (grasp_deflected), so it
+    tilts at moment_slope / k_r per radian: a fake pitch ~ r moment_slope / k_r.
+    """
+    clean = synthesize(truth, NOISE_FREE, rng, n)
+    s = np.linspace(0.0, 1.0, n)
+    alpha = truth.travel * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    wrench = np.concatenate([rng.normal(0, 1.0, (n, 3)), rng.normal(0, 0.1, (n, 3))], axis=1)
+    wrench[:, 3:] += moment_slope * alpha[:, None] * tangent_in_tool(truth)
+    poses = grasp_deflected(clean.true_poses, wrench, stiffness)
+    poses[:, :3, 3] += rng.normal(0, position_noise, (n, 3))
+    poses[:, :3, :3] = poses[:, :3, :3] @ se3.so3_exp(rng.normal(0, orientation_noise, (n, 3)))
+    return Demonstration(clean.t, poses, wrench, clean.true_poses, clean.excursion)
