@@ -35,6 +35,7 @@ from services.controller.records import (
 from services.controller.safety import (
     JointGuard,
     TorqueRateLimiter,
+    all_finite,
     haptic_warning,
     saturate,
 )
@@ -62,7 +63,7 @@ class _Mode:
 
 def _vector(x: object, name: str) -> Array:
     a = np.asarray(x, dtype=np.float64)
-    if a.shape != (6,) or not np.isfinite(a).all():
+    if a.shape != (6,) or not all_finite(a):
         raise ControllerError(f"{name} must be 6 finite numbers, got {a!r}")
     return a
 
@@ -168,8 +169,10 @@ class Controller:
         if mode_.fixture is not None:
             tau_c = tau_c + mode_.fixture.torque(terms, sp, dt).tau
         tau_guard, slowdown = self.guard.torque(nom.q, nom.dq, terms.M)
-        tau_c = tau_c + tau_guard
-        v_free = nom.free_velocity(tau_c + nom.external_torque(terms, wrench), dt)
+        if slowdown:  # an inactive guard's torque is exactly zero: skip the addition
+            tau_c = tau_c + tau_guard
+        tau_ext = nom.external_torque_or_none(terms, wrench)  # None inside the dead band
+        v_free = nom.free_velocity(tau_c if tau_ext is None else tau_c + tau_ext, dt)
         flow = self._flows[self.mode].step(terms.M, q, dq, nom.q, v_free, dt)
         nom.advance(flow.dq_nominal_next, dt)
         tau, saturated = saturate(tau_c + flow.tau_a_applied, self.torque_limits)
@@ -177,7 +180,7 @@ class Controller:
         tau = self.limiter.apply(tau, dt)
         return self._output(
             tau, q, dq, wrench, tau_c, flow.tau_a, flow.tau_fb, saturated, blending,
-            law.singular_damping_active, slowdown, bool(flow.clipped.any()), law.manipulability,
+            law.singular_damping_active, slowdown, flow.any_clipped, law.manipulability,
         )
 
     def _hold(self, q: Array, dq: Array, wrench: Array, dt: float) -> ControllerOutput:

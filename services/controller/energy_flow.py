@@ -122,6 +122,10 @@ class NricEnergyFlow:
     gains: NricGains
     bound: Array | None  # (6,) c [Nm], or None for Λ = I (conventional admittance)
     integral: Array = field(default_factory=lambda: np.zeros(6))  # [rad s]
+    # per-step constants, recomputed when dt, the gains or the bound object change
+    _key: tuple[object, ...] = field(default=(), init=False, repr=False)
+    _B: Array = field(default_factory=lambda: np.zeros(6), init=False, repr=False)
+    _bound_list: list[float] | None = field(default=None, init=False, repr=False)
 
     def reset(self) -> None:
         """Integral to zero (controller start/restart)."""
@@ -142,15 +146,30 @@ class NricEnergyFlow:
         q̇_n + dt M⁻¹(τ_c + J_ftᵀF − C q̇_n − g); ``q, dq`` the real sample; ``M`` = M(q_n).
         """
         g = self.gains
-        B = g.K_gamma * (1.0 + g.K_p * dt)
+        key = self._key
+        if not key or key[0] != dt or key[1] is not g or key[2] is not self.bound:
+            # B = K_γ(1 + K_p dt) and the bound as floats: constants of the period
+            self._key, self._B = (dt, g, self.bound), g.K_gamma * (1.0 + g.K_p * dt)
+            self._bound_list = None if self.bound is None else np.asarray(self.bound).tolist()
+        B = self._B
         a = g.K_gamma * (g.K_p * (q_n - q) - dq + g.K_i * self.integral)
-        if self.bound is None:
+        bound = self._bound_list
+        if bound is not None:
+            tau_star = B * v_free + a  # = τ_a at u = v (solve_bounded_step's first test)
+            if not _within(tau_star, bound):
+                return self._bounded(M, q, q_n, v_free, B, a, dt)
+            tau_a = tau_star
+        else:
             tau_a = B * v_free + a
-            e_next = q_n + dt * v_free - q
-            self.integral = self.integral + dt * e_next
-            return EnergyFlowOutput(
-                tau_a, tau_a, np.zeros(6), v_free, np.zeros(6, dtype=bool), 0.0, 0
-            )
+        e_next = q_n + dt * v_free - q
+        self.integral = self.integral + dt * e_next
+        return EnergyFlowOutput(tau_a, tau_a, np.zeros(6), v_free, np.zeros(6, dtype=bool), 0.0, 0)
+
+    def _bounded(
+        self, M: Array, q: Array, q_n: Array, v_free: Array, B: Array, a: Array, dt: float
+    ) -> EnergyFlowOutput:
+        """Some |τ*| > c: the implicit bounded step (*) and the conditional integration."""
+        assert self.bound is not None
         u, tau_a, iters = solve_bounded_step(M, v_free, B, a, self.bound, dt)
         clipped = np.abs(tau_a) > self.bound
         e_next = q_n + dt * u - q
@@ -162,4 +181,12 @@ class NricEnergyFlow:
         residual = float(np.max(np.abs((M / dt) @ (u - v_free) - tau_fb)))
         integrate = ~clipped | (np.sign(e_next) != np.sign(tau_a))
         self.integral = self.integral + np.where(integrate, dt * e_next, 0.0)
-        return EnergyFlowOutput(tau_a, applied, tau_fb, u, clipped, residual, iters)
+        return EnergyFlowOutput(tau_a, applied, tau_fb, u, clipped, residual, iters, True)
+
+
+def _within(tau: Array, bound: list[float]) -> bool:
+    """|τ_i| ≤ c_i on every joint (False for NaN), in floats."""
+    for t, c in zip(tau.tolist(), bound, strict=True):  # noqa: SIM110 (no generator per step)
+        if not -c <= t <= c:
+            return False
+    return True

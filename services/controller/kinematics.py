@@ -36,27 +36,40 @@ class ModelEvaluator:
         self.data = model.createData()
         self.tcp_id = int(model.getFrameId(TCP_FRAME))
         self.ft_id = int(model.getFrameId(FT_FRAME))
-        self._zero = np.zeros(model.nv)
-        self._lower = np.tril_indices(model.nv, -1)  # CRBA fills the upper triangle only
+        # CRBA fills the upper triangle only: flat indices of the strict lower triangle and
+        # of its mirror, to symmetrise with one fancy-indexed copy
+        n = model.nv
+        lower = np.tril_indices(n, -1)
+        self._lower_flat = np.ravel_multi_index(lower, (n, n))
+        self._upper_flat = np.ravel_multi_index((lower[1], lower[0]), (n, n))
 
     def terms(self, q: Array, dq: Array) -> ModelTerms:
-        """All nominal-model terms at (q, q̇) (eqs. 4, 23)."""
+        """All nominal-model terms at (q, q̇) (eqs. 4, 23), from ONE Pinocchio pass.
+
+        ``computeAllTerms`` runs the kinematics with q̈ = 0, so ``data.a`` already holds the
+        bias accelerations J̇q̇ needs (identical to ``forwardKinematics(q, q̇, 0)``, checked
+        bitwise in tests/controller/test_model_terms.py); the joint Jacobians, M, nle and g
+        come from the same pass. Only the tcp placement is updated (the ft_sensor Jacobian
+        and the LOCAL accelerations need the joint placements only).
+        """
         m, d = self.model, self.data
         pin.computeAllTerms(m, d, q, dq)
-        pin.forwardKinematics(m, d, q, dq, self._zero)  # data.a = J̇q̇ terms (q̈ = 0)
-        pin.updateFramePlacements(m, d)
+        T = pin.updateFramePlacement(m, d, self.tcp_id).homogeneous  # a new array
         M = d.M.copy()
-        M[self._lower] = M.T[self._lower]
+        flat = M.reshape(-1)
+        flat[self._lower_flat] = flat[self._upper_flat]
+        J = pin.getFrameJacobian(m, d, self.tcp_id, _LOCAL)  # a new array
         return ModelTerms(
             q=q,
             dq=dq,
-            T_base_tcp=d.oMf[self.tcp_id].homogeneous.copy(),
-            J_tcp=pin.getFrameJacobian(m, d, self.tcp_id, _LOCAL),
+            T_base_tcp=T,
+            J_tcp=J,
             Jdot_dq_tcp=pin.getFrameAcceleration(m, d, self.tcp_id, _LOCAL).vector.copy(),
             J_ft=pin.getFrameJacobian(m, d, self.ft_id, _LOCAL),
             M=M,
             nle=d.nle.copy(),
             g=d.g.copy(),
+            twist_tcp=J.dot(dq),
         )
 
     def tcp_state(self, q: Array, dq: Array) -> tuple[Array, Array]:

@@ -27,11 +27,13 @@ one path function; with no T0 at all, T0 = T_des and λ_des = 0.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import se3
+from services.controller.lie_maps import body_acceleration, lambda_rate
 from services.controller.records import Array, ControlSetpoint, LawOutput, ModelTerms
 from services.controller.singularity import DEFAULT_MU_MAX, DEFAULT_W0, damped_solve
 
@@ -79,14 +81,15 @@ def lie_reference(
 ) -> LieReference:
     """Reference body acceleration V̇_ref (eqs. 17, 19, 21, 22); ``T0_inv`` = T0⁻¹."""
     lam = se3.log(T0_inv @ T_cur)  # eq. 17
-    lam_dot = se3.dexp_inv(-lam) @ V_cur  # eq. 19
+    lam_dot = lambda_rate(lam, V_cur)  # eq. 19: se3.dexp_inv(-lam) @ V_cur
     err = lambda_des - lam
     w = _metric(rho)
-    norm = float(np.sqrt(err @ (w * err)))
+    norm = math.sqrt(float(err.dot(w * err)))
     if norm > max_error:
         err = err * (max_error / norm)
     lam_ddot = Kp * err - Kv * lam_dot  # eq. 21 (λ̇_des = 0, eq. 20)
-    Vdot = se3.dexp(-lam) @ lam_ddot + se3.dexp_dot(-lam, -lam_dot) @ lam_dot  # eq. 22
+    # eq. 22: se3.dexp(-lam) @ lam_ddot + se3.dexp_dot(-lam, -lam_dot) @ lam_dot
+    Vdot = body_acceleration(lam, lam_dot, lam_ddot)
     return LieReference(lam, lambda_des, lam_dot, lam_ddot, Vdot)
 
 
@@ -101,14 +104,32 @@ class LieSetpointControl:
     w0: float = DEFAULT_W0
     mu_max: float = DEFAULT_MU_MAX
     null_damping: float = DEFAULT_NULL_DAMPING
-    _T0: Array | None = field(default=None, init=False, repr=False)
+    _T0_key: bytes | None = field(default=None, init=False, repr=False)
     _T0_inv: Array = field(default_factory=lambda: np.eye(4), init=False, repr=False)
+    _target_sp: ControlSetpoint | None = field(default=None, init=False, repr=False)
+    _target_key: tuple[bytes, ...] = field(default=(), init=False, repr=False)
+    _target: tuple[Array, Array] | None = field(default=None, init=False, repr=False)
+
+    def target(self, setpoint: ControlSetpoint) -> tuple[Array, Array]:
+        """`lie_target`, evaluated once per setpoint: a setpoint held over many steps (the
+        operator's 50 Hz, a reshaper message) is projected (eq. 15) once, not every ms.
+        Keyed by the setpoint object AND the bytes of its arrays (an in-place edit of the
+        arrays is seen)."""
+        key = tuple(
+            a.tobytes() if a is not None else b""
+            for a in (setpoint.pose_des, setpoint.t0, setpoint.lambda_des)
+        )
+        if setpoint is not self._target_sp or key != self._target_key or self._target is None:
+            self._target = lie_target(setpoint, self.project)
+            self._target_sp, self._target_key = setpoint, key
+        return self._target
 
     def reference(self, terms: ModelTerms, setpoint: ControlSetpoint) -> LieReference:
         """eqs. 17–22 at the nominal state."""
-        T0, lam_des = lie_target(setpoint, self.project)
-        if T0 is not self._T0:
-            self._T0, self._T0_inv = T0, se3.inverse(T0)
+        T0, lam_des = self.target(setpoint)
+        key = T0.tobytes()  # T0⁻¹ cached by value (a new message may repeat the same T0)
+        if key != self._T0_key:
+            self._T0_key, self._T0_inv = key, se3.inverse(T0)
         rho = setpoint.constraint.rho if setpoint.constraint is not None else se3.DEFAULT_RHO
         return lie_reference(
             self._T0_inv, lam_des, terms.T_base_tcp, terms.twist_tcp, self.Kp, self.Kv,
@@ -126,5 +147,5 @@ class LieSetpointControl:
         return LawOutput(tau, inv.damped, inv.manipulability)
 
     def reset(self) -> None:
-        """Forget the cached T0⁻¹."""
-        self._T0 = None
+        """Forget the cached T0⁻¹ and target."""
+        self._T0_key, self._target_sp, self._target = None, None, None

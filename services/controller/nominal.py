@@ -27,6 +27,7 @@ import numpy as np
 
 from services.controller.kinematics import ModelEvaluator
 from services.controller.records import Array, ControllerError, ModelTerms
+from services.controller.safety import all_finite
 
 WRENCH_DEADBAND = (1.0, 0.1)  # (δ_f [N], δ_n [Nm])
 
@@ -55,9 +56,22 @@ class NominalRobot:
 
     def external_torque(self, terms: ModelTerms, wrench: Array) -> Array:
         """J_ft(q_n)ᵀ F_ext (6,) [Nm], F_ext through the dead band."""
-        f = soft_deadband(wrench[:3], self.deadband[0])
-        n = soft_deadband(wrench[3:], self.deadband[1])
-        return terms.J_ft.T @ np.concatenate([f, n])
+        tau = self.external_torque_or_none(terms, wrench)
+        return np.zeros(6) if tau is None else tau
+
+    def external_torque_or_none(self, terms: ModelTerms, wrench: Array) -> Array | None:
+        """`external_torque`, or None when both |f| and |n| are inside the dead band (the
+        torque is exactly zero then): the per-step path, with the dead band in floats."""
+        f0, f1, f2, n0, n1, n2 = wrench.tolist()
+        nf = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        df, dn = self.deadband
+        if nf <= df and nn <= dn:
+            return None
+        sf = 1.0 - df / nf if nf > df else 0.0  # soft_deadband's scale, 0 inside
+        sn = 1.0 - dn / nn if nn > dn else 0.0
+        F = np.array([f0 * sf, f1 * sf, f2 * sf, n0 * sn, n1 * sn, n2 * sn])
+        return np.asarray(terms.J_ft.T.dot(F))
 
     def free_velocity(self, tau: Array, dt: float) -> Array:
         """q̇_n + dt ABA(q_n, q̇_n, τ): the velocity after the step without τ_fb."""
@@ -65,7 +79,7 @@ class NominalRobot:
 
     def advance(self, dq_next: Array, dt: float) -> None:
         """Semi-implicit Euler position update with the solved velocity."""
-        if not np.isfinite(dq_next).all():
+        if not all_finite(dq_next):
             raise ControllerError(f"nominal velocity not finite: {dq_next}")
         self.dq = dq_next
         self.q = self.q + dt * dq_next

@@ -58,11 +58,7 @@ class ModelTerms:
     M: Array  # (6, 6) [kg m²] joint-space inertia, armature included
     nle: Array  # (6,) [Nm] C(q, q̇) q̇ + g(q)
     g: Array  # (6,) [Nm] gravity torque g(q)
-
-    @property
-    def twist_tcp(self) -> Array:
-        """Body twist V = J q̇ of the TCP (6,) [m/s, rad/s]."""
-        return self.J_tcp @ self.dq
+    twist_tcp: Array  # (6,) [m/s, rad/s] body twist V = J_tcp q̇ of the TCP (computed once)
 
 
 @dataclass(frozen=True)
@@ -85,6 +81,7 @@ class EnergyFlowOutput:
     clipped: NDArray[np.bool_]  # (6,) joints whose τ_a is beyond the bound
     residual: float  # [Nm] max |implicit equation residual| of the solution
     iterations: int  # active-set iterations used (0 when nothing is clipped)
+    any_clipped: bool = False  # clipped.any()
 
 
 @dataclass(frozen=True)

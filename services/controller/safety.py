@@ -21,16 +21,32 @@ HAPTIC_MOMENT_NM = 15.0
 MODE_SWITCH_RATE = 0.02  # fraction of each joint's torque limit per millisecond
 
 
+def all_finite(a: Array) -> bool:
+    """True when every element of the float array is finite.
+
+    a·a is finite for finite a unless |a| > 1e154 (overflow): one BLAS dot (~0.4 µs)
+    instead of isfinite + all (~1.0 µs); the exact test only when the dot is not finite.
+    """
+    s = float(a.dot(a))
+    return s - s == 0.0 or bool(np.isfinite(a).all())
+
+
 def haptic_warning(wrench: Array) -> bool:
     """True when |f| > 30 N or |n| > 15 Nm (paper section IV-A)."""
-    f, n = wrench[:3], wrench[3:]
-    return bool(f @ f > HAPTIC_FORCE_N**2 or n @ n > HAPTIC_MOMENT_NM**2)
+    f0, f1, f2, n0, n1, n2 = wrench.tolist()
+    return bool(
+        f0 * f0 + f1 * f1 + f2 * f2 > HAPTIC_FORCE_N**2
+        or n0 * n0 + n1 * n1 + n2 * n2 > HAPTIC_MOMENT_NM**2
+    )
 
 
 def saturate(tau: Array, limits: Array) -> tuple[Array, bool]:
-    """Clip to ±limits; (τ, True if any joint was clipped)."""
-    out = np.minimum(np.maximum(tau, -limits), limits)
-    return out, bool((out != tau).any())
+    """Clip to ±limits; (τ, True if any joint was clipped). τ itself when within limits."""
+    for t, lim in zip(tau.tolist(), limits.tolist(), strict=True):
+        if not -lim <= t <= lim:  # also NaN: the numpy path below flags it
+            out = np.minimum(np.maximum(tau, -limits), limits)
+            return out, bool((out != tau).any())
+    return tau, False
 
 
 @dataclass(frozen=True)
@@ -45,16 +61,30 @@ class JointGuard:
     damping: float = 40.0  # [1/s] × m_ii
     velocity_fraction: float = 0.8
     velocity_damping: float = 100.0  # [1/s] × m_ii
+    # per-joint (lower + margin, upper − margin, velocity_fraction × limit) as floats, for
+    # the every-step "inside everything" test in plain Python (~1 µs, numpy ~5 µs)
+    _bounds: tuple[tuple[float, float, float], ...] = field(
+        init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        lo = (np.asarray(self.lower, float) + self.margin).tolist()
+        hi = (np.asarray(self.upper, float) - self.margin).tolist()
+        vmax = (self.velocity_fraction * np.asarray(self.velocity_limit, float)).tolist()
+        object.__setattr__(self, "_bounds", tuple(zip(lo, hi, vmax, strict=True)))
+
+    def _inside(self, q: Array, dq: Array) -> bool:
+        """Every joint strictly inside its margins and at most at the velocity fraction."""
+        for x, v, (lo, hi, vmax) in zip(q.tolist(), dq.tolist(), self._bounds, strict=True):
+            if not (lo < x < hi and abs(v) <= vmax):
+                return False
+        return True
 
     def torque(self, q: Array, dq: Array, M: Array) -> tuple[Array, bool]:
-        """(guard torque (6,) [Nm], active)."""
-        vmax = self.velocity_fraction * self.velocity_limit
-        if (
-            (q > self.lower + self.margin).all()
-            and (q < self.upper - self.margin).all()
-            and (np.abs(dq) <= vmax).all()
-        ):
+        """(guard torque (6,) [Nm], active); the torque is exactly zero when not active."""
+        if self._inside(q, dq):
             return np.zeros(6), False
+        vmax = self.velocity_fraction * self.velocity_limit
         depth_lo = np.maximum(0.0, (self.lower + self.margin) - q)
         depth_hi = np.maximum(0.0, q - (self.upper - self.margin))
         toward = np.where(depth_hi > 0, np.maximum(dq, 0.0), 0.0) + np.where(

@@ -12,11 +12,15 @@ surprise stop. With the tcp LOCAL Jacobian of the Indy7 model: w = 0.072 at HOME
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from services.controller.records import Array
+
+_gesv = lapack.dgesv
 
 DEFAULT_W0 = 0.005  # manipulability below which damping starts
 DEFAULT_MU_MAX = 0.1  # damping at the singularity [same units as J's singular values]
@@ -35,12 +39,18 @@ class DampedInverse:
 def damped_solve(
     J: Array, b: Array, w0: float = DEFAULT_W0, mu_max: float = DEFAULT_MU_MAX
 ) -> DampedInverse:
-    """x = J⁺ b with the damping above (exact J⁻¹ b when w ≥ w₀)."""
-    w = abs(float(np.linalg.det(J)))
+    """x = J⁺ b with the damping above (exact J⁻¹ b when w ≥ w₀).
+
+    One LAPACK ``gesv`` gives both the LU factors (|det J| = |Π diag U|) and J⁻¹ b: one
+    factorisation instead of numpy's two (det, solve) and ~1 µs instead of ~6.6 µs.
+    """
+    lu, _, x, info = _gesv(J, b)
+    # info > 0: U has an exact zero pivot, so w = 0 (damped branch, x unused)
+    w = abs(math.prod(lu.diagonal().tolist())) if info >= 0 else float("nan")
     if w >= w0:
-        x = np.asarray(np.linalg.solve(J, b), dtype=np.float64)
-        return DampedInverse(x, w, False, None)
+        return DampedInverse(np.asarray(x, dtype=np.float64), w, False, None)
     mu2 = mu_max**2 * (1.0 - (w / w0) ** 2)
     n = J.shape[0]
-    J_pinv = J.T @ np.linalg.inv(J @ J.T + mu2 * np.eye(n))
+    # J⁺ = Jᵀ (J Jᵀ + μ² I)⁻¹ = ((J Jᵀ + μ² I)⁻¹ J)ᵀ: a solve, no explicit inverse
+    J_pinv = np.linalg.solve(J @ J.T + mu2 * np.eye(n), J).T
     return DampedInverse(J_pinv @ b, w, True, np.eye(n) - J_pinv @ J)

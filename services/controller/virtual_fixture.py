@@ -21,10 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 import se3
+from services.controller.lie_maps import dexp_apply
 from services.controller.records import Array, ControlSetpoint, LawOutput, ModelTerms
-from services.controller.task_pd import pose_error_body
 
 DEFAULT_SEARCH_PERIOD = 200  # control steps between bracketed closest-point searches
 FIRST_HALF_WIDTH = 2.0  # α bracket of the first search (ρ-metric units)
@@ -43,7 +44,8 @@ class FixturePoint:
 def path_point(line: se3.ConstraintLine, alpha: float) -> FixturePoint:
     """Pose and body tangent dexp_{−λ(α)} l of the path at α (eq. 16, eq. 19)."""
     lam = line.lambda_at(np.float64(alpha))
-    return FixturePoint(alpha, line.pose_at(np.float64(alpha)), se3.dexp(-lam) @ line.line)
+    # dexp_apply(−λ, l) = se3.dexp(−λ) @ l (lie_maps: no 6x6 numpy closed form per step)
+    return FixturePoint(alpha, line.pose_at(np.float64(alpha)), dexp_apply(-lam, line.line))
 
 
 @dataclass
@@ -76,7 +78,7 @@ class VirtualFixture:
             denom = float(dp @ dp)
             if denom > 1e-12:
                 step = float(dp @ (p - pt.T_base_path[:3, 3])) / denom
-                self._alpha += float(np.clip(step, -TRACK_HALF_WIDTH, TRACK_HALF_WIDTH))
+                self._alpha += min(max(step, -TRACK_HALF_WIDTH), TRACK_HALF_WIDTH)
         self._steps += 1
         self._point = path_point(line, self._alpha)
         return self._point
@@ -84,12 +86,25 @@ class VirtualFixture:
     def wrench(self, line: se3.ConstraintLine, T_base_tcp: Array, twist_tcp: Array) -> Array:
         """Body wrench F_vf = K_vf e_vf − D_vf V_⊥ (6,) at the tcp, tcp axes (eq. 25 gains)."""
         pt = self.closest(line, T_base_tcp)
-        e = pose_error_body(T_base_tcp, pt.T_base_path)
-        t = se3.Ad(se3.inverse(T_base_tcp) @ pt.T_base_path) @ pt.tangent_body
+        # T_rel = T_tcp⁻¹ T_path once, for both the error (= pose_error_body(T_tcp, T_path))
+        # and the tangent in tcp axes Ad(T_rel) t = (R_rel t_v + p_rel × R_rel t_ω, R_rel t_ω)
+        Rt = T_base_tcp[:3, :3].T
+        R_rel = Rt @ pt.T_base_path[:3, :3]
+        p_rel = Rt @ (pt.T_base_path[:3, 3] - T_base_tcp[:3, 3])
+        e = np.empty(6)
+        e[:3] = p_rel
+        e[3:] = pin.log3(R_rel)
+        tb = pt.tangent_body
+        t = np.empty(6)
+        t[3:] = R_rel @ tb[3:]
+        p0, p1, p2 = p_rel.tolist()
+        w0, w1, w2 = t[3:].tolist()
+        t[:3] = R_rel @ tb[:3]
+        t[:3] += (p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0)
         w = line._w
-        tw = float(t @ (w * t))
+        tw = float(t.dot(w * t))
         V = twist_tcp
-        V_perp = V - t * (float(t @ (w * V)) / tw) if tw > 1e-12 else V
+        V_perp = V - t * (float(t.dot(w * V)) / tw) if tw > 1e-12 else V
         return np.asarray(self.K_vf * e - self.D_vf * V_perp, dtype=np.float64)
 
     def torque(self, terms: ModelTerms, setpoint: ControlSetpoint, dt: float) -> LawOutput:
