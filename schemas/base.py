@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from typing import Annotated, Any, SupportsFloat
+from typing import Annotated, Any, NamedTuple, SupportsFloat
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict
 from pydantic_core import PydanticCustomError
@@ -97,6 +97,14 @@ def vec(values: Iterable[SupportsFloat]) -> tuple[float, ...]:
     return tuple(float(x) for x in values)
 
 
+class WireProblem(NamedTuple):
+    """A rule across fields that JSON Schema cannot express, broken by a decoded message."""
+
+    field: str  # dotted path of the offending field
+    reason: str  # stable counter name, e.g. "non_unit_axis"
+    detail: str  # what is wrong, with the numbers
+
+
 class WireModel(BaseModel):
     """Base of every wire model: immutable, no unknown fields, finite floats only."""
 
@@ -148,3 +156,7 @@ class Message(WireModel):
             "its own clock, never by comparing two hosts' clocks."
         )
     )
+
+    def wire_problem(self) -> WireProblem | None:
+        """Cross-field rules the codec checks on decode (unit vectors...); None when valid."""
+        return None

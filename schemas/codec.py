@@ -5,7 +5,10 @@ about 6 µs p50 with full validation (bench/codec.py), well inside the 20 µs ai
 format is needed and the JSON Schemas in `schemas/json/` are the whole contract.
 
 Decoding is strict (no type coercion: ``"1"`` is not a number, ``true`` is not 1). Every
-rejection raises a `schemas.errors.SchemaError` subclass naming the field.
+rejection raises a `schemas.errors.SchemaError` subclass naming the field. After the schema,
+decoding checks the rules across fields that JSON Schema cannot express
+(`Message.wire_problem`: unit `axis`, `line` unit in the ρ metric); encoding does not, so
+in-process code may still build such a message (e.g. to test a consumer's handling).
 """
 
 from __future__ import annotations
@@ -132,6 +135,12 @@ def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -
             key=key,
             message_type=expected,
             reason="missing_field",
+        )
+    problem = msg.wire_problem()
+    if problem is not None:
+        raise InvalidFieldError(
+            problem.detail, field=problem.field, key=key, message_type=expected,
+            reason=problem.reason,
         )
     return msg  # type: ignore[no-any-return]
 

@@ -6,13 +6,44 @@ the wire with every line, since l and λ̄ mean nothing without it (ARCHITECTURE
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Literal
 
 from pydantic import Field
 
-from schemas.base import Message, Pose, SeqNo, Vec3, Vec6, WireModel
+from schemas.base import Message, Pose, SeqNo, Vec3, Vec6, WireModel, WireProblem
 
 ConstraintKind = Literal["prismatic", "revolute", "helical", "unknown"]
+
+UNIT_NORM_TOL = 1e-6
+"""`axis` (Euclidean) and `line` (metric W = diag(1/ρ² ×3, 1 ×3)) are rejected by the codec when
+their norm differs from 1 by more than this (relative). Full-precision JSON floats round-trip
+exactly and the identifier node's 12-decimal rounding changes the norm by < 1e-11; values
+rounded to 6 decimals may not pass (a line's η is divided by ρ)."""
+
+
+def axis_problem(name: str, axis: Sequence[float]) -> WireProblem | None:
+    """A WireProblem when `axis` is not a unit vector within UNIT_NORM_TOL."""
+    norm = math.sqrt(sum(c * c for c in axis))
+    if abs(norm - 1.0) > UNIT_NORM_TOL:
+        return WireProblem(name, "non_unit_axis",
+                           f"axis norm {norm!r} differs from 1 by more than {UNIT_NORM_TOL}")
+    return None
+
+
+def line_problem(name: str, line: Sequence[float], rho: float | None) -> WireProblem | None:
+    """A WireProblem when `line` is not unit in the metric W of `rho` within UNIT_NORM_TOL."""
+    if rho is None:
+        return WireProblem(name, "non_unit_line", "line given without rho: its norm is undefined")
+    norm = math.sqrt(sum((c / rho) ** 2 for c in line[:3]) + sum(c * c for c in line[3:]))
+    if abs(norm - 1.0) > UNIT_NORM_TOL:
+        return WireProblem(
+            name, "non_unit_line",
+            f"line norm in the metric W (rho = {rho!r} m) is {norm!r}, differs from 1 by more "
+            f"than {UNIT_NORM_TOL}",
+        )
+    return None
 
 
 class Setpoint(Message):
@@ -41,8 +72,9 @@ class Setpoint(Message):
     line: Vec6 | None = Field(
         default=None,
         description=(
-            "The constraint line direction l = (η, ξ) in force, T0 body frame (ρ-metric unit "
-            "length); null when constrained is false. The controller's virtual fixture and Lie "
+            "The constraint line direction l = (η, ξ) in force, T0 body frame, unit in the metric "
+            "W = diag(1/ρ² ×3, 1 ×3) within 1e-6 (checked by the codec; needs rho); null when "
+            "constrained is false. The controller's virtual fixture and Lie "
             "group control (eqs. 17–23) need the line with the same T0 as the setpoint, which "
             "the reshaper may have re-anchored."
         ),
@@ -57,16 +89,32 @@ class Setpoint(Message):
     )
     answers_command_seq: SeqNo = Field(description="OperatorCommand.seq this setpoint answers.")
 
+    def wire_problem(self) -> WireProblem | None:
+        """`line`, when given, is unit in the metric of `rho`."""
+        return None if self.line is None else line_problem("line", self.line, self.rho)
+
 
 class Uncertainty(WireModel):
-    """One-sigma-like spread of the screw parameters (how it is computed is the identifier's)."""
+    """Half-widths of 95 % confidence intervals of the screw parameters (not one sigma; how
+    they are computed is the identifier's: block-jackknife covariance, Student t)."""
 
-    axis_deg: float = Field(ge=0.0, description="Axis direction uncertainty [deg].")
+    axis_deg: float = Field(
+        ge=0.0,
+        description="95 % bound on the angle between the estimated and the true axis [deg].",
+    )
     radius_m: float | None = Field(
-        ge=0.0, description="Radius uncertainty [m]; null when there is no radius (prismatic)."
+        ge=0.0,
+        description=(
+            "Half-width of the 95 % interval of the radius [m]; null when there is no radius "
+            "(prismatic)."
+        ),
     )
     pitch_m_per_rad: float | None = Field(
-        ge=0.0, description="Pitch uncertainty [m/rad]; null when there is no pitch (prismatic)."
+        ge=0.0,
+        description=(
+            "Half-width of the 95 % interval of the pitch [m/rad]; null when there is no pitch "
+            "(prismatic)."
+        ),
     )
 
 
@@ -78,8 +126,8 @@ class ConstraintEstimate(Message):
     line: Vec6 = Field(
         description=(
             "Line direction l = (η, ξ) in the T0 body frame (first right singular vector, "
-            "eq. 8), unit in the weighted metric W = diag(1/ρ² ×3, 1 ×3) (not checked by the "
-            "codec), oriented along the demonstrated motion."
+            "eq. 8), unit in the weighted metric W = diag(1/ρ² ×3, 1 ×3) within 1e-6 (checked "
+            "by the codec), oriented along the demonstrated motion."
         )
     )
     lambda_bar: Vec6 = Field(
@@ -89,8 +137,8 @@ class ConstraintEstimate(Message):
     kind: ConstraintKind = Field(description="Constraint type decided by the identifier.")
     axis: Vec3 = Field(
         description=(
-            "Screw axis direction S, a unit vector (not checked by the codec); the translation "
-            "direction when prismatic. Robot base frame."
+            "Screw axis direction S, a unit vector within 1e-6 (checked by the codec); the "
+            "translation direction when prismatic. Robot base frame."
         )
     )
     point: Vec3 | None = Field(
@@ -119,3 +167,7 @@ class ConstraintEstimate(Message):
         ge=0.0,
         description="σ₂/σ₁ of the weighted data matrix (eq. 8); small = a well-defined line.",
     )
+
+    def wire_problem(self) -> WireProblem | None:
+        """`axis` is a unit vector and `line` is unit in the metric of `rho`."""
+        return axis_problem("axis", self.axis) or line_problem("line", self.line, self.rho)

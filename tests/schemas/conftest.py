@@ -21,6 +21,18 @@ def _pose(rng: np.random.Generator) -> s.Pose:
     return s.Pose.from_pq(rng.uniform(-1, 1, 3), _quat(rng))
 
 
+def _unit(rng: np.random.Generator, n: int) -> tuple[float, ...]:
+    x = rng.normal(size=n)
+    return tuple(float(c) for c in x / np.linalg.norm(x))
+
+
+def _unit_line(rng: np.random.Generator, rho: float) -> tuple[float, ...]:
+    """A random line direction (eta, xi) of unit norm in the metric W = diag(1/rho^2, 1)."""
+    x = rng.normal(size=6)
+    x /= np.linalg.norm(x)
+    return tuple(float(c) for c in np.concatenate([rho * x[:3], x[3:]]))
+
+
 def build_samples(seed: int = 7) -> dict[type[s.Message], s.Message]:
     """One valid message per type, with non-trivial (random, finite) values."""
     rng = np.random.default_rng(seed)
@@ -44,10 +56,12 @@ def build_samples(seed: int = 7) -> dict[type[s.Message], s.Message]:
         s.HapticFeedback(seq=seq, stamp=stamp, strength=0.75, duration_s=0.5,
                          reason="wrench_warning"),
         s.Setpoint(seq=seq, stamp=stamp, t0=_pose(rng), lambda_des=v(6), pose_des=_pose(rng),
-                   constrained=True, alpha=float(rng.normal()), answers_command_seq=seq),
+                   constrained=True, alpha=float(rng.normal()), answers_command_seq=seq,
+                   line=_unit_line(rng, 0.2), lambda_bar=v(6), rho=0.2),
         s.ConstraintEstimate(
-            seq=seq, stamp=stamp, t0=_pose(rng), line=v(6), lambda_bar=v(6), rho=0.1,
-            kind="helical", axis=v(3), point=v(3), pitch=0.03 / (2 * np.pi), radius=0.077,
+            seq=seq, stamp=stamp, t0=_pose(rng), line=_unit_line(rng, 0.1), lambda_bar=v(6),
+            rho=0.1, kind="helical", axis=_unit(rng, 3), point=v(3), pitch=0.03 / (2 * np.pi),
+            radius=0.077,
             uncertainty=s.Uncertainty(axis_deg=1.5, radius_m=0.002, pitch_m_per_rad=None),
             med=0.01, samples_used=100, singular_value_ratio=0.02,
         ),
