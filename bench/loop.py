@@ -42,26 +42,23 @@ import numpy as np
 from schemas import JointState, Message, NodeStats, TorqueCommand
 from screwrail.bus import ZenohBus, ZenohSettings
 from screwrail.runtime.enable import request_enable
+from services.simulator.rtclock import set_realtime_priority
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = "indy7"
 
 TIMER_LOOP = r"""
-import json, sys, time
-n = int(sys.argv[1]); dt = 1e-3
-late = []; misses = 0
-deadline = time.perf_counter()
+import json, sys
+from services.simulator.rtclock import ClockSettings, DeadlineClock, set_realtime_priority
+n, spin_s, prio = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+settings = ClockSettings(spin_s=spin_s, rt_priority=prio)
+sched = set_realtime_priority(prio)
+clock = DeadlineClock(settings)
+clock.start()
 for _ in range(n):
-    deadline += dt
-    now = time.perf_counter()
-    if now > deadline:
-        misses += 1
-        if now - deadline > 0.02:
-            deadline = now
-    else:
-        time.sleep(deadline - now)
-        late.append(time.perf_counter() - deadline)
-print(json.dumps({"steps": n, "misses": misses, "late": late}))
+    clock.wait()  # no work: the floor of the simulator's loop, same clock, same miss rule
+print(json.dumps({"steps": clock.ticks, "misses": clock.misses, "resyncs": clock.resyncs,
+                  "scheduling": sched, "hist": clock.counters()}))
 """
 
 ZENOH_PONG = r"""
@@ -74,6 +71,9 @@ s = zenoh.open(cfg)
 pub = s.declare_publisher("bench/pong", express=True, priority=zenoh.Priority.REAL_TIME)
 if float(sys.argv[4]) > 0:
     sys.setswitchinterval(float(sys.argv[4]))
+if int(sys.argv[5]) > 0:
+    import os
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[5])))
 if sys.argv[3] == "busy":  # a Python thread that computes, like a node's control step
     def spin():
         x = 0
@@ -166,7 +166,7 @@ def sim_counters(w: Watch, timeout: float = 5.0) -> dict[str, int]:
 
 
 def zenoh_ping_pong(endpoint: str, n: int, style: str = "callback", busy: bool = False,
-                    switch_interval: float = 0.0) -> dict[str, float]:
+                    switch_interval: float = 0.0, priority: int = 0) -> dict[str, float]:
     """Round trips ping -> pong process -> ping through the router; `style` callback (a
     Zenoh thread runs Python, as in the nodes) or polling (FIFO channel, recv on the main
     thread) on both sides; `busy`: the pong process also runs a Python thread that computes
@@ -174,7 +174,7 @@ def zenoh_ping_pong(endpoint: str, n: int, style: str = "callback", busy: bool =
     import zenoh
 
     pong = subprocess.Popen([sys.executable, "-c", ZENOH_PONG, endpoint, style,
-                             "busy" if busy else "idle", str(switch_interval)],
+                             "busy" if busy else "idle", str(switch_interval), str(priority)],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert pong.stdout is not None
@@ -240,15 +240,21 @@ LOOP_ONLY = ("reshaper", "identifier", "operator_bridge", "emulated_operator")
 
 
 WITH_INTERVAL = (
-    "import sys; sys.setswitchinterval(float(sys.argv.pop(1))); "
+    "import os, sys; si = float(sys.argv.pop(1)); prio = int(sys.argv.pop(1))\n"
+    "if si > 0: sys.setswitchinterval(si)\n"
+    "if prio > 0: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))\n"
     "from screwrail.runtime.cli import main; sys.exit(main())"
 )
+"""A service process with sys.setswitchinterval and SCHED_FIFO (set on the main thread before
+anything starts, so every thread of the process inherits it)."""
 
 
 def spawn_stack(ep: str, oport: int, loop_only: bool, switch_interval: float,
-                env: dict[str, str]) -> list[subprocess.Popen[bytes]]:
+                env: dict[str, str], rt_services: tuple[str, ...] = (),
+                rt_priority: int = 0) -> list[subprocess.Popen[bytes]]:
     """The `screwrail up` topology, each process with sys.setswitchinterval(switch_interval)
-    (the router first; it is procs[0], so the wait-for-router logic is the same)."""
+    and the services named in `rt_services` at SCHED_FIFO `rt_priority` (the router first;
+    it is procs[0], so the wait-for-router logic is the same)."""
     common = ["--connect", ep, "--clock", "realtime"]
     scenario = ["--scenario", "door_free"]
     services: list[list[str]] = [
@@ -263,19 +269,53 @@ def spawn_stack(ep: str, oport: int, loop_only: bool, switch_interval: float,
             ["run", "emulated_operator", "--port", str(oport), "--clock", "realtime",
              *scenario],
         ]
-    return [subprocess.Popen([sys.executable, "-c", WITH_INTERVAL, str(switch_interval), *a],
+    return [subprocess.Popen([sys.executable, "-c", WITH_INTERVAL, str(switch_interval),
+                              str(rt_priority if a[1] in rt_services else 0), *a],
                              cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)
             for a in services]
 
 
+def hist_summary(counters: dict[str, int], prefix: str) -> dict[str, Any]:
+    """A DeadlineClock histogram from counters (rt.wake_late / rt.work, see
+    services/simulator/rtclock.py): fraction of ticks per bucket and the bucket holding the
+    p50 / p99 ("<= edge" in µs)."""
+    items = [(k[len(prefix) + 1:], v) for k, v in counters.items() if k.startswith(prefix + ".")]
+    total = sum(v for _, v in items)
+    if total == 0:
+        return {"n": 0}
+    out: dict[str, Any] = {"n": total}
+    acc = 0
+    for q in (0.5, 0.99):
+        acc = 0
+        for name, v in items:
+            acc += v
+            if acc >= q * total:
+                out[f"p{round(q * 100)}_bucket"] = name
+                break
+    out["fractions"] = {name: round(v / total, 4) for name, v in items}
+    return out
+
+
+def diff(c1: dict[str, int], c0: dict[str, int], prefix: str) -> dict[str, int]:
+    return {k: v - c0.get(k, 0) for k, v in c1.items() if k.startswith(prefix)}
+
+
 def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = False,
-        switch_interval: float = 0.0) -> dict[str, Any]:
+        switch_interval: float = 0.0, rt_priority: int = 0, spin_us: float = 0.0,
+        commands: str = "poll", rt_services: tuple[str, ...] = ()) -> dict[str, Any]:
     zport, oport = free_port(), free_port()
     ep = f"tcp/127.0.0.1:{zport}"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    if switch_interval > 0:
-        procs = spawn_stack(ep, oport, loop_only, switch_interval, env)
+    load0 = os.getloadavg()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "SIM_RT_PRIORITY": str(rt_priority),
+           "SIM_RT_SPIN_US": str(spin_us), "SIM_RT_COMMANDS": commands}
+    if rt_services:
+        # the observer (this process: arrival times, the ping side of the floors) and the
+        # pong processes run at the same priority as the services it compares
+        set_realtime_priority(rt_priority, whole_process=True)
+    if switch_interval > 0 or rt_services:
+        procs = spawn_stack(ep, oport, loop_only, switch_interval, env, rt_services,
+                            rt_priority)
     else:
         procs = [subprocess.Popen(
             [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
@@ -312,8 +352,9 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
                 raise TimeoutError("the stack never ran ok")
             time.sleep(1.0)
             c0 = sim_counters(w)
-            timer = subprocess.Popen([sys.executable, "-c", TIMER_LOOP, str(int(seconds * 1000))],
-                                     stdout=subprocess.PIPE, text=True)
+            timer = subprocess.Popen([sys.executable, "-c", TIMER_LOOP, str(int(seconds * 1000)),
+                                      str(spin_us * 1e-6), str(rt_priority)],
+                                     cwd=REPO, stdout=subprocess.PIPE, text=True)
             with w.lock:
                 w.recording = True
             t_stop = time.monotonic() + seconds
@@ -333,8 +374,9 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
             tl = json.loads(out_timer)
             steps = c1.get("steps", 0) - c0.get("steps", 0)
             overruns = c1.get("overruns", 0) - c0.get("overruns", 0)
-            zen = zenoh_ping_pong(ep, pings)
-            zen_poll = zenoh_ping_pong(ep, pings, "polling")
+            fifo = rt_priority if rt_services else 0
+            zen = zenoh_ping_pong(ep, pings, priority=fifo)
+            zen_poll = zenoh_ping_pong(ep, pings, "polling", priority=fifo)
             zen_busy = zenoh_ping_pong(ep, pings // 3, busy=True)
             zen_busy_si = zenoh_ping_pong(ep, pings // 3, busy=True, switch_interval=1e-4)
             udp = udp_ping_pong(pings)
@@ -350,6 +392,7 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
     rt = stats_ms(rtt)
     miss = overruns / steps if steps else float("nan")
     timer_miss = tl["misses"] / tl["steps"]
+    load1 = os.getloadavg()
     return {
         "stack": {
             "round_trip_ms": rt,
@@ -360,6 +403,10 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
                 "watchdog_trips": c1.get("watchdog_trips", 0) - c0.get("watchdog_trips", 0),
                 "stale_commands": c1.get("stale_commands", 0) - c0.get("stale_commands", 0),
                 "window_s": seconds,
+                "scheduling": "SCHED_FIFO" if c1.get("rt.fifo") else "normal",
+                "commands": commands,
+                "wake_late_us": hist_summary(diff(c1, c0, "rt.wake_late"), "rt.wake_late"),
+                "work_us": hist_summary(diff(c1, c0, "rt.work"), "rt.work"),
             },
         },
         "floors": {
@@ -368,7 +415,10 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
             "zenoh_ping_pong_busy_peer_ms": zen_busy,
             "zenoh_ping_pong_busy_peer_switch_0.1ms_ms": zen_busy_si,
             "timer_loop": {"steps": tl["steps"], "misses": tl["misses"],
-                           "miss_rate": timer_miss, "wake_late_ms": stats_ms(tl["late"])},
+                           "miss_rate": timer_miss, "resyncs": tl["resyncs"],
+                           "scheduling": tl["scheduling"],
+                           "wake_late_us": hist_summary(tl["hist"], "rt.wake_late"),
+                           "work_us": hist_summary(tl["hist"], "rt.work")},
             "udp_ping_pong_ms": udp,
         },
         "ratios": {
@@ -380,7 +430,9 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
                  "miss_rate_within_1.5x": miss <= 1.5 * timer_miss},
         "services": "router, simulator, controller" if loop_only else "all (7 processes)",
         "switch_interval_s": switch_interval or sys.getswitchinterval(),
-        "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0]},
+        "rt_priority": rt_priority, "spin_us": spin_us, "rt_services": list(rt_services),
+        "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0],
+                    "loadavg_at_start": load0, "loadavg_after_window": load1},
     }
 
 
@@ -394,9 +446,24 @@ def main() -> None:
     ap.add_argument("--switch-interval", type=float, default=0.0,
                     help="start every service with sys.setswitchinterval(S) (0: default "
                     "5 ms, via `screwrail up`)")
+    ap.add_argument("--rt-priority", type=int, default=0,
+                    help="SCHED_FIFO priority of the simulator's loop thread AND of the bare "
+                    "timer loop (0: normal scheduling)")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="both loops sleep to deadline - S us, then busy-wait")
+    ap.add_argument("--commands", choices=("poll", "callback"), default="poll",
+                    help="how the simulator reads torque commands in real time")
+    ap.add_argument("--rt-services", default="",
+                    help="comma-separated services (e.g. router,controller) started at SCHED_FIFO "
+                    "--rt-priority too (then this observer and the ping-pong floors run at it "
+                    "as well); the simulator takes --rt-priority itself")
     args = ap.parse_args()
+    rt_services = tuple(x.strip() for x in args.rt_services.split(",") if x.strip())
+    if rt_services and args.rt_priority <= 0:
+        ap.error("--rt-services needs --rt-priority > 0")
     print(json.dumps(run(args.seconds, args.pings, args.startup_timeout, args.loop_only,
-                         args.switch_interval), indent=2))
+                         args.switch_interval, args.rt_priority, args.spin_us, args.commands,
+                         rt_services), indent=2))
 
 
 if __name__ == "__main__":

@@ -20,6 +20,17 @@ Clocks (docs/runtime.md):
   ``watchdog_trip`` event; recovery after fresh commands and a re-enable. After a stall of
   the loop itself (> ``RESYNC_AFTER`` behind) the schedule is re-based on now (counted as a
   resync), so it does not race to catch up; every late step is counted as an overrun.
+  The clock is `services.simulator.rtclock.DeadlineClock` (the definition of a deadline miss
+  is there and in docs/performance.md; its wake-late / work histograms are in NodeStats as
+  ``rt.*``). Torque commands are polled from a Zenoh ring channel on the loop thread
+  (`services.simulator.inbox`; ``--rt-commands callback`` restores the Zenoh-thread
+  callback). Options: ``--rt-priority N`` puts every thread of the process at SCHED_FIFO N
+  (normal scheduling when not permitted), ``--rt-spin-us`` busy-waits the last part of each
+  period.
+
+Safety events (either clock) are kept in a bounded outbox and re-published, same seq, when the
+router link comes back after an outage (`services.simulator.outbox`; receivers dedupe by
+(source, seq)); ``router_reconnects`` and ``events_republished`` count it.
 
 Driver contract (docs/driver-contract.md):
 - Start-up: until the first command is applied the robot is held; its joint states report
@@ -37,6 +48,7 @@ Driver contract (docs/driver-contract.md):
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import threading
 import time
@@ -59,6 +71,9 @@ from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
+from services.simulator.inbox import PolledInbox
+from services.simulator.outbox import EventOutbox, OutboxSettings
+from services.simulator.rtclock import ClockSettings, DeadlineClock, set_realtime_priority
 from services.simulator.safety import EventKind, SafetyEventRecord
 from services.simulator.watchdog import Watchdog, WatchdogState
 
@@ -105,6 +120,9 @@ class SimNodeConfig:
     pace: bool = True
     attached: bool | None = None
     wait_for: tuple[str, ...] = ()  # services whose NodeStats must be seen before stepping
+    rt_clock: ClockSettings = ClockSettings()  # real time: period, spin, SCHED_FIFO priority
+    poll_commands: bool = True  # real time: poll torque commands in the loop (no callback)
+    outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
 
 
 class SimulatorNode(Node):
@@ -129,7 +147,16 @@ class SimulatorNode(Node):
         self._k_wrench = self.key(Wrench)
         self._k_truth = self.key(SimGroundTruth)
         self._k_event = self.key(SafetyEvent)
-        self.subscribe(TorqueCommand, self._on_command, check_torque)
+        self._k_cmd = self.key(TorqueCommand)
+        self._inbox: PolledInbox | None = None
+        if cfg.clock == "realtime" and sim_cfg.poll_commands:
+            self._inbox = PolledInbox(bus, self._k_cmd)
+        else:
+            self.subscribe(TorqueCommand, self._on_command, check_torque)
+        self._rt_clock = DeadlineClock(sim_cfg.rt_clock)
+        self._outbox = EventOutbox(sim_cfg.outbox)
+        self._event_lock = threading.Lock()  # events go out in seq order, replays included
+        self.rt_scheduling = "normal"
         self.subscribe(ControllerMode, self._on_mode)
         self._present: set[str] = set()
         self.bus.subscribe(f"screwrail/{cfg.robot}/stats/*", self._on_stats)
@@ -160,6 +187,19 @@ class SimulatorNode(Node):
             self._cmd_new = True
             self._cond.notify_all()
         self.count("commands_received")
+
+    def _poll_commands(self) -> None:
+        """Real time, polled: the commands queued since the last tick, through the same edge
+        check and ordering as the callback path."""
+        assert self._inbox is not None
+        for msg in self._inbox.drain():
+            if not isinstance(msg, TorqueCommand):  # the key decides the type; never happens
+                continue
+            why = check_torque(msg)
+            if why is not None:
+                self.reject(self._k_cmd, msg, why)
+            else:
+                self._on_command(msg)
 
     def _on_stats(self, key: str, msg: Message) -> None:
         if isinstance(msg, NodeStats):
@@ -234,20 +274,51 @@ class SimulatorNode(Node):
         )
 
     def publish_event(self, rec: SafetyEventRecord) -> None:
-        """A core safety event -> SafetyEvent on events/safety."""
+        """A core safety event -> SafetyEvent on events/safety, kept in the outbox (it is
+        re-published if the router link was down, services/simulator/outbox.py)."""
         self.count(f"events.{rec.kind.value}")
         log.warning("safety event at step %d: %s: %s", rec.sim_step, rec.kind.value, rec.detail)
-        self.bus.publish(
-            self._k_event,
-            SafetyEvent(
+        with self._event_lock:
+            msg = SafetyEvent(
                 seq=self.next_seq(self._k_event),
                 stamp=rec.t,
                 kind=rec.kind.value,  # type: ignore[arg-type]
                 source=SERVICE,
                 detail=rec.detail[:1024],
                 values={k: float(v) for k, v in rec.values.items()},
-            ),
-        )
+            )
+            self.bus.publish(self._k_event, msg)
+            self._outbox.record(msg, time.monotonic())
+
+    def watch_router_link(self) -> None:
+        """Poll the router link (Zenoh session info) every ``outbox.poll_s`` until stopped;
+        re-publish the outbox's events when it comes back. No-op on a bus without a Zenoh
+        session (InMemoryBus: no router to lose)."""
+        session = getattr(self.bus, "session", None)
+        if session is None:
+            return
+        while not self.stop_event.wait(self.sim_cfg.outbox.poll_s):
+            try:
+                routers = frozenset(str(z) for z in session.info.routers_zid())
+            except Exception:  # the session is closing
+                log.debug("router link poll failed", exc_info=True)
+                continue
+            with self._event_lock:
+                n_reconnects = self._outbox.reconnects
+                replay = self._outbox.link(routers, time.monotonic())
+                for msg in replay:
+                    self.bus.publish(self._k_event, msg)
+            if self._outbox.reconnects != n_reconnects:
+                log.info("router link back (%s): safety events since the outage will be "
+                         "re-published", ", ".join(sorted(routers)))
+            if replay:
+                self.count("events_republished", len(replay))
+                log.info("re-published %d safety event(s), seq %d..%d", len(replay),
+                         replay[0].seq, replay[-1].seq)
+
+    def start_link_watch(self) -> None:
+        threading.Thread(target=self.watch_router_link, name="router-link",
+                         daemon=True).start()
 
     def _drain_core_events(self) -> None:
         for rec in self.sim.drain_events():
@@ -412,18 +483,20 @@ class SimulatorNode(Node):
     def run_realtime(self) -> None:
         """Own 1 kHz clock, zero-order hold, watchdog on own steps (module docstring)."""
         wd = self._rt_watchdog
-        deadline = time.perf_counter()
+        clock = self._rt_clock
+        gc.collect()
+        gc.freeze()  # start-up's objects (MuJoCo, pydantic, numpy) leave the collector's scans
+        self.rt_scheduling = set_realtime_priority(self.sim_cfg.rt_clock.rt_priority,
+                                                   whole_process=True)
+        log.info("real-time loop: %s, spin %.0f us, commands %s", self.rt_scheduling,
+                 self.sim_cfg.rt_clock.spin_s * 1e6,
+                 "polled" if self._inbox is not None else "by callback")
+        clock.start()
         while not self._done():
             self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
-            deadline += self.dt
-            now = time.perf_counter()
-            if now > deadline:
-                self.count("overruns")
-                if now - deadline > RESYNC_AFTER_S:
-                    self.count("resyncs")
-                    deadline = now
-            else:
-                time.sleep(deadline - now)
+            clock.wait()  # counts overruns (missed deadlines) and resyncs
+            if self._inbox is not None:
+                self._poll_commands()
             with self._cond:
                 cmd, new = self._cmd, self._cmd_new
                 self._cmd_new = False
@@ -447,6 +520,7 @@ class SimulatorNode(Node):
 
     def run(self) -> None:
         self.start_stats()
+        self.start_link_watch()
         if not self.wait_for_services():
             return
         if self.cfg.clock == "realtime":
@@ -474,7 +548,8 @@ class SimulatorNode(Node):
                 "late_commands": n("commands_duplicate") + n("commands_out_of_order")
                 + n("stale_commands"),
                 "missing_commands": n("missing_commands"),
-                "overruns": n("overruns"),
+                "overruns": n("overruns") + self._rt_clock.misses,
+                "resyncs": n("resyncs") + self._rt_clock.resyncs,
                 "sim.steps": c.steps,
                 "sim.torque_clipped_steps": c.torque_clipped_steps,
                 "sim.safe_hold_steps": c.safe_hold_steps,
@@ -483,8 +558,13 @@ class SimulatorNode(Node):
                 "sim_step": self.sim.sim_step,
                 "watchdog_trips": self._rt_watchdog.trips,
                 "lockstep_faults": self._fault_watchdog.trips,
+                "router_reconnects": self._outbox.reconnects,
             }
         )
+        if self.cfg.clock == "realtime":
+            out["rt.ticks"] = self._rt_clock.ticks
+            out["rt.fifo"] = int(self.rt_scheduling.startswith("SCHED_FIFO"))
+            out.update(self._rt_clock.counters())
         return out
 
     def _publish_final(self) -> None:
@@ -540,6 +620,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lock-step as fast as possible (no 1 kHz wall-clock pacing)",
     )
     parser.add_argument("--attached", choices=("scene", "yes", "no"), default="scene")
+    parser.add_argument("--rt-priority", type=int, default=int(env("SIM_RT_PRIORITY", "0")),
+                        help="realtime: SCHED_FIFO priority 1..99 of the loop thread; 0 = normal "
+                        "scheduling; falls back to normal when not permitted (env "
+                        "SIM_RT_PRIORITY)")
+    parser.add_argument("--rt-spin-us", type=float, default=float(env("SIM_RT_SPIN_US", "0")),
+                        help="realtime: sleep to the deadline minus this [us], then busy-wait "
+                        "(env SIM_RT_SPIN_US)")
+    parser.add_argument("--rt-commands", choices=("poll", "callback"),
+                        default=env("SIM_RT_COMMANDS", "poll"),
+                        help="realtime: read torque commands by polling in the loop thread "
+                        "(default) or in a Zenoh callback (env SIM_RT_COMMANDS)")
     parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR", ""),
                         help="comma-separated services that must be up (NodeStats seen) before "
                         "the first step (env SIM_WAIT_FOR)")
@@ -556,6 +647,9 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         pace=args.pace,
         attached=None if args.attached == "scene" else args.attached == "yes",
         wait_for=tuple(s.strip() for s in args.wait_for.split(",") if s.strip()),
+        rt_clock=ClockSettings(spin_s=args.rt_spin_us * 1e-6, resync_after_s=RESYNC_AFTER_S,
+                               rt_priority=args.rt_priority),
+        poll_commands=args.rt_commands == "poll",
     )
 
 

@@ -1,0 +1,84 @@
+"""Safety events survive a router outage: a bounded outbox, re-published when the link returns.
+
+`events/safety` has no history on the bus: an event published while this client has no
+router (the router was restarted, the link was cut) reaches nobody. The outbox keeps the
+last `capacity` events this node published; the node reports the router link it sees
+(`link`, the set of router ids, polled about once per `poll_s`); when the link comes back —
+routers seen again after none, or a *different* router id (a restart shorter than the poll)
+— every kept event raised since the last poll that saw the old link up (minus one poll
+period of margin, for events in flight when it broke) is re-published, oldest first, at
+each delay of `replay_after_s` after the reconnection (receivers reconnect on their own
+schedule, a second or two apart). Events raised after the reconnection and before the last
+replay are included (a receiver may not be back yet).
+
+Re-published events are the same messages: same ``seq`` (the events key's counter of this
+publisher), ``stamp``, kind and values. A receiver that must not double-count dedupes by
+(``source``, ``seq``); a receiver that only tracks "the latest event" (the operator bridge's
+re-enable flag) ends in the right state because replays are in order and end with the
+newest event. Pure: no clock, no I/O — the node passes the time and does the publishing.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+from schemas import SafetyEvent
+
+
+@dataclass(frozen=True)
+class OutboxSettings:
+    """Bounds and timing of the event outbox (times in seconds of the node's clock)."""
+
+    capacity: int = 64
+    poll_s: float = 0.5
+    replay_after_s: tuple[float, ...] = (0.0, 1.0, 3.0)
+
+    def __post_init__(self) -> None:
+        if self.capacity < 1 or not self.poll_s > 0 or not self.replay_after_s or any(
+                d < 0 for d in self.replay_after_s):
+            raise ValueError(f"bad outbox settings: {self}")
+
+
+class EventOutbox:
+    """The last `capacity` published events and the re-publication rule (module docstring)."""
+
+    def __init__(self, settings: OutboxSettings = OutboxSettings()) -> None:
+        self.settings = settings
+        self._kept: deque[tuple[float, SafetyEvent]] = deque(maxlen=settings.capacity)
+        self._routers: frozenset[str] | None = None  # None: not observed yet
+        self._last_good: float | None = None  # last poll that saw the current link up
+        self._replay_from: float | None = None  # events published after this are replayed
+        self._replays: list[float] = []  # when the pending replays are due
+        self.reconnects = 0
+        self.republished = 0
+
+    def record(self, msg: SafetyEvent, t: float) -> None:
+        """`msg` was just published at time `t`."""
+        self._kept.append((t, msg))
+
+    @property
+    def kept(self) -> list[SafetyEvent]:
+        """The kept events, oldest first."""
+        return [m for _, m in self._kept]
+
+    def link(self, routers: frozenset[str], t: float) -> list[SafetyEvent]:
+        """The router ids this client sees at time `t`; returns the events to re-publish now
+        (oldest first; empty almost always)."""
+        prev, self._routers = self._routers, routers
+        if not routers:  # no router: whatever is published now is lost
+            return []
+        if prev is not None and routers != prev:  # back after none, or a new router
+            self.reconnects += 1
+            last = self._last_good if self._last_good is not None else t
+            self._replay_from = last - self.settings.poll_s
+            self._replays = sorted(t + d for d in self.settings.replay_after_s)
+        self._last_good = t
+        if not self._replays or self._replays[0] > t:
+            return []
+        while self._replays and self._replays[0] <= t:
+            self._replays.pop(0)
+        since = self._replay_from if self._replay_from is not None else t
+        out = [m for tp, m in self._kept if tp > since]
+        self.republished += len(out)
+        return out
