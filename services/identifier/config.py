@@ -39,6 +39,7 @@ class IdentifierConfig:
     refit_rotation: float = np.deg2rad(10.0)  # [rad] rotation since the last fit that triggers one
     travel_window: int = 10  # travel is measured between means of this many recent poses
     samples_per_fit: int = 100  # N: evenly spaced (by index) over all samples since T0
+    bin_means: bool = True  # the N points are means of 2^k-sample bins (bins.py), not samples
 
     # --- type decision --------------------------------------------------------------------
     min_samples: int = 10

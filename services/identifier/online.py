@@ -29,11 +29,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import se3
+from services.identifier.bins import BinMeans, pseudo_wrenches
 from services.identifier.compliance import object_poses
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate
 from services.identifier.identify import estimate_from_fit, fit_samples, removed_pitch
-from services.identifier.unwrap import AnchorTracker, rotation_angles, window_anchor
+from services.identifier.unwrap import AnchorPlan, AnchorTracker, rotation_angles, window_anchor
 
 Array = NDArray[np.float64]
 
@@ -68,6 +69,8 @@ class OnlineIdentifier:
         self._last_fit_pose: Array | None = None
         self._next_reference: Array | None = None
         self._best_sigma = np.inf
+        c = self.config
+        self._bins = BinMeans(c.samples_per_fit, c.force_floor, c.moment_floor)
         self.estimate: ConstraintEstimate | None = None
         self.last_candidate: Candidate | None = None
         self.fits = 0
@@ -136,6 +139,9 @@ class OnlineIdentifier:
             )
             self._last_fit_pose = T
         self._tracker.push(self._poses, self._wrenches if self._has_wrench else None, i)
+        if self.config.bin_means:
+            self._bins.push(self._poses, self._raw, self._wrenches if self._has_wrench else None,
+                            self._n)
         if self.fits == 0 and self._n == self.config.travel_window:
             self._last_fit_pose = self._recent_mean()  # smoothed start, like every later one
         if self._travelled(T) and self._travelled(self._recent_mean()):
@@ -154,29 +160,43 @@ class OnlineIdentifier:
         turned = float(rotation_angles(self._last_fit_pose[:3, :3], T[None, :3, :3])[0])
         return moved >= self.config.refit_translation or turned >= self.config.refit_rotation
 
+    def _points(
+        self,
+    ) -> tuple[Array, Array | None, Array | None, AnchorPlan, NDArray[np.int64]]:
+        """The fit's points (poses, raw poses, wrenches, anchor plan) and the N chosen."""
+        assert self._tracker is not None
+        plan = self._tracker.plan()
+        wrenches = self._wrenches[: self._n] if self._has_wrench else None
+        if not self.config.bin_means:
+            raw = None if self._raw is None else self._raw[: self._n]
+            return (self._poses[: self._n], raw, wrenches, plan,
+                    evenly_spaced(self._n, self.config.samples_per_fit))
+        P, R, inv, last = self._bins.points(self._poses, self._raw, wrenches, self._n)
+        W = None if wrenches is None else pseudo_wrenches(inv)
+        bin_plan = AnchorPlan(plan.anchors, plan.segment[last])
+        return (P, None if self._raw is None else R, W, bin_plan,
+                evenly_spaced(len(P), self.config.samples_per_fit))
+
     def refit(self) -> ConstraintEstimate | None:
         """Re-fit now on N samples of all data since T0; returns the estimate if accepted."""
         if self._n < self.config.min_samples or self._tracker is None:
             return None
-        n_fit = min(self.config.samples_per_fit, self._n)
-        idx = np.unique(np.round(np.linspace(0, self._n - 1, n_fit)).astype(np.int64))
-        poses = self._poses[: self._n]
-        wrenches = self._wrenches[: self._n] if self._has_wrench else None
-        T_start = (poses if self._raw is None else self._raw)[0]
+        first = (self._poses if self._raw is None else self._raw)[0]
+        poses, raw, wrenches, plan, idx = self._points()
+        T_start = first
         # After the first fit, the previous fit's path point nearest its reference lies on
         # (nearly) the same path: use it as the reference and skip the refinement fit.
         previous = self._next_reference
         T_ref, fit, lam = fit_samples(
-            T_start, poses, wrenches, self._tracker.plan(), idx, self.config,
-            T_ref=poses[0] if previous is None else previous,
+            T_start, poses, wrenches, plan, idx, self.config,
+            T_ref=self._poses[0] if previous is None else previous,
             iterations=None if previous is None else 0,
         )
         path = se3.ConstraintLine(T_ref, fit.line, fit.lambda_bar, self.config.rho)
         self._next_reference = path.reanchored(0.0).T0
         removed = None
-        if self._raw is not None:
-            removed = removed_pitch(T_ref, self._raw[: self._n], wrenches, self._tracker.plan(),
-                                    idx, fit, self.config)
+        if raw is not None:
+            removed = removed_pitch(T_ref, raw, wrenches, plan, idx, fit, self.config)
         candidate = estimate_from_fit(
             T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1]), removed
         )
@@ -190,3 +210,11 @@ class OnlineIdentifier:
         self.accepted += 1
         self.estimate = candidate
         return candidate
+
+
+def evenly_spaced(n: int, count: int) -> NDArray[np.int64]:
+    """min(n, count) indices evenly spaced over 0..n-1, first and last included (rounded)."""
+    m = min(n, count)
+    if m <= 1:
+        return np.zeros(m, dtype=np.int64)
+    return np.unique(np.round(np.linspace(0, n - 1, m)).astype(np.int64))

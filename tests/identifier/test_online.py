@@ -67,9 +67,10 @@ def test_noise_alone_does_not_trigger_refits() -> None:
 
 
 def test_online_fit_equals_batch_fit_on_the_same_samples() -> None:
+    """The paper's draw (bin_means=False): N samples evenly spaced by index."""
     truth = make_truth("helical", [0, 0, -1.0], 0.077, 4.8e-3, np.deg2rad(90))
     demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(2))
-    ident = OnlineIdentifier()
+    ident = OnlineIdentifier(IdentifierConfig(bin_means=False))
     feed(ident, demo)
     est = ident.refit()  # at the end of the demonstration: all samples since T0
     assert est is not None
@@ -131,3 +132,39 @@ def test_invalid_samples_are_rejected_with_context() -> None:
     assert ident.samples == 1
     ident.reset()
     assert ident.samples == 0 and ident.T_start is None
+
+
+def test_bins_cover_every_sample_between_n_and_2n_points() -> None:
+    """Bin means (bins.py): every sample in exactly one bin, N..2N bins, sizes 2^k."""
+    truth = make_truth("revolute", [0, 0, 1.0], 0.3, 0.0, np.deg2rad(40))
+    demo = synthesize(truth, NOISE_FREE, np.random.default_rng(0), n=1000)
+    ident = OnlineIdentifier(IdentifierConfig(samples_per_fit=50))
+    for k, (t, T, F) in enumerate(zip(demo.t, demo.poses, demo.wrenches, strict=True)):
+        ident.push(float(t), T, F)
+        bins = ident._bins  # noqa: SLF001 - white-box check of the buffer
+        n = k + 1
+        if n >= 100:
+            assert 50 <= bins.closed < 100
+        assert bins.closed * bins.bin_size <= n < (bins.closed + 1) * bins.bin_size
+    assert ident._bins.bin_size == 16  # noqa: SLF001 - 1000 samples: 62 bins of 16 + 8 open
+    # noise-free: the bin means lie on the path, so the fit is exact
+    ident.refit()
+    est = ident.last_candidate.estimate if ident.last_candidate else None
+    assert est is not None and est.samples_used == 50
+    assert abs(est.base.radius - 0.3) < 1e-6  # type: ignore[operator]
+
+
+def test_bin_means_beat_the_paper_draw_online() -> None:
+    """Same demonstrations, final re-fit on N = 100 points: bins (all data) vs samples."""
+    truth = make_truth("revolute", [0, 0, 1.0], 0.35, 0.0, np.deg2rad(40))
+    err: dict[bool, list[float]] = {True: [], False: []}
+    for seed in range(6):
+        demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(seed))
+        for bm in (True, False):
+            ident = OnlineIdentifier(IdentifierConfig(bin_means=bm))
+            feed(ident, demo)
+            ident.refit()
+            est = ident.last_candidate.estimate if ident.last_candidate else None
+            assert est is not None and est.kind is ConstraintKind.REVOLUTE
+            err[bm].append(abs(est.base.radius - 0.35))  # type: ignore[operator]
+    assert np.mean(err[True]) < 0.8 * np.mean(err[False])
