@@ -4,7 +4,7 @@ one se3.dexp_dot call), as JSON. With ``--validate-seconds S`` it also runs ever
 S seconds of random jumping commands (the 60 s check of issue 5) and reports NaNs, torque,
 velocity and workspace violations.
 
-Run: .venv/bin/python bench/control.py [--steps 3000] [--validate-seconds 60]
+Run: .venv/bin/python -m bench.control [--steps 3000] [--validate-seconds 60] [--modes N1 C4]
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ def _command(mode: str, T0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def run_mode(mode: str, steps: int, seed: int = 0) -> dict[str, object]:
     """Closed loop for ``steps`` ms; times every controller step; checks bounds."""
+    load = os.getloadavg()[0]  # per mode: the machine is shared, the load moves
     scene, attached = _scene(mode)
     sim = Simulator(scene, DEFAULT, SimConfig(attached=attached, seed=seed))
     line = _line(sim)
@@ -95,6 +96,7 @@ def run_mode(mode: str, steps: int, seed: int = 0) -> dict[str, object]:
         "scene": scene,
         "attached": attached,
         "steps": steps,
+        "load_average_1min": load,
         "step_us": {
             "p50_us": float(np.median(samples)),
             "p99_us": float(np.percentile(samples, 99)),
@@ -121,6 +123,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000, help="timed steps per mode")
     ap.add_argument("--validate-seconds", type=float, default=0.0,
                     help="also run every mode this long (random commands) and check bounds")
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES,
+                    help="modes to run (default: all)")
     args = ap.parse_args()
     model = indy7.pinocchio_model()
     data = model.createData()
@@ -132,11 +136,11 @@ def main() -> None:
             lambda: se3.dexp_dot(np.full(6, 0.2), np.full(6, 0.1))
         ),
         "aim_p99_us": 150.0,
-        "modes": {m: run_mode(m, args.steps) for m in MODES},
+        "modes": {m: run_mode(m, args.steps) for m in args.modes},
     }
     if args.validate_seconds > 0:
         n = int(args.validate_seconds * 1000)
-        results["validation"] = {m: run_mode(m, n, seed=1) for m in MODES}
+        results["validation"] = {m: run_mode(m, n, seed=1) for m in args.modes}
     print(json.dumps(results, indent=2))
 
 

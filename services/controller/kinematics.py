@@ -76,7 +76,7 @@ class ModelEvaluator:
         """(T_base_tcp (4, 4), body twist J(q) q̇ (6,)) from the model at a joint state."""
         m, d = self.model, self.data
         pin.forwardKinematics(m, d, q, dq)
-        T = pin.updateFramePlacement(m, d, self.tcp_id).homogeneous.copy()
+        T = pin.updateFramePlacement(m, d, self.tcp_id).homogeneous  # a new array
         V = pin.getFrameVelocity(m, d, self.tcp_id, _LOCAL).vector.copy()
         return T, V
 

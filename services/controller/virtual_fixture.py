@@ -44,8 +44,9 @@ class FixturePoint:
 def path_point(line: se3.ConstraintLine, alpha: float) -> FixturePoint:
     """Pose and body tangent dexp_{−λ(α)} l of the path at α (eq. 16, eq. 19)."""
     lam = line.lambda_at(np.float64(alpha))
+    # T0 exp(λ(α)) is line.pose_at(α) bit for bit (tested) without evaluating λ(α) twice;
     # dexp_apply(−λ, l) = se3.dexp(−λ) @ l (lie_maps: no 6x6 numpy closed form per step)
-    return FixturePoint(alpha, line.pose_at(np.float64(alpha)), dexp_apply(-lam, line.line))
+    return FixturePoint(alpha, line.T0 @ se3.exp(lam), dexp_apply(-lam, line.line))
 
 
 @dataclass

@@ -107,3 +107,17 @@ def test_damped_solve_matches_numpy_det_and_solve() -> None:
     np.testing.assert_allclose(r.x, J_pinv @ b, rtol=1e-10, atol=1e-12)
     assert r.null_projector is not None
     np.testing.assert_allclose(r.null_projector, np.eye(6) - J_pinv @ J, atol=1e-10)
+
+
+def test_fixture_path_point_is_the_path_function() -> None:
+    """path_point's pose is ConstraintLine.pose_at bit for bit; its tangent is dexp_{−λ} l."""
+    from services.controller.virtual_fixture import path_point
+    from services.metrics import constraint_line_from_screw
+
+    T0 = se3.pose_from_pq([0.5, 0.0, 0.3], [1.0, 0.0, 0.0, 0.0])
+    line = constraint_line_from_screw(T0, [0, 0, -1.0], [0.5, 0.077, 0.3], 0.02)
+    for alpha in np.linspace(-3.0, 3.0, 61):
+        pt = path_point(line, float(alpha))
+        assert np.array_equal(pt.T_base_path, line.pose_at(np.float64(alpha)))
+        lam = line.lambda_at(np.float64(alpha))
+        _close(pt.tangent_body, se3.dexp(-lam) @ line.line)
