@@ -45,8 +45,9 @@ from services.identifier.synthetic import (  # noqa: E402
 PAPER = {"axis_deg": 0.50, "radius_mm": 1.8, "pitch_mm": 6.1, "spurious_pitch_mm": 12.1}
 AIM_FACTOR = 5.0
 # batch: identify() on all 600 samples. online: OnlineIdentifier fed sample by sample, the
-# estimate kept after the last 10 cm / 10 deg trigger (N = 100). online_final_refit: the same
-# plus one refit() when the demonstration ends (N = 100 over all samples).
+# estimate kept after the last 10 cm / 10 deg trigger (N = 100 bin means, bins.py).
+# online_final_refit: the same plus one refit() when the demonstration ends (as the
+# experiments and the identifier node do).
 MODES = ("batch", "online", "online_final_refit")
 
 
@@ -157,6 +158,15 @@ def timing() -> dict[str, object]:
         ident.push(float(t), T, F)
     Z = np.random.default_rng(1).normal(size=(100, 6))
     refit = time_call(ident.refit, repeat=300, warmup=10)
+
+    def refit_with_estimate() -> None:
+        """A re-fit whose candidate's estimate (screw, uncertainty, type) is also computed: the
+        cost of an accepted re-fit (a rejected one skips it: online.Candidate)."""
+        ident.refit()
+        assert ident.last_candidate is not None
+        ident.last_candidate.estimate  # noqa: B018 - computed on first access
+
+    refit_full = time_call(refit_with_estimate, repeat=300, warmup=10)
     svd100 = time_call(lambda: np.linalg.svd(Z, full_matrices=False), repeat=300, warmup=10)
     ident2 = OnlineIdentifier()
     samples = []
@@ -177,6 +187,7 @@ def timing() -> dict[str, object]:
     log_big = time_call(lambda: se3.log(T0inv[None] @ big.poses), repeat=reps, warmup=2)
     return {
         "online_refit_N100_us": refit,
+        "online_refit_with_estimate_N100_us": refit_full,
         "baseline_numpy_svd_100x6_us": svd100,
         "online_push_us": push,
         "batch_10000_us": batch,

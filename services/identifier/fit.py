@@ -144,6 +144,7 @@ def fit_line(
     rho: float,
     block_factor: float = BLOCK_FACTOR,
     min_blocks: int = MIN_BLOCKS,
+    with_covariance: bool = True,
 ) -> LineFit:
     """Weighted mean (eq. 9), weighted SVD (eq. 8) and MED (eq. 13) of lam (n, 6).
 
@@ -153,6 +154,9 @@ def fit_line(
     extra factor 1/N (its weights already sum to 1), which we drop so that MED is a distance.
     Covariance: delete-block jackknife, block length block_factor x the residuals'
     autocorrelation time, at least min_blocks blocks (module docstring).
+    with_covariance=False skips the covariance and the noise estimate (cov, noise_cov and
+    f_ratios are zero, blocks = dof = 0): for fits whose line and mean are all that is used
+    (the refinement fit that moves T0 onto the path).
     """
     lam = np.asarray(lambdas, dtype=np.float64)
     n = len(lam)
@@ -181,6 +185,10 @@ def fit_line(
     med = float(w @ np.linalg.norm(residual, axis=1))
 
     mu = s**2
+    if not with_covariance:
+        zero6 = np.zeros(6)
+        return LineFit(lambda_bar, line, rho, s, med, a, np.zeros((12, 12)), np.zeros((6, 6)),
+                       zero6, vt, 1.0, 0, 0)
     gap = np.maximum(mu[0] - mu[1:], _TINY)
     # IF of v_1 (scaled coords) and of lam_bar (unscaled), one row per sample.
     coef = (w * a)[:, None] * proj[:, 1:] / gap  # (n, 5)

@@ -79,7 +79,7 @@ def fit_samples(
         w_sub = _weights(wrenches, sub, config)
         for _ in range(n_iter):
             rough = fit_line(unwrapped_lambdas(T_ref, poses, plan, sub), w_sub, config.rho,
-                             config.block_factor, config.min_blocks)
+                             with_covariance=False)
             path = se3.ConstraintLine(T_ref, rough.line, rough.lambda_bar, config.rho)
             T_ref = path.reanchored(0.0).T0
     lam = unwrapped_lambdas(T_ref, poses, plan, indices)

@@ -23,7 +23,8 @@ freedom, bursts off the path). Every candidate is reported in `last_candidate`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from functools import cached_property, partial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,13 +42,23 @@ Array = NDArray[np.float64]
 _INITIAL_CAPACITY = 1024
 
 
-@dataclass(frozen=True)
 class Candidate:
-    """One re-fit of Algorithm 1 and whether it replaced the kept estimate."""
+    """One re-fit of Algorithm 1 and whether it replaced the kept estimate.
 
-    estimate: ConstraintEstimate
-    direction_sigma: float  # standard error of the line direction [rad, W metric]
-    accepted: bool
+    The decision needs only the fit's direction error; the screw parameters, their
+    uncertainty and the type (`estimate`) of a rejected candidate are computed when first read.
+    """
+
+    def __init__(
+        self, make: Callable[[], ConstraintEstimate], direction_sigma: float, accepted: bool
+    ) -> None:
+        self._make = make
+        self.direction_sigma = direction_sigma  # standard error of the direction [rad, W]
+        self.accepted = accepted
+
+    @cached_property
+    def estimate(self) -> ConstraintEstimate:
+        return self._make()
 
 
 class OnlineIdentifier:
@@ -197,19 +208,18 @@ class OnlineIdentifier:
         removed = None
         if raw is not None:
             removed = removed_pitch(T_ref, raw, wrenches, plan, idx, fit, self.config)
-        candidate = estimate_from_fit(
-            T_start, T_ref, fit, lam, self.config, float(self._t[self._n - 1]), removed
-        )
+        make = partial(estimate_from_fit, T_start, T_ref, fit, lam, self.config,
+                       float(self._t[self._n - 1]), removed)
         sigma = fit.direction_sigma
         accepted = sigma <= self._best_sigma
         self.fits += 1
-        self.last_candidate = Candidate(candidate, sigma, accepted)
+        self.last_candidate = Candidate(make, sigma, accepted)
         if not accepted:
             return None
         self._best_sigma = sigma
         self.accepted += 1
-        self.estimate = candidate
-        return candidate
+        self.estimate = self.last_candidate.estimate
+        return self.estimate
 
 
 def evenly_spaced(n: int, count: int) -> NDArray[np.int64]:
@@ -217,4 +227,7 @@ def evenly_spaced(n: int, count: int) -> NDArray[np.int64]:
     m = min(n, count)
     if m <= 1:
         return np.zeros(m, dtype=np.int64)
-    return np.unique(np.round(np.linspace(0, n - 1, m)).astype(np.int64))
+    if m == n:
+        return np.arange(n, dtype=np.int64)
+    # spacing (n - 1) / (m - 1) >= 1: the rounded indices are strictly increasing (no unique)
+    return np.round(np.linspace(0.0, n - 1.0, m)).astype(np.int64)
