@@ -1,18 +1,25 @@
 """Clock 1 of ARCHITECTURE.md: every core composed in one process, lock-step, on simulated time.
 
+The one in-process composition: the experiments run it with direct edges, the parity
+reference of the distributed stack (`screwrail.runtime.inprocess`) with the wire's edge
+conversions (`RunSpec.wire`, screwrail/runtime/edges.py) and the nodes' rules.
+
 Per simulator step k (dt = 1 ms, t_k = k dt):
 
 1. at a tick (k % tick_every == 0, 50 Hz): the command source gets the TCP pose of state k
    (the controller's nominal-model FK on the REAL joint state) and returns an operator
    command (an emulated operator through the operator bridge's frame/validation/mapping
    cores, or a replayed command stream); the reshaper turns it into a setpoint with the
-   constraint in force (none, a fixed line, or the online identifier's estimate); the
-   setpoint applies from step k on;
+   constraint in force (none, a fixed line, or the identifier's estimate); the setpoint
+   applies from step k on;
 2. the controller steps on (state k, the last measured wrench, the setpoint) -> torque;
    a rising edge of its haptic warning (30 N / 15 Nm) is fed back to the source at t_k;
-3. every `identifier_every` steps, while identifying, the online identifier (Algorithm 1)
-   gets (t_k, TCP pose of state k, measured wrench); when the demonstration ends (the
-   identify toggle goes off, or the run ends) it fits once more on all samples;
+3. the identifier: online (Algorithm 1) every `identifier_every` steps while identifying,
+   with one more fit on all samples when the demonstration ends (the identify toggle goes
+   off, or the run ends); or, with `ConstraintSource.DEMONSTRATION`, the identifier node's
+   rule: every `identifier_every`-th state is sampled, a demonstration is the samples
+   between the commands whose identify level rose and fell, fitted once when it ends; the
+   estimate is in force from the next tick;
 4. the simulator applies the torque for one step -> state k+1, wrench.
 
 A protective stop of the simulator puts the controller in ``hold``; `re_enable_after`
@@ -36,24 +43,33 @@ import numpy as np
 from numpy.typing import NDArray
 
 import se3
+from experiments.identification import DemonstrationStage, IdentifierStage, OnlineStage
 from experiments.scenes import as_scene
+from experiments.sources import (
+    EmulatedSource,
+    ReplaySource,
+    ScenarioSource,
+    Source,
+    make_source,
+)
+from screwrail.runtime.edges import Edges, WireEdges
 from services.controller import ControllerOutput, ControlSetpoint, RobotSample, make_controller
 from services.controller.configs import CONFIGURATIONS
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
-from services.identifier.online import OnlineIdentifier
-from services.operator_bridge.emulated_operator import EmulatedOperator, OperatorProfile
-from services.operator_bridge.inprocess import InProcessOperator
 from services.operator_bridge.mapping import BridgeCommand
-from services.operator_bridge.recording import CommandPlayer
-from services.operator_bridge.tasks import TaskParams
-from services.reshaper import OperatorInput, ReshapedSetpoint, Reshaper
+from services.reshaper import Reshaper
 from services.simulator.core import SimConfig, Simulator
 from services.simulator.fixtures import HINGE_JOINT, SLIDE_JOINT
 from services.simulator.mismatch import DEFAULT, ModelMismatch
 from services.simulator.plant import DT
 from services.simulator.safety import EventKind, RobotStatus
 from services.simulator.scenes import Scene
+
+__all__ = [
+    "ConstraintSource", "EmulatedSource", "Event", "ReplaySource", "RunCounters", "RunSpec",
+    "ScenarioSource", "Source", "Trajectory", "replay_of", "run", "same_result",
+]
 
 log = logging.getLogger(__name__)
 
@@ -73,25 +89,7 @@ class ConstraintSource(StrEnum):
     NONE = "none"
     FIXED = "fixed"  # RunSpec.constraint for the whole run
     ONLINE = "online"  # the online identifier's latest estimate (when its type is known)
-
-
-@dataclass(frozen=True, eq=False)
-class EmulatedSource:
-    """An emulated operator performing `task` (seeded) through the bridge's cores."""
-
-    task: TaskParams
-    profile: OperatorProfile
-    seed: int = 0
-
-
-@dataclass(frozen=True, eq=False)
-class ReplaySource:
-    """A recorded operator command stream, replayed by zero-order hold at each tick."""
-
-    commands: tuple[BridgeCommand, ...]
-
-
-Source = EmulatedSource | ReplaySource
+    DEMONSTRATION = "demonstration"  # the identifier node's fit of each demonstration
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,10 +98,18 @@ class RunSpec:
 
     constrain: whether operator commands are projected on the constraint (the reshaper's
         constrained mode); None = the controller configuration's `project` flag (N3, N4, C4).
+    operator_constrains: the operator's constrain latch decides instead (the reshaper node's
+        rule; `constrain` is then ignored).
     virtual_fixture_line: the line the VF (N2, C2) pulls toward, default = the constraint.
-    identify: run the online identifier while the command stream's `identifying` level is on
+    identify: run the identifier while the command stream's `identifying` level is on
         (identify=True and always_identify=True: on every sample from t = 0).
     duration: the longest run [s]; a run ends `tail` s after the source has finished.
+    tick_every: simulator steps per operator tick; 0 = no operator chain (the controller
+        holds the pose it was seeded at).
+    seed_reshaper: the reshaper starts holding at the start pose (the first command blends
+        in); False: it starts unseeded and takes the first command as it is (the node's).
+    wire: every edge between cores as on the wire of the distributed stack
+        (screwrail.runtime.edges.WireEdges); False: the cores' values directly.
     """
 
     scene: Scene | str
@@ -124,6 +130,9 @@ class RunSpec:
     tick_every: int = TICK_EVERY
     identifier_every: int = IDENTIFIER_EVERY
     name: str = ""
+    operator_constrains: bool = False
+    seed_reshaper: bool = True
+    wire: bool = False
 
     def __post_init__(self) -> None:
         if self.controller not in CONFIGURATIONS:
@@ -132,14 +141,17 @@ class RunSpec:
             raise ValueError(f"duration must be a positive time [s], got {self.duration}")
         if self.constraint_source is ConstraintSource.FIXED and self.constraint is None:
             raise ValueError("constraint_source FIXED needs a constraint line")
-        if self.constraint_source is ConstraintSource.ONLINE and not self.identify:
-            raise ValueError("constraint_source ONLINE needs identify=True")
-        if self.tick_every < 1 or self.identifier_every < 1:
-            raise ValueError("tick_every and identifier_every must be >= 1")
+        if (self.constraint_source in (ConstraintSource.ONLINE, ConstraintSource.DEMONSTRATION)
+                and not self.identify):
+            raise ValueError(f"constraint_source {self.constraint_source.name} needs "
+                             "identify=True")
+        if self.tick_every < 0 or self.identifier_every < 1:
+            raise ValueError("tick_every must be >= 0 and identifier_every >= 1")
 
     @property
     def projects(self) -> bool:
-        """Whether commands go through the projection filter (eqs. 14-16)."""
+        """Whether commands go through the projection filter (eqs. 14-16), unless the
+        operator decides (`operator_constrains`)."""
         return CONFIGURATIONS[self.controller].project if self.constrain is None else self.constrain
 
     @property
@@ -205,6 +217,8 @@ class Trajectory:
     estimates: tuple[ConstraintEstimate, ...]  # every accepted online estimate, in order
     counters: RunCounters
     motion_window: tuple[float, float]  # [s] first..last tick the operator was moving
+    constraint_changes: tuple[tuple[int, se3.ConstraintLine], ...] = ()  # (step k, line):
+    #   the constraint in force from the tick of step k on (edge-converted, as the cores had it)
     wall_time_s: float = field(default=float("nan"), compare=False)
 
     @property
@@ -217,51 +231,6 @@ class Trajectory:
                  "command_pose", "command_engaged", "identifying", "setpoint_pose",
                  "setpoint_constrained", "setpoint_holding", "fixture_q")
         return {n: np.asarray(getattr(self, n)) for n in names}
-
-
-# ------------------------------------------------------------------ command sources
-class _Emulated:
-    def __init__(self, src: EmulatedSource) -> None:
-        self.op = InProcessOperator(EmulatedOperator(src.task, src.profile, seed=src.seed))
-        self.delivered = 0
-
-    def command(self, t: float, T_measured: Array) -> BridgeCommand | None:
-        return self.op.step(t, T_measured)
-
-    def on_haptic(self, t: float) -> None:
-        self.op.on_haptic(t, 1.0, "wrench_warning")
-        self.delivered += 1
-
-    def finished(self) -> bool:
-        return self.op.operator.finished
-
-    def phase(self) -> str:
-        s = self.op.last_sample
-        return "" if s is None else str(s.phase)
-
-
-class _Replay:
-    def __init__(self, src: ReplaySource) -> None:
-        self.player = CommandPlayer(src.commands)
-        self.delivered = 0
-        self._t = -math.inf
-
-    def command(self, t: float, T_measured: Array) -> BridgeCommand | None:
-        self._t = t
-        return self.player.at(t)  # recorded at the same tick times: exact match
-
-    def on_haptic(self, t: float) -> None:
-        """A replayed stream cannot react (counted by the runner, not delivered)."""
-
-    def finished(self) -> bool:
-        return self._t >= self.player.t_end
-
-    def phase(self) -> str:
-        return ""
-
-
-def _make_source(src: Source) -> _Emulated | _Replay:
-    return _Emulated(src) if isinstance(src, EmulatedSource) else _Replay(src)
 
 
 def _moving(phase: str) -> bool:
@@ -278,14 +247,16 @@ def run(
     sim = Simulator(scene, spec.mismatch, SimConfig(seed=spec.seed, attached=spec.attached))
     ctl = make_controller(spec.controller)
     reshaper = Reshaper()
-    source = _make_source(spec.source)
-    ident = OnlineIdentifier(spec.identifier_config) if spec.identify else None
-    constraint = _Constraint(spec, ident)
+    source = make_source(spec.source)
+    edges: Edges = WireEdges() if spec.wire else Edges()
+    ident = _identifier(spec, edges)
+    constraint = _Constraint(spec, ident, edges)
     projects = spec.projects
     vf = CONFIGURATIONS[spec.controller].virtual_fixture
+    ticks = spec.tick_every > 0
 
     n_max = int(round(spec.duration / DT)) + 1
-    m_max = n_max // spec.tick_every + 2
+    m_max = n_max // max(spec.tick_every, 1) + 2 if ticks else 0
     t_arr = np.zeros(n_max)
     q_arr = np.zeros((n_max, 6))
     dq_arr = np.zeros((n_max, 6))
@@ -308,8 +279,9 @@ def run(
     estimates: list[ConstraintEstimate] = []
 
     state, wrench = sim.joint_state(), sim.last_wrench()
-    T_now, _ = ctl.evaluator.tcp_state(state.q, state.dq)
-    reshaper.seed(T_now, 0.0)
+    if spec.seed_reshaper:
+        T_now, _ = ctl.evaluator.tcp_state(state.q, state.dq)
+        reshaper.seed(T_now, 0.0)
     setpoint: ControlSetpoint | None = None
     last_cmd: BridgeCommand | None = None
     prev_haptic = False
@@ -317,7 +289,6 @@ def run(
     haptic_edges = 0
     re_enables = 0
     ef_clipped = 0
-    id_samples = 0
     mode = spec.controller
     stopped_at: float | None = None
     t_finished: float | None = None
@@ -327,28 +298,25 @@ def run(
     n = 0
     for k in range(n_max):
         t = k * DT
-        q, dq = state.q, state.dq
+        q, dq = edges.vector(state.q), edges.vector(state.dq)
+        w = edges.vector(wrench.wrench)
         # --- 50 Hz: operator -> reshaper -> setpoint -------------------------------------
-        if k % spec.tick_every == 0:
+        if ticks and k % spec.tick_every == 0:
             T_meas, _ = ctl.evaluator.tcp_state(q, dq)
-            cmd = source.command(t, T_meas)
+            cmd = source.command(t, edges.tcp_pose(T_meas))
             if cmd is not None:
                 if last_cmd is None or cmd.seq != last_cmd.seq or cmd.t != last_cmd.t:
                     commands.append(cmd)
                 last_cmd = cmd
-            line = constraint.line()
+            line = constraint.line(k, t)
             inp = None
             if cmd is not None:
-                inp = OperatorInput(
-                    T_cmd=cmd.T_base_tcp,
-                    constrained=projects,
-                    enable=cmd.buttons.enable and not cmd.buttons.clutch,
-                    seq=cmd.seq,
-                    stale=cmd.stale,
-                )
-            out = reshaper.update(t, inp, line if projects else None)
+                asked = cmd.constrained if spec.operator_constrains else projects
+                inp = edges.operator_input(cmd, asked)
+            may_project = projects or spec.operator_constrains
+            out = reshaper.update(t, inp, line if may_project else None)
             if out is not None:
-                setpoint = _control_setpoint(out, line if vf else None)
+                setpoint = edges.control_setpoint(out, t, line, vf)
             phase = source.phase()
             phases.append(phase)
             if _moving(phase):
@@ -384,37 +352,36 @@ def run(
             reshaper.seed(T_now, t)
             setpoint = None
         result: ControllerOutput = ctl.step(
-            RobotSample(q=q, dq=dq, wrench=wrench.wrench), setpoint, mode=mode, dt=DT
+            RobotSample(q=q, dq=dq, wrench=w), setpoint, mode=mode, dt=DT
         )
+        tau = edges.vector(result.tau)
         if result.status.energy_flow_clipped:
             ef_clipped += 1
         if result.haptic_warning and not prev_haptic:
             haptic_edges += 1
-            f, nn = np.linalg.norm(wrench.wrench[:3]), np.linalg.norm(wrench.wrench[3:])
+            f, nn = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
             events.append(Event(t, "haptic_warning", f"|f| = {f:.1f} N, |n| = {nn:.2f} N m"))
             source.on_haptic(t)
         prev_haptic = result.haptic_warning
         # --- identifier ---------------------------------------------------------------------
         identifying = spec.always_identify or (last_cmd is not None and last_cmd.identifying)
-        if ident is not None and identifying and k % spec.identifier_every == 0:
-            id_samples += 1
-            _note(ident.push(t, result.T_base_tcp, wrench.wrench), t, estimates, events)
-        if ident is not None and was_identifying and not identifying:
-            # the demonstration ended: one more fit on all of it (as the identifier node does)
-            _note(ident.refit(), t, estimates, events)
+        if ident is not None:
+            for est in ident.step(k, t, state.t, result.T_base_tcp, w, identifying,
+                                  was_identifying):
+                _note(est, t, estimates, events)
         was_identifying = identifying
         # --- record state k -----------------------------------------------------------------
         t_arr[k] = t
         q_arr[k] = q
         dq_arr[k] = dq
         pose_arr[k] = result.T_base_tcp
-        w_arr[k] = wrench.wrench
-        tau_arr[k] = result.tau
+        w_arr[k] = w
+        tau_arr[k] = tau
         status_arr[k] = STATUS_CODES[state.status]
         haptic_arr[k] = result.haptic_warning
         n = k + 1
         # --- plant ---------------------------------------------------------------------------
-        state, wrench = sim.step(result.tau)
+        state, wrench = sim.step(tau)
         for ev in sim.drain_events():
             if ev.kind is EventKind.PROTECTIVE_STOP:
                 events.append(Event(ev.t, "protective_stop", ev.detail))
@@ -439,15 +406,16 @@ def run(
         torque_clipped_steps=c.torque_clipped_steps,
         safe_hold_steps=c.safe_hold_steps,
         energy_flow_clipped_steps=ef_clipped,
-        identifier_samples=id_samples,
+        identifier_samples=0 if ident is None else ident.samples,
         identifier_fits=0 if ident is None else ident.fits,
         identifier_accepted=0 if ident is None else ident.accepted,
     )
-    if ident is not None and was_identifying:
-        _note(ident.refit(), t_arr[n - 1], estimates, events)
-    if ident is not None and ident.estimate is None:
-        events.append(Event(t_arr[n - 1], "no_estimate",
-                            f"identifier: no accepted fit from {ident.samples} samples"))
+    if ident is not None:
+        for est in ident.end(was_identifying):
+            _note(est, t_arr[n - 1], estimates, events)
+        if ident.estimate is None:
+            events.append(Event(t_arr[n - 1], "no_estimate",
+                                f"identifier: no accepted fit from {ident.samples} samples"))
     window = (t_move if t_move is not None else 0.0, t_moved_last if t_move else t_arr[n - 1])
     return Trajectory(
         label=spec.label,
@@ -463,46 +431,59 @@ def run(
         events=tuple(events), commands=tuple(commands),
         estimate=None if ident is None else ident.estimate,
         estimates=tuple(estimates), counters=counters, motion_window=window,
+        constraint_changes=tuple(constraint.changes),
         wall_time_s=time.perf_counter() - wall0,
     )
+
+
+def _identifier(spec: RunSpec, edges: Edges) -> IdentifierStage | None:
+    if not spec.identify:
+        return None
+    if spec.constraint_source is ConstraintSource.DEMONSTRATION:
+        return DemonstrationStage(spec.identifier_every, edges)
+    return OnlineStage(spec.identifier_every, spec.identifier_config)
 
 
 class _Constraint:
     """The constraint in force; one ConstraintLine object per estimate (the reshaper takes a
     new object for a new constraint and hands over to it)."""
 
-    def __init__(self, spec: RunSpec, ident: OnlineIdentifier | None) -> None:
+    def __init__(self, spec: RunSpec, ident: IdentifierStage | None, edges: Edges) -> None:
         self.spec = spec
         self.ident = ident
+        self.edges = edges
+        self.changes: list[tuple[int, se3.ConstraintLine]] = []
         self._est: ConstraintEstimate | None = None
         self._line: se3.ConstraintLine | None = None
 
-    def line(self) -> se3.ConstraintLine | None:
-        if self.spec.constraint_source is ConstraintSource.FIXED:
+    def line(self, k: int, t: float) -> se3.ConstraintLine | None:
+        """The line in force at the tick of step k (time t)."""
+        line = self._current(t)
+        if line is not None and (not self.changes or self.changes[-1][1] is not line):
+            self.changes.append((k, line))
+        return line
+
+    def _current(self, t: float) -> se3.ConstraintLine | None:
+        src = self.spec.constraint_source
+        if src is ConstraintSource.FIXED:
             return self.spec.constraint
-        if self.spec.constraint_source is ConstraintSource.ONLINE and self.ident is not None:
+        if src is ConstraintSource.DEMONSTRATION and isinstance(self.ident, DemonstrationStage):
+            return self.ident.line
+        if src is ConstraintSource.ONLINE and self.ident is not None:
             est = self.ident.estimate
             if est is not None and est.kind is not ConstraintKind.UNKNOWN:
                 if est is not self._est:
-                    self._est, self._line = est, est.constraint_line()
+                    self._est, self._line = est, self.edges.constraint(est, t)
                 return self._line
         return None
 
 
-def _control_setpoint(out: ReshapedSetpoint, vf_line: se3.ConstraintLine | None) -> ControlSetpoint:
-    """The reshaper's setpoint as the controller core takes it (in-process, no wire)."""
-    if out.constrained:
-        return ControlSetpoint(out.T_des, out.T0, out.lambda_des, out.line, constrained=True)
-    return ControlSetpoint(out.T_des, out.T0, out.lambda_des, vf_line, constrained=False)
-
-
 def _note(
-    est: ConstraintEstimate | None, t: float, estimates: list[ConstraintEstimate],
+    est: ConstraintEstimate, t: float, estimates: list[ConstraintEstimate],
     events: list[Event],
 ) -> None:
-    if est is not None:
-        estimates.append(est)
-        events.append(Event(t, "estimate", _describe(est)))
+    estimates.append(est)
+    events.append(Event(t, "estimate", _describe(est)))
 
 
 def _describe(est: ConstraintEstimate) -> str:

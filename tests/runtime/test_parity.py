@@ -78,7 +78,8 @@ def test_lockstep_over_zenoh_equals_in_process(
     first = np.flatnonzero(np.any(q != ref.q, axis=1))[:1]
     with rec.lock:
         ests = [(e.stamp, e.line) for e in rec.estimates]
-    want = [(k, c.line) for k, c in zip(ref.constraint_steps, ref.constraints, strict=True)]
+    ref_lines = [line for _, line in ref.constraint_changes]
+    want = [(k, c.line) for k, c in ref.constraint_changes]
     assert np.array_equal(q, ref.q), (
         f"max |q_zenoh - q_inprocess| = {diff} rad, first differing step {first}, estimates "
         f"{ests} vs {want}"
@@ -86,6 +87,6 @@ def test_lockstep_over_zenoh_equals_in_process(
     assert np.array_equal(dq, ref.dq)
     with rec.lock:
         lines = [constraint_line(e) for e in rec.estimates]
-    assert len(lines) == len(ref.constraints)
-    for got, line in zip(lines, ref.constraints, strict=True):
+    assert len(lines) == len(ref_lines)
+    for got, line in zip(lines, ref_lines, strict=True):
         assert np.array_equal(got.line, line.line) and np.array_equal(got.T0, line.T0)
