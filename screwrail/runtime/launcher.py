@@ -93,10 +93,19 @@ def stack_variables(args: argparse.Namespace) -> dict[str, str]:
     return out
 
 
+WAIT_FOR_VARIABLE = "SIM_WAIT_FOR"
+
+
+def without_services(wait_for: str, skip: tuple[str, ...]) -> str:
+    """A comma-separated service list (SIM_WAIT_FOR) without the services not started."""
+    return ",".join(s for s in (p.strip() for p in wait_for.split(",")) if s and s not in skip)
+
+
 def process_specs(
     specs: list[ServiceSpec], extra_env: Mapping[str, str], skip: tuple[str, ...] = ()
 ) -> list[ProcessSpec]:
-    """Compose services -> processes (``screwrail`` -> this interpreter + the CLI module)."""
+    """Compose services -> processes (``screwrail`` -> this interpreter + the CLI module).
+    A service in `skip` is not started, and no service waits for it (SIM_WAIT_FOR)."""
     module = cli_module()
     out = []
     for s in specs:
@@ -105,6 +114,8 @@ def process_specs(
         cmd = s.command
         argv = (sys.executable, "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd
         env = {**s.environment, **{k: v for k, v in extra_env.items() if k == "SIM_MAX_STEPS"}}
+        if WAIT_FOR_VARIABLE in env:
+            env[WAIT_FOR_VARIABLE] = without_services(env[WAIT_FOR_VARIABLE], skip)
         ready = None
         if s.name == ROUTER:
             ready = int(env["ZENOH_LISTEN"].rsplit(":", 1)[1])

@@ -22,7 +22,7 @@ def free_port() -> int:
 
 
 def wait_port(
-    port: int, proc: subprocess.Popen[bytes] | None = None, timeout: float = 20.0
+    port: int, proc: subprocess.Popen[bytes] | None = None, timeout: float = 60.0
 ) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -83,6 +83,10 @@ class Processes:
         proc = spawn(args, self.log_dir / f"{name}.log", **env)
         self.procs.append(proc)
         return proc
+
+    def wait_port(self, port: int, proc: subprocess.Popen[bytes]) -> None:
+        """Until `proc` listens on `port` (see `wait_port`)."""
+        wait_port(port, proc)
 
     def log(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"

@@ -25,20 +25,24 @@ def stop(proc: subprocess.Popen[bytes]) -> None:
             proc.wait(timeout=10)
 
 
-def test_up_runs_the_compose_topology_until_the_simulator_is_done(tmp_path: Path) -> None:
+def up(tmp_path: Path, *args: str) -> tuple[int, str]:
+    """`screwrail up ARGS` to its end (bounded); (exit code, its output)."""
     log = tmp_path / "up.log"
-    rrd = tmp_path / "stack.rrd"
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "screwrail.runtime.cli", "up", "--steps", "600",
-             "--scenario", "door_short", "--record", str(rrd)],
+            [sys.executable, "-m", "screwrail.runtime.cli", "up", *args],
             cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
         )
         try:
             rc = proc.wait(timeout=240)
         finally:
             stop(proc)
-    text = log.read_text()
+    return rc, log.read_text()
+
+
+def test_up_runs_the_compose_topology_until_the_simulator_is_done(tmp_path: Path) -> None:
+    rrd = tmp_path / "stack.rrd"
+    rc, text = up(tmp_path, "--steps", "600", "--scenario", "door_short", "--record", str(rrd))
     assert rc == 0, text[-4000:]
     assert "simulator stopped at step 600" in text
     assert "'lockstep_faults': 0" in text
@@ -125,3 +129,32 @@ def test_sigterm_stops_the_whole_stack(tmp_path: Path, procs: Any) -> None:
     assert rc == 0, text[-3000:]
     assert "stack stopped (signal)" in text
     assert "did not stop" not in text
+
+
+def test_without_drops_the_service_from_the_simulators_wait_list() -> None:
+    import argparse
+
+    from screwrail.runtime.compose import COMPOSE_FILE
+    from screwrail.runtime.launcher import build
+
+    def wait_list(without: list[str]) -> list[str]:
+        args = argparse.Namespace(scenario="door_short", clock="lockstep", record=None,
+                                  duration=None, steps=0, seed=0, mode=None, port=0,
+                                  operator_port=0, compose_file=COMPOSE_FILE, without=without)
+        procs, _ = build(args)
+        sim = next(p for p in procs if p.name == "simulator")
+        return sim.env["SIM_WAIT_FOR"].split(",")
+
+    full = wait_list([])
+    assert "identifier" in full and "operator_bridge" in full
+    dropped = wait_list(["identifier", "operator_bridge"])
+    assert dropped == [s for s in full if s not in ("identifier", "operator_bridge")]
+
+
+def test_up_without_a_waited_for_service_still_steps(tmp_path: Path) -> None:
+    """The simulator waits (SIM_WAIT_FOR) only for services that are started."""
+    rc, text = up(tmp_path, "--steps", "200", "--scenario", "door_short", "--without",
+                  "identifier")
+    assert rc == 0, text[-4000:]
+    assert "simulator stopped at step 200" in text, text[-4000:]
+    assert "started identifier" not in text
