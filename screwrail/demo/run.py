@@ -8,11 +8,11 @@ through the runtime's lock-step adapter, so it can record and replay the stream)
 1. identify (scenario demo_identify, controller IDENT = modified admittance, eq. 24 gains):
    the careful operator presses identify, opens the door, presses identify; the haptic
    warning makes it pause; the identifier node fits online and publishes the estimate.
-2. C4 (scenario demo_careless, a new stack: the scene reset; ``--without identifier``): the
-   orchestrator publishes the stored estimate on ``identifier/constraint`` (it stands in for
-   the identifier, which has no way to re-publish an old estimate) and waits until the
-   reshaper and controller count it; then the careless operator (constrain pressed) runs and
-   its device frames are recorded.
+2. C4 (scenario demo_careless, a new stack: the scene reset): the identifier node publishes
+   the stored estimate (``--publish-estimate out/identified_estimate.json``) and reports
+   itself up only once the reshaper and controller count it (so the simulator, which waits
+   for it, starts with the constraint in force); then the careless operator (constrain
+   pressed) runs and its device frames are recorded.
 3. C3 (a new stack): the recorded frames are replayed tick by tick. C3 runs without a
    constraint: its law has no projection, and with an estimate in force the reshaper would
    project C3's commands as well (the constrain press is in the stream).
@@ -32,7 +32,7 @@ from typing import Protocol
 
 import se3
 from experiments.scenes import GroundTruth, ground_truth, start_pose
-from schemas import ConstraintEstimate, key_for
+from schemas import ConstraintEstimate, encode
 from screwrail.demo.observer import Observer, PhaseData, log_phase
 from screwrail.demo.operator import RecordingClient, ReplayClient, serve_in_thread
 from screwrail.demo.realtime import RealtimeRecording, RealtimeReplay
@@ -55,6 +55,7 @@ RE_ENABLE_AFTER_S = 2.0  # [s] simulated, as the experiments' operator
 STARTUP_TIMEOUT_S = 300.0  # [s] wall: the shared machines are slow to start 6 processes
 PHASE_WALL_LIMIT_S = 900.0
 CORE_SERVICES = ("simulator", "controller", "reshaper", "operator_bridge")
+ESTIMATE_FILE = "identified_estimate.json"  # the identify phase's estimate (wire JSON)
 
 
 @dataclass(frozen=True)
@@ -183,27 +184,29 @@ class Demo:
     def run_phase(self, name: str, scenario: str, mode: str, text: str, *,
                   identify: bool, duration: float = 0.0,
                   replay: dict[int, DeviceFrame] | None = None,
-                  publish: ConstraintEstimate | None = None,
+                  publish: Path | None = None,
                   end_stamp: float | None = None) -> PhaseResult:
         cfg = self.cfg
-        without = ("emulated_operator",) if identify else ("emulated_operator", "identifier")
+        identifier = identify or publish is not None
+        without = ("emulated_operator",) if identifier else ("emulated_operator", "identifier")
         log.info("=== phase %s: %s", name, text)
         log_phase(self.telemetry, self.tel_lock, name, self.offset, text)
         wall0 = time.monotonic()
-        stack = Stack(scenario, mode, cfg.clock, cfg.seed, without)
+        extra = {"identifier": ("--publish-estimate", str(publish))} if publish else {}
+        stack = Stack(scenario, mode, cfg.clock, cfg.seed, without, extra)
         data = PhaseData(name)
         op: _OperatorHandle | None = None
         try:
             bus = stack.start()
             obs = Observer(bus, ROBOT, data, self.telemetry, self.tel_lock, self.offset, mode,
                            RE_ENABLE_AFTER_S)
-            needed = CORE_SERVICES + (("identifier",) if identify else ())
+            needed = CORE_SERVICES + (("identifier",) if identifier else ())
             if not obs.wait_for_services(needed, STARTUP_TIMEOUT_S):
                 raise StackError(f"phase {name}: services not up after {STARTUP_TIMEOUT_S:.0f} s"
                                  f" (NodeStats seen from {sorted(data.stats)}, need {needed})")
             log.info("[%s] stack up after %.1f s", name, time.monotonic() - wall0)
             if publish is not None:
-                self._publish_estimate(bus, obs, publish)
+                self._check_estimate_in_force(obs)
             op = _operator(cfg, scenario, duration, stack.operator_address, replay,
                            cfg.seed + 101)
             op.start()
@@ -224,17 +227,13 @@ class Demo:
                  data.last_state_seq, res.wall_s)
         return res
 
-    def _publish_estimate(self, bus: object, obs: Observer, est: ConstraintEstimate) -> None:
-        """Stand in for the identifier: the stored estimate, until reshaper + controller count
-        it (their NodeStats ``constraints``), before the operator connects (before step 0)."""
-        key = key_for(ConstraintEstimate, ROBOT)
-        for _ in range(20):
-            bus.publish(key, est)  # type: ignore[attr-defined]
-            if (obs.wait_for_counter("reshaper", "constraints", 1, 1.5)
-                    and obs.wait_for_counter("controller", "constraints", 1, 1.5)):
-                log.info("identified constraint in force (reshaper and controller have it)")
-                return
-        raise StackError("the reshaper / controller never counted the published estimate")
+    def _check_estimate_in_force(self, obs: Observer) -> None:
+        """The identifier published the stored estimate (``--publish-estimate``) and reported
+        itself up only once reshaper and controller counted it: check that they did."""
+        if not (obs.wait_for_counter("reshaper", "constraints", 1, STARTUP_TIMEOUT_S)
+                and obs.wait_for_counter("controller", "constraints", 1, STARTUP_TIMEOUT_S)):
+            raise StackError("the reshaper / controller never counted the stored estimate")
+        log.info("identified constraint in force (reshaper and controller have it)")
 
     def _wait_end(self, name: str, data: PhaseData, obs: Observer, op: _OperatorHandle,
                   identify: bool,
@@ -283,11 +282,13 @@ class Demo:
         if not ident.data.estimates:
             raise StackError("identification produced no estimate")
         self.estimate = ident.data.estimates[-1]
+        stored = cfg.out / ESTIMATE_FILE
+        stored.write_bytes(encode(self.estimate))
         c4 = self.run_phase(
             "C4", CARELESS_SCENARIO, "C4",
             "scene reset (new stack); careless operator under C4 with the identified "
             "constraint; device frames recorded", identify=False,
-            duration=cfg.careless_duration(), publish=self.estimate)
+            duration=cfg.careless_duration(), publish=stored)
         if not self.recorded:
             raise StackError("the C4 phase recorded no operator frames")
         self.run_phase(

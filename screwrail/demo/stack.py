@@ -8,6 +8,8 @@ import logging
 import socket
 import threading
 import time
+from collections.abc import Mapping
+from dataclasses import replace
 from types import TracebackType
 from typing import Self
 
@@ -28,18 +30,19 @@ class Stack:
     """`screwrail up --scenario S --mode M --clock C --seed N --without ...` as a context."""
 
     def __init__(self, scenario: str, mode: str, clock: str, seed: int,
-                 without: tuple[str, ...]) -> None:
+                 without: tuple[str, ...],
+                 extra_args: Mapping[str, tuple[str, ...]] | None = None) -> None:
+        """`extra_args`: service -> flags appended to its command (e.g. the identifier's
+        ``--publish-estimate FILE``). The launcher drops `without` from SIM_WAIT_FOR."""
         self.args = argparse.Namespace(
             scenario=scenario, clock=clock, record=None, duration=None, steps=0, seed=seed,
             mode=mode, port=0, operator_port=0, compose_file=COMPOSE_FILE, without=list(without),
         )
         self.variables = stack_variables(self.args)
-        # the simulator waits for these before its first step; the compose default lists every
-        # service, so a run --without one of them must say so (else the simulator waits)
-        waits = ("controller", "reshaper", "identifier", "operator_bridge")
-        self.variables["SIM_WAIT_FOR"] = ",".join(s for s in waits if s not in without)
         specs = compose_services(self.variables, (), path=self.args.compose_file)
-        procs = process_specs(specs, self.variables, tuple(without))
+        extra = extra_args or {}
+        procs = [replace(p, argv=p.argv + extra.get(p.name, ()))
+                 for p in process_specs(specs, self.variables, tuple(without))]
         self.services = tuple(p.name for p in procs)
         self.supervisor = Supervisor(procs, cwd=str(REPO_ROOT))
         self.report: SupervisorReport | None = None

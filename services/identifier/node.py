@@ -9,29 +9,45 @@ stamp, and optionally a refit every ``--refit-every`` new samples while it runs.
 Lock-step: the demonstration is keyed to simulated time (samples with stamps between the
 start and end commands' stamps), and the reshaper waits for the estimate stamped with the
 end command's time before it goes on, so runs with identification are repeatable.
+
+``--publish-estimate FILE`` (env IDENTIFIER_PUBLISH_ESTIMATE): at start-up, publish a
+previously identified estimate (`load_estimate`: the wire message as JSON, e.g. the demo's
+``summary.json`` ``estimate``, or the object of ``screwrail identify --json``) on this key,
+stamp 0, once the consumers (reshaper, controller) are up, until their NodeStats count it
+(at most `PRESET_TIMEOUT_S`); only then does this node publish its first NodeStats, so a
+simulator waiting for the identifier (SIM_WAIT_FOR) starts with the constraint in force.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import threading
+import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from schemas import (
     ConstraintEstimate,
+    Message,
+    NodeStats,
     OperatorCommand,
     Pose,
     TcpState,
     Uncertainty,
     Wrench,
+    decode_as,
+    encode,
 )
+from schemas.errors import SchemaError
 from screwrail.bus import Bus
-from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.limits import check_tcp, check_wrench
 from screwrail.runtime.node import Node, serve
@@ -43,6 +59,9 @@ log = logging.getLogger(__name__)
 SERVICE = "identifier"
 WRENCH_BUFFER = 256
 DT = 1e-3
+PRESET_CONSUMERS = ("reshaper", "controller")
+PRESET_TIMEOUT_S = 30.0  # [s] longest wait for the consumers to count a preset estimate
+PRESET_REPEAT_S = 2.0  # [s] re-publish a preset estimate not counted after this long
 
 
 WIRE_DECIMALS = 12
@@ -170,12 +189,63 @@ def fit(samples: list[Sample], t_last: float) -> CoreEstimate:
     return identify(poses, wrenches, t_last=t_last)
 
 
+def _vec(obj: Mapping[str, Any], name: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in obj[name])
+
+
+def _opt(obj: Mapping[str, Any], name: str) -> Any:
+    return obj.get(name)
+
+
+def estimate_from_identify_json(obj: Mapping[str, Any]) -> ConstraintEstimate:
+    """The object of `screwrail identify --json` (services/identifier/cli.py) -> the wire
+    message (seq 0, stamp 0)."""
+    t0, u = obj["T0"], obj["uncertainty"]
+    point = _opt(obj, "point")
+    return ConstraintEstimate(
+        seq=0, stamp=0.0,
+        t0=Pose(position=_vec(t0, "position"), quaternion_xyzw=_vec(t0, "quaternion_xyzw")),
+        line=_vec(obj, "line"), lambda_bar=_vec(obj, "lambda_bar"), rho=float(obj["rho"]),
+        kind=obj["type"], axis=_vec(obj, "axis"),
+        point=None if point is None else tuple(float(v) for v in point),
+        pitch=_opt(obj, "pitch"), radius=_opt(obj, "radius"),
+        uncertainty=Uncertainty(axis_deg=u["axis_deg"], radius_m=_opt(u, "radius_m"),
+                                pitch_m_per_rad=_opt(u, "pitch_m_per_rad")),
+        med=obj["med"], samples_used=obj["samples_used"],
+        singular_value_ratio=obj["singular_value_ratio"],
+    )
+
+
+def load_estimate(path: Path) -> ConstraintEstimate:
+    """A stored estimate: a wire ConstraintEstimate as JSON (alone, or as ``estimate`` of the
+    demo's summary.json) or the object of `screwrail identify --json`. Checked as a received
+    message is (schema, unit axis, unit line); ValueError names the file and the problem."""
+    try:
+        obj = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file: {exc}") from exc
+    if isinstance(obj, dict) and isinstance(obj.get("estimate"), dict):
+        obj = obj["estimate"]
+    if not isinstance(obj, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(obj).__name__}")
+    try:
+        if obj.get("type") == "constraint_estimate":
+            return decode_as(ConstraintEstimate, json.dumps(obj).encode())
+        return decode_as(ConstraintEstimate, encode(estimate_from_identify_json(obj)))
+    except (SchemaError, KeyError, TypeError, ValueError) as exc:
+        why = f"{type(exc).__name__}: {exc}"
+        raise ValueError(f"{path}: not a constraint estimate ({why})") from exc
+
+
 class IdentifierNode(Node):
-    """Thin node around `services.identifier.identify`."""
+    """Thin node around `services.identifier.identify`; `preset`: an estimate to publish at
+    start-up (module docstring)."""
 
     def __init__(
         self, cfg: NodeConfig, bus: Bus, sample_every: int = 10, refit_every: int = 0,
-        max_samples: int = 20000,
+        max_samples: int = 20000, preset: ConstraintEstimate | None = None,
+        preset_consumers: tuple[str, ...] = PRESET_CONSUMERS,
+        preset_timeout_s: float = PRESET_TIMEOUT_S,
     ) -> None:
         super().__init__(cfg, bus)
         self.sample_every = max(1, sample_every)
@@ -191,6 +261,55 @@ class IdentifierNode(Node):
         self.subscribe(Wrench, self._on_wrench, check_wrench)
         self.subscribe(TcpState, self._on_tcp, check_tcp)
         self.subscribe(OperatorCommand, self._on_command)
+        self.preset = preset
+        self.preset_consumers = preset_consumers
+        self.preset_timeout_s = preset_timeout_s
+        self._counted: dict[str, int] = {}  # consumer -> its NodeStats `constraints`
+        if preset is not None:
+            for svc in preset_consumers:
+                self.bus.subscribe(self.key(NodeStats, svc), self._on_consumer_stats)
+
+    # ---- a preset estimate -----------------------------------------------------------
+    def _on_consumer_stats(self, key: str, msg: Message) -> None:
+        if isinstance(msg, NodeStats):
+            with self._mu:
+                self._counted[msg.service] = int(msg.counters.get("constraints", 0))
+                self._mu.notify_all()
+
+    def run(self) -> None:
+        if self.preset is not None:
+            self.publish_preset(self.preset)
+        super().run()
+
+    def publish_preset(self, est: ConstraintEstimate) -> bool:
+        """Publish `est` once every consumer is up (its NodeStats seen), again every
+        PRESET_REPEAT_S until each counts a constraint; True when they all did. After the
+        timeout (or a stop) it gives up, having published at least once."""
+        want = set(self.preset_consumers)
+        deadline = time.monotonic() + self.preset_timeout_s
+        last: float | None = None
+        while True:
+            with self._mu:
+                counted = dict(self._counted)
+            up = want <= counted.keys()
+            if last is not None and up and all(counted[s] >= 1 for s in want):
+                log.info("preset estimate (%s) in force at %s", est.kind, ", ".join(sorted(want)))
+                return True
+            now = time.monotonic()
+            late = now >= deadline or self.stop_event.is_set()
+            if (up or late) and (last is None or now - last >= PRESET_REPEAT_S):
+                stamp = 0.0 if self.lockstep else now
+                self.bus.publish(self._k, est.model_copy(
+                    update={"seq": self.next_seq(self._k), "stamp": stamp}))
+                self.count("preset_published")
+                last = now
+            if late:
+                log.warning("preset estimate: %s did not count it within %.0f s; going on",
+                            ", ".join(sorted(s for s in want if counted.get(s, 0) < 1)),
+                            self.preset_timeout_s)
+                return False
+            with self._mu:
+                self._mu.wait(0.05)
 
     def _on_wrench(self, msg: Wrench) -> None:
         k = msg.state_seq
@@ -284,10 +403,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refit-every", type=int, default=0,
                         help="refit after this many new samples while identifying (0 = only "
                         "at the end of the demonstration)")
+    parser.add_argument("--publish-estimate", type=Path,
+                        default=env("IDENTIFIER_PUBLISH_ESTIMATE", "") or None,
+                        help="publish this stored estimate at start-up (JSON: the wire message, "
+                        "the demo's summary.json, or `screwrail identify --json`; env "
+                        "IDENTIFIER_PUBLISH_ESTIMATE)")
 
 
 def run(args: argparse.Namespace) -> int:
+    preset = None
+    if args.publish_estimate is not None:
+        try:
+            preset = load_estimate(args.publish_estimate)
+        except ValueError as exc:
+            log.error("--publish-estimate: %s", exc)
+            return 2
     return serve(
         node_config(SERVICE, args),
-        lambda c, b: IdentifierNode(c, b, args.sample_every, args.refit_every),
+        lambda c, b: IdentifierNode(c, b, args.sample_every, args.refit_every, preset=preset),
     )
