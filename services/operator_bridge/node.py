@@ -44,6 +44,7 @@ from screwrail.runtime.convert import pose_matrix, pose_msg
 from screwrail.runtime.limits import check_tcp
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.shutdown import enable_deadline, exit_process, stop_requested
 from services.operator_bridge.mapping import (
     R_Z_UP_FROM_Y_UP,
     BridgeCommand,
@@ -231,6 +232,11 @@ class BridgeNode(Node):
             out[f"server.rejected.{reason}"] = n
         return out
 
+    def stop(self) -> None:
+        """SIGTERM/SIGINT: stop; bounded in a node process (screwrail.runtime.shutdown)."""
+        stop_requested(SERVICE)
+        super().stop()
+
     def run(self) -> None:
         with self.server:
             log.info("operator bridge on %s:%d (clock %s)", *self.server.address, self.cfg.clock)
@@ -256,4 +262,6 @@ def run(args: argparse.Namespace) -> int:
     bcfg = BridgeNodeConfig(host=args.host, port=args.port, tick_every=args.tick_every,
                             device_frame=args.device_frame,
                             mode=args.mode or get_scenario(args.scenario).mode)
-    return serve(node_config(SERVICE, args), lambda c, b: BridgeNode(c, b, bcfg))
+    enable_deadline()
+    rc = serve(node_config(SERVICE, args), lambda c, b: BridgeNode(c, b, bcfg))
+    exit_process(rc)  # nothing left to clean up: skip the slow interpreter finalization
