@@ -8,20 +8,31 @@ trips it, and measures while it runs:
   answering state k minus arrival of JointState k (the controller's whole turn: router ->
   controller -> decode, control law, encode -> router; the observer's own delivery latency
   appears in both arrivals and mostly cancels); the simulator's deadline misses (its
-  ``overruns`` counter: a step whose deadline had already passed when it came to sleep) per
-  step, from its NodeStats, over the same window; watchdog trips.
-- floors, same run, the stack still running: a bare Python loop sleeping to 1 ms deadlines
-  (its own process, alongside the stack during the stack window; same miss rule); a bare Zenoh
-  ping-pong between two Python processes through the same router (callbacks, express; and
-  the same with both sides polling a FIFO channel; and with a computing Python thread in the
-  pong process, at the default and at a 0.1 ms GIL switch interval); raw UDP ping-pong
-  between two Python processes on loopback.
+  ``overruns`` counter, see below) per tick, from its NodeStats, over the same window, with
+  its wake-late and per-tick work histograms (``rt.*``); watchdog trips.
+- floors, same run, the stack still running: a bare Python loop keeping 1 ms deadlines with
+  the simulator's own clock class (`services.simulator.rtclock.DeadlineClock`, no work between
+  ticks: the same miss rule by the same code, the same spin and priority settings; its own
+  process, alongside the stack during the stack window); a bare Zenoh ping-pong between two
+  Python processes through the same router (callbacks, express; and the same with both sides
+  polling a FIFO channel; and with a computing Python thread in the pong process, at the
+  default and at a 0.1 ms GIL switch interval); raw UDP ping-pong between two Python
+  processes on loopback.
+
+Deadline miss (docs/performance.md): tick k is missed when the loop comes to wait for
+deadline t0 + k·1 ms and finds it already passed (wake-up latency + the previous tick's work
+exceeded the period).
 
     .venv/bin/python -m bench.loop [--seconds 10] [--pings 3000] [--loop-only]
-                                   [--switch-interval 1e-4]
+        [--switch-interval 1e-4] [--rt-priority N [--rt-services router,controller]]
+        [--nice N] [--spin-us S] [--commands poll|callback]
 
-Prints one JSON object (times in ms). Aims (issue 9): stack round-trip p50 <= 1.5x the Zenoh
-ping-pong's; deadline-miss rate <= 1.5x the bare timer loop's.
+``--rt-priority N``: the simulator runs at SCHED_FIFO N (its ``--rt-priority``, every thread)
+and so does the bare timer loop; ``--rt-services``: these services too (started by this
+bench, not by `screwrail up`), and then this observer and the ping-pong floors as well;
+``--nice N``: the simulator and the bare loop at nice N instead (normal scheduling).
+Prints one JSON object (times in ms; histograms in µs buckets). Aims (issue 9): stack
+round-trip p50 <= 1.5x the Zenoh ping-pong's; deadline-miss rate <= 1.5x the bare loop's.
 """
 
 from __future__ import annotations
@@ -49,10 +60,10 @@ ROBOT = "indy7"
 
 TIMER_LOOP = r"""
 import json, sys
-from services.simulator.rtclock import ClockSettings, DeadlineClock, set_realtime_priority
-n, spin_s, prio = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
-settings = ClockSettings(spin_s=spin_s, rt_priority=prio)
-sched = set_realtime_priority(prio)
+from services.simulator.rtclock import ClockSettings, DeadlineClock, apply_scheduling
+n, spin_s, prio, nice = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+settings = ClockSettings(spin_s=spin_s, rt_priority=prio, nice=nice)
+sched = apply_scheduling(settings)  # as the simulator does
 clock = DeadlineClock(settings)
 clock.start()
 for _ in range(n):
@@ -71,9 +82,9 @@ s = zenoh.open(cfg)
 pub = s.declare_publisher("bench/pong", express=True, priority=zenoh.Priority.REAL_TIME)
 if float(sys.argv[4]) > 0:
     sys.setswitchinterval(float(sys.argv[4]))
-if int(sys.argv[5]) > 0:
-    import os
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[5])))
+import os  # explicit policy: a FIFO parent's is inherited
+os.sched_setscheduler(0, os.SCHED_FIFO if int(sys.argv[5]) > 0 else os.SCHED_OTHER,
+                      os.sched_param(int(sys.argv[5])))
 if sys.argv[3] == "busy":  # a Python thread that computes, like a node's control step
     def spin():
         x = 0
@@ -242,7 +253,8 @@ LOOP_ONLY = ("reshaper", "identifier", "operator_bridge", "emulated_operator")
 WITH_INTERVAL = (
     "import os, sys; si = float(sys.argv.pop(1)); prio = int(sys.argv.pop(1))\n"
     "if si > 0: sys.setswitchinterval(si)\n"
-    "if prio > 0: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))\n"
+    "os.sched_setscheduler(0, os.SCHED_FIFO if prio > 0 else os.SCHED_OTHER, "
+    "os.sched_param(prio))  # explicit: a FIFO parent's policy is inherited\n"
     "from screwrail.runtime.cli import main; sys.exit(main())"
 )
 """A service process with sys.setswitchinterval and SCHED_FIFO (set on the main thread before
@@ -303,12 +315,14 @@ def diff(c1: dict[str, int], c0: dict[str, int], prefix: str) -> dict[str, int]:
 
 def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = False,
         switch_interval: float = 0.0, rt_priority: int = 0, spin_us: float = 0.0,
-        commands: str = "poll", rt_services: tuple[str, ...] = ()) -> dict[str, Any]:
+        commands: str = "poll", rt_services: tuple[str, ...] = (),
+        nice: int = 0) -> dict[str, Any]:
     zport, oport = free_port(), free_port()
     ep = f"tcp/127.0.0.1:{zport}"
     load0 = os.getloadavg()
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "SIM_RT_PRIORITY": str(rt_priority),
-           "SIM_RT_SPIN_US": str(spin_us), "SIM_RT_COMMANDS": commands}
+           "SIM_RT_SPIN_US": str(spin_us), "SIM_RT_COMMANDS": commands,
+           "SIM_RT_NICE": str(nice)}
     if rt_services:
         # the observer (this process: arrival times, the ping side of the floors) and the
         # pong processes run at the same priority as the services it compares
@@ -320,7 +334,9 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
         procs = [subprocess.Popen(
             [sys.executable, "-m", "screwrail.runtime.cli", "up", "--clock", "realtime",
              "--scenario", "door_free", "--port", str(zport), "--operator-port", str(oport),
-             "--duration", str(startup_timeout + seconds + 120),
+             # a bound only (this bench stops the stack); the floors after the window need
+             # its router, and take minutes at high load
+             "--duration", str(startup_timeout + seconds + 1800),
              *(a for s in (LOOP_ONLY if loop_only else ()) for a in ("--without", s))],
             cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True)]
@@ -353,7 +369,7 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
             time.sleep(1.0)
             c0 = sim_counters(w)
             timer = subprocess.Popen([sys.executable, "-c", TIMER_LOOP, str(int(seconds * 1000)),
-                                      str(spin_us * 1e-6), str(rt_priority)],
+                                      str(spin_us * 1e-6), str(rt_priority), str(nice)],
                                      cwd=REPO, stdout=subprocess.PIPE, text=True)
             with w.lock:
                 w.recording = True
@@ -403,7 +419,7 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
                 "watchdog_trips": c1.get("watchdog_trips", 0) - c0.get("watchdog_trips", 0),
                 "stale_commands": c1.get("stale_commands", 0) - c0.get("stale_commands", 0),
                 "window_s": seconds,
-                "scheduling": "SCHED_FIFO" if c1.get("rt.fifo") else "normal",
+                "scheduling": "SCHED_FIFO" if c1.get("rt.fifo") else f"normal, nice {nice}",
                 "commands": commands,
                 "wake_late_us": hist_summary(diff(c1, c0, "rt.wake_late"), "rt.wake_late"),
                 "work_us": hist_summary(diff(c1, c0, "rt.work"), "rt.work"),
@@ -430,7 +446,8 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
                  "miss_rate_within_1.5x": miss <= 1.5 * timer_miss},
         "services": "router, simulator, controller" if loop_only else "all (7 processes)",
         "switch_interval_s": switch_interval or sys.getswitchinterval(),
-        "rt_priority": rt_priority, "spin_us": spin_us, "rt_services": list(rt_services),
+        "rt_priority": rt_priority, "nice": nice, "spin_us": spin_us,
+        "rt_services": list(rt_services),
         "machine": {"cpus": os.cpu_count(), "loadavg_1min": os.getloadavg()[0],
                     "loadavg_at_start": load0, "loadavg_after_window": load1},
     }
@@ -449,6 +466,9 @@ def main() -> None:
     ap.add_argument("--rt-priority", type=int, default=0,
                     help="SCHED_FIFO priority of the simulator's loop thread AND of the bare "
                     "timer loop (0: normal scheduling)")
+    ap.add_argument("--nice", type=int, default=0,
+                    help="without --rt-priority: nice value of the simulator (every thread) "
+                    "AND of the bare timer loop")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="both loops sleep to deadline - S us, then busy-wait")
     ap.add_argument("--commands", choices=("poll", "callback"), default="poll",
@@ -463,7 +483,7 @@ def main() -> None:
         ap.error("--rt-services needs --rt-priority > 0")
     print(json.dumps(run(args.seconds, args.pings, args.startup_timeout, args.loop_only,
                          args.switch_interval, args.rt_priority, args.spin_us, args.commands,
-                         rt_services), indent=2))
+                         rt_services, args.nice), indent=2))
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ Clocks (docs/runtime.md):
   ``rt.*``). Torque commands are polled from a Zenoh ring channel on the loop thread
   (`services.simulator.inbox`; ``--rt-commands callback`` restores the Zenoh-thread
   callback). Options: ``--rt-priority N`` puts every thread of the process at SCHED_FIFO N
-  (normal scheduling when not permitted), ``--rt-spin-us`` busy-waits the last part of each
-  period.
+  (normal scheduling when not permitted), ``--rt-nice N`` (without it) sets their nice value,
+  ``--rt-spin-us`` busy-waits the last part of each period.
 
 Safety events (either clock) are kept in a bounded outbox and re-published, same seq, when the
 router link comes back after an outage (`services.simulator.outbox`; receivers dedupe by
@@ -73,7 +73,7 @@ from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
 from services.simulator.inbox import PolledInbox
 from services.simulator.outbox import EventOutbox, OutboxSettings
-from services.simulator.rtclock import ClockSettings, DeadlineClock, set_realtime_priority
+from services.simulator.rtclock import ClockSettings, DeadlineClock, apply_scheduling
 from services.simulator.safety import EventKind, SafetyEventRecord
 from services.simulator.watchdog import Watchdog, WatchdogState
 
@@ -486,8 +486,7 @@ class SimulatorNode(Node):
         clock = self._rt_clock
         gc.collect()
         gc.freeze()  # start-up's objects (MuJoCo, pydantic, numpy) leave the collector's scans
-        self.rt_scheduling = set_realtime_priority(self.sim_cfg.rt_clock.rt_priority,
-                                                   whole_process=True)
+        self.rt_scheduling = apply_scheduling(self.sim_cfg.rt_clock)
         log.info("real-time loop: %s, spin %.0f us, commands %s", self.rt_scheduling,
                  self.sim_cfg.rt_clock.spin_s * 1e6,
                  "polled" if self._inbox is not None else "by callback")
@@ -621,9 +620,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--attached", choices=("scene", "yes", "no"), default="scene")
     parser.add_argument("--rt-priority", type=int, default=int(env("SIM_RT_PRIORITY", "0")),
-                        help="realtime: SCHED_FIFO priority 1..99 of the loop thread; 0 = normal "
+                        help="realtime: SCHED_FIFO priority 1..99 of every thread; 0 = normal "
                         "scheduling; falls back to normal when not permitted (env "
                         "SIM_RT_PRIORITY)")
+    parser.add_argument("--rt-nice", type=int, default=int(env("SIM_RT_NICE", "0")),
+                        help="realtime, without --rt-priority: nice value of every thread "
+                        "(e.g. -10; unchanged when not permitted) (env SIM_RT_NICE)")
     parser.add_argument("--rt-spin-us", type=float, default=float(env("SIM_RT_SPIN_US", "0")),
                         help="realtime: sleep to the deadline minus this [us], then busy-wait "
                         "(env SIM_RT_SPIN_US)")
@@ -648,7 +650,7 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         attached=None if args.attached == "scene" else args.attached == "yes",
         wait_for=tuple(s.strip() for s in args.wait_for.split(",") if s.strip()),
         rt_clock=ClockSettings(spin_s=args.rt_spin_us * 1e-6, resync_after_s=RESYNC_AFTER_S,
-                               rt_priority=args.rt_priority),
+                               rt_priority=args.rt_priority, nice=args.rt_nice),
         poll_commands=args.rt_commands == "poll",
     )
 

@@ -39,7 +39,9 @@ class ClockSettings:
     """Sleep to deadline - spin_s, then busy-wait (holds a core and the GIL meanwhile)."""
     resync_after_s: float = 0.02
     rt_priority: int = 0
-    """SCHED_FIFO priority 1..99 of the loop thread; 0 = normal scheduling."""
+    """SCHED_FIFO priority 1..99 of every thread of the process; 0 = normal scheduling."""
+    nice: int = 0
+    """Nice value (-20..19) of every thread of the process under normal scheduling."""
 
     def __post_init__(self) -> None:
         if not self.period_s > 0 or self.spin_s < 0 or self.spin_s >= self.period_s:
@@ -47,6 +49,8 @@ class ClockSettings:
                              " (need period > 0 and 0 <= spin < period)")
         if not 0 <= self.rt_priority <= 99:
             raise ValueError(f"rt_priority {self.rt_priority} outside 0..99")
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"nice {self.nice} outside -20..19")
 
 
 class Histogram:
@@ -93,6 +97,35 @@ def set_realtime_priority(priority: int, whole_process: bool = False) -> str:
         log.warning("SCHED_FIFO %d not permitted (%s): normal scheduling", priority, exc)
         return "normal"
     return f"SCHED_FIFO {priority}" + (" (all threads)" if whole_process else "")
+
+
+def set_nice(nice: int) -> str:
+    """Nice value `nice` for every thread of the process (Linux: nice is per thread). 0:
+    leave it alone. Never raises: a refused negative value logs and keeps the old one.
+    Returns what is in effect, e.g. ``"nice -10"`` or ``"nice 0"``."""
+    if nice == 0:
+        return "nice 0"
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    try:
+        for tid in tids:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+            except ProcessLookupError:
+                continue
+    except (OSError, AttributeError) as exc:
+        log.warning("nice %d not permitted (%s): unchanged", nice, exc)
+        return "nice 0"
+    return f"nice {nice}"
+
+
+def apply_scheduling(settings: ClockSettings) -> str:
+    """`set_realtime_priority` (whole process) if ``rt_priority`` > 0, else `set_nice`."""
+    if settings.rt_priority > 0:
+        return set_realtime_priority(settings.rt_priority, whole_process=True)
+    return "normal, " + set_nice(settings.nice)
 
 
 class DeadlineClock:

@@ -299,3 +299,26 @@ def test_realtime_priority_applies_to_every_thread_and_degrades_without_permissi
 
     assert probe("root") == ["SCHED_FIFO", "10", "(all", "threads)", "True"]
     assert probe("drop") == ["normal", "False"]
+
+
+NICE_PROBE = (
+    "import os, sys, threading\n"
+    "from services.simulator.rtclock import ClockSettings, apply_scheduling\n"
+    "if sys.argv[1] == 'drop':\n"
+    "    os.setgid(65534); os.setuid(65534)  # nobody: may not lower its nice value\n"
+    "t = threading.Thread(target=threading.Event().wait, daemon=True); t.start()\n"
+    "print(apply_scheduling(ClockSettings(nice=-5)))\n"
+    "print(os.getpriority(os.PRIO_PROCESS, t.native_id))\n"
+)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to compare both paths")
+def test_nice_applies_to_every_thread_and_degrades_without_permission() -> None:
+    def probe(mode: str) -> list[str]:
+        out = subprocess.run([sys.executable, "-c", NICE_PROBE, mode], cwd=REPO,
+                             capture_output=True, text=True, timeout=60, check=True)
+        return out.stdout.split()
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    assert probe("root") == ["normal,", "nice", "-5", "-5"]
+    assert probe("drop") == ["normal,", "nice", "0", str(base)]
