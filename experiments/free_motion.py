@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import se3
+from experiments import teleoperation
 from experiments.lockstep import (
-    ConstraintSource,
     EmulatedSource,
     ReplaySource,
     RunSpec,
@@ -27,11 +27,11 @@ from experiments.lockstep import (
     replay_of,
 )
 from experiments.pool import Job
-from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
+from experiments.scenes import TASK_DURATION, as_scene, task_for_scene
 from experiments.settings import FREE_MOTION_SCENE, Settings
+from experiments.teleoperation import TAIL, teleoperation_spec
 from services.metrics import path_deviation
 
-TAIL = 1.0  # [s] after the operator finishes
 METRIC_EVERY = 5  # deviation evaluated at 200 Hz (the closest-point search is the cost)
 
 
@@ -40,20 +40,13 @@ def label(controller: str) -> str:
 
 
 def truth_line(settings: Settings) -> se3.ConstraintLine:
-    sc = as_scene(FREE_MOTION_SCENE)
-    return ground_truth(sc, settings.mismatch).line(start_pose(sc))
+    return teleoperation.truth_line(FREE_MOTION_SCENE, settings)
 
 
 def _spec(controller: str, source: EmulatedSource | ReplaySource, settings: Settings,
           line: se3.ConstraintLine, duration: float) -> RunSpec:
-    uses_line = controller != "N1"
-    return RunSpec(
-        scene=FREE_MOTION_SCENE, controller=controller, source=source, duration=duration,
-        seed=settings.seed, mismatch=settings.mismatch,
-        constraint_source=ConstraintSource.FIXED if uses_line else ConstraintSource.NONE,
-        constraint=line if uses_line else None, tail=TAIL,
-        re_enable_after=settings.re_enable_after, name=label(controller),
-    )
+    return teleoperation_spec(FREE_MOTION_SCENE, controller, source, settings, line, duration,
+                              uses_line=controller != "N1", name=label(controller))
 
 
 def record_job(settings: Settings, line: se3.ConstraintLine, out_dir: Path | None) -> Job:

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import se3
 from experiments.lockstep import (
-    ConstraintSource,
     EmulatedSource,
     ReplaySource,
     RunSpec,
@@ -25,33 +24,22 @@ from experiments.lockstep import (
     replay_of,
 )
 from experiments.pool import Job
-from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
+from experiments.scenes import TASK_DURATION, as_scene, task_for_scene
 from experiments.settings import Settings
+from experiments.teleoperation import TAIL, teleoperation_spec, truth_line
 from services.metrics import wrench_stats
 from services.simulator.fixtures import FixtureKind
-
-TAIL = 1.0  # [s]
 
 
 def label(scene: str, controller: str) -> str:
     return f"interaction_{scene}_{controller}"
 
 
-def truth_line(scene: str, settings: Settings) -> se3.ConstraintLine:
-    sc = as_scene(scene)
-    return ground_truth(sc, settings.mismatch).line(start_pose(sc))
-
-
 def _spec(scene: str, controller: str, source: EmulatedSource | ReplaySource,
           settings: Settings, line: se3.ConstraintLine, duration: float) -> RunSpec:
-    uses_line = controller in ("C2", "C4")
-    return RunSpec(
-        scene=scene, controller=controller, source=source, duration=duration,
-        seed=settings.seed, mismatch=settings.mismatch,
-        constraint_source=ConstraintSource.FIXED if uses_line else ConstraintSource.NONE,
-        constraint=line if uses_line else None, tail=TAIL,
-        re_enable_after=settings.re_enable_after, name=label(scene, controller),
-    )
+    return teleoperation_spec(scene, controller, source, settings, line, duration,
+                              uses_line=controller in ("C2", "C4"),
+                              name=label(scene, controller))
 
 
 def record_job(
