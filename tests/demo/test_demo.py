@@ -27,6 +27,10 @@ from screwrail.runtime.scenarios import get_scenario
 from services.simulator.mismatch import DEFAULT
 from services.telemetry import paths
 
+# the demo subprocess may take up to 1500 s on a loaded machine (its own timeout below);
+# pytest's default 300 s per test would cut the module's fixture short
+pytestmark = pytest.mark.timeout(1600)
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], str]:
