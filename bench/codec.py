@@ -36,7 +36,7 @@ def _constraint() -> s.ConstraintEstimate:
     quat = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
     pose = s.Pose(position=(0.4, -0.1, 0.3), quaternion_xyzw=quat)
     return s.ConstraintEstimate(
-        seq=7, stamp=12.3, t0=pose, line=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6),
+        seq=7, stamp=12.3, t0=pose, line=(0.06, 0.0, 0.0, 0.0, 0.0, 0.8),
         lambda_bar=(0.01, 0.02, 0.03, 0.04, 0.05, 0.06), rho=0.1, kind="helical",
         axis=(0.0, 0.0, 1.0), point=(0.5, 0.0, 0.3), pitch=0.0048, radius=0.077,
         uncertainty=s.Uncertainty(axis_deg=0.8, radius_m=0.001, pitch_m_per_rad=0.0002),
