@@ -7,6 +7,14 @@
 # `screwrail up` reads THIS file (services, commands, environment, profiles) and runs the same
 # topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
 # Only the operator bridge's TCP port is published, and only on the host's loopback.
+#
+# Access control / TLS (docs/security.md): every service that connects to the router loads
+# its own Zenoh config file, ZENOH_CONFIG=${ZENOH_CONFIG_<SERVICE>} (empty: none), from the
+# directory ${ZENOH_CONFIG_DIR} mounted read-only at the same path in every container:
+#   python -m screwrail.runtime.access_control /etc/screwrail/zenoh
+#   ZENOH_CONFIG_DIR=/etc/screwrail/zenoh \
+#   ZENOH_CONFIG_ROUTER=/etc/screwrail/zenoh/router.json5 \
+#   ZENOH_CONFIG_CONTROLLER=/etc/screwrail/zenoh/controller.json5 ... docker compose up
 
 x-stack-env: &stack-env
   ZENOH_CONNECT: ${ZENOH_CONNECT:-tcp/router:7447}
@@ -16,11 +24,17 @@ x-stack-env: &stack-env
   SCREWRAIL_SEED: ${SCREWRAIL_SEED:-0}
   SCREWRAIL_TICK_EVERY: ${SCREWRAIL_TICK_EVERY:-20}
 
+x-zenoh-config: &zenoh-config
+  # the generated files hold absolute paths (the router's dictionary_file): same path inside
+  ${ZENOH_CONFIG_DIR:-./zenoh}:${ZENOH_CONFIG_DIR:-/etc/screwrail/zenoh}:ro
+
 x-service: &service
   image: screwrail:latest
   restart: on-failure
   depends_on:
     - router
+  volumes:
+    - *zenoh-config
 
 services:
   router:
@@ -32,13 +46,16 @@ services:
       # inside the compose network the router must listen on the container's interface;
       # `screwrail up` sets loopback. Not published to the host.
       ZENOH_LISTEN: ${ZENOH_LISTEN:-tcp/0.0.0.0:7447}
-      ZENOH_CONFIG: ${ZENOH_CONFIG:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_ROUTER:-}
+    volumes:
+      - *zenoh-config
 
   simulator:
     <<: *service
     command: ["screwrail", "run", "simulator"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR:-}
       # the first step waits until these are up, so no service misses the start
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge}
 
@@ -47,6 +64,7 @@ services:
     command: ["screwrail", "run", "controller"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_CONTROLLER:-}
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
 
   reshaper:
@@ -54,18 +72,21 @@ services:
     command: ["screwrail", "run", "reshaper"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_RESHAPER:-}
 
   identifier:
     <<: *service
     command: ["screwrail", "run", "identifier"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_IDENTIFIER:-}
 
   operator_bridge:
     <<: *service
     command: ["screwrail", "run", "operator_bridge"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_OPERATOR_BRIDGE:-}
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
       OPERATOR_HOST: ${OPERATOR_HOST:-0.0.0.0}
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
@@ -79,6 +100,7 @@ services:
       <<: *stack-env
       OPERATOR_BRIDGE_HOST: ${OPERATOR_BRIDGE_HOST:-operator_bridge}
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
+    volumes: []  # a TCP client of the bridge only: no Zenoh session, no credentials
     depends_on:
       - operator_bridge
 
@@ -88,6 +110,8 @@ services:
     command: ["screwrail", "run", "telemetry"]
     environment:
       <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_TELEMETRY:-}
       TELEMETRY_RECORD: ${TELEMETRY_RECORD:-/out/stack.rrd}
     volumes:
+      - *zenoh-config
       - ./out:/out

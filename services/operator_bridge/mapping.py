@@ -19,6 +19,14 @@ transition into engaged is a clutch-in (re-anchor), so neither the dead-man, the
 nor a stale period ever makes the command jump to where the hand went meanwhile. When not
 engaged the command is frozen (held at its last value; before any engagement, at the TCP
 pose measured when the first frame arrived).
+
+Trips (`drop_clutch`): when the robot's safety stops it (watchdog trip, fault, protective
+stop) the mapping disengages and stays disengaged, whatever the buttons say, until the
+stack is re-enabled (`resume_after_trip`) or the operator presses enable afresh (released,
+then pressed: the press that asks for the re-enable). The next engagement is an ordinary
+clutch-in: anchored at the device pose of that moment and the robot's measured TCP pose,
+so the arm resumes from where it is and never catches up with where the hand went while
+the robot was stopped.
 """
 
 from __future__ import annotations
@@ -102,8 +110,10 @@ class BridgeCommand:
         received (None if none ever was).
     T_base_tcp: (4, 4) absolute desired TCP pose, base frame.
     buttons: button levels of the last frame.
-    engaged: True when the pose follows the device (enable held, no clutch, fresh).
+    engaged: True when the pose follows the device (enable held, no clutch, fresh, no trip).
     stale: True when no frame arrived for `stale_after` (consumers hold).
+    tripped: True while the clutch is dropped after a trip (consumers hold as if enable
+        were released; `buttons` still are the device's).
     identifying / constrained: requested mode levels (toggled by button presses).
     mode_requests: mode changes requested by this frame's presses (edge events).
     """
@@ -118,6 +128,7 @@ class BridgeCommand:
     identifying: bool
     constrained: bool
     mode_requests: tuple[ModeRequest, ...] = ()
+    tripped: bool = False
 
 
 def _pose(R: Array, p: Array) -> Array:
@@ -184,6 +195,29 @@ class ClutchMapper:
         self.anchors_refused = 0
         self.frames_without_tcp_pose = 0
         self.clutch_ins = 0
+        self.clutch_drops = 0
+        self._tripped = False
+        self._released_since_trip = False
+
+    @property
+    def tripped(self) -> bool:
+        """The clutch is dropped after a trip (see module docstring)."""
+        return self._tripped
+
+    def drop_clutch(self) -> None:
+        """The robot tripped (safe hold, protective stop, fault): disengage now (the command
+        freezes) and stay disengaged until `resume_after_trip` or a fresh enable press."""
+        if self._anchor is not None:
+            self._disengage()
+        if not self._tripped:
+            self.clutch_drops += 1
+        self._tripped = True
+        self._released_since_trip = False
+
+    def resume_after_trip(self) -> None:
+        """The robot was re-enabled: the next frame with enable held (and no clutch)
+        clutches in, anchored at that frame's device pose and the measured TCP pose."""
+        self._tripped = False
 
     @property
     def anchor(self) -> Anchor | None:
@@ -200,7 +234,12 @@ class ClutchMapper:
         self._last_device_seq = frame.seq
         requests = self._mode_requests(frame.buttons)
         self._buttons = frame.buttons
-        want = frame.buttons.enable and not frame.buttons.clutch
+        if self._tripped:
+            if not frame.buttons.enable:
+                self._released_since_trip = True
+            elif self._released_since_trip:
+                self._tripped = False  # a fresh press: the operator re-engages
+        want = frame.buttons.enable and not frame.buttons.clutch and not self._tripped
         T_dev = frame_pose(frame)
         if want and self._anchor is None:
             self._clutch_in(T_dev, t)
@@ -289,4 +328,5 @@ class ClutchMapper:
             identifying=self.identifying,
             constrained=self.constrained,
             mode_requests=requests,
+            tripped=self._tripped,
         )

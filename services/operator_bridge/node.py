@@ -17,6 +17,11 @@ the controller knows from which simulator step the setpoint applies.
 Re-enable: after a safety event that needs one (watchdog_trip, fault, protective_stop), the
 next press of the device's enable (dead-man) button publishes ControllerMode(enabled=true,
 requested_by="operator") with the mode last seen on ``controller/mode`` (or --mode).
+
+Trips drop the clutch: on such an event the mapper disengages (`ClutchMapper.drop_clutch`)
+and the commands go out with enable released (consumers hold), until the ``re_enabled``
+event (from any requester) or a fresh enable press; the next engagement re-anchors at the
+robot's measured pose, so after a re-enable the arm does not run to where the hand went.
 """
 
 from __future__ import annotations
@@ -176,8 +181,10 @@ class BridgeNode(Node):
     def _on_event(self, msg: SafetyEvent) -> None:
         if msg.kind in NEEDS_RE_ENABLE:
             self._needs_re_enable = True
+            self.server.drop_clutch()
         elif msg.kind == "re_enabled":
             self._needs_re_enable = False
+            self.server.resume_after_trip()
 
     def _on_mode(self, msg: ControllerMode) -> None:
         if msg.mode != "hold":
@@ -191,7 +198,7 @@ class BridgeNode(Node):
                 stamp=cmd.t,
                 pose=pose_msg(cmd.T_base_tcp),
                 buttons=Buttons(
-                    enable=b.enable,
+                    enable=b.enable and not cmd.tripped,  # a dropped clutch holds
                     clutch=b.clutch,
                     identify=cmd.identifying,
                     constrained=cmd.constrained,
@@ -226,7 +233,8 @@ class BridgeNode(Node):
         c = self.server.counters()
         for name in ("connections", "refusals", "takeovers", "disconnects", "frames_accepted",
                      "seq_gaps", "haptics_sent", "haptics_dropped", "callback_errors",
-                     "frames_without_tcp_pose", "anchors_refused"):
+                     "frames_without_tcp_pose", "anchors_refused", "clutch_ins",
+                     "clutch_drops"):
             out[f"server.{name}"] = int(getattr(c, name))
         for reason, n in c.rejected.items():
             out[f"server.rejected.{reason}"] = n

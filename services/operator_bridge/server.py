@@ -90,6 +90,8 @@ class BridgeCounters:
     callback_errors: int
     frames_without_tcp_pose: int
     anchors_refused: int
+    clutch_ins: int = 0
+    clutch_drops: int = 0
 
     @property
     def rejected_total(self) -> int:
@@ -201,6 +203,16 @@ class BridgeServer:
             if self._recorder is not None:
                 self._recorder.on_tcp_pose(t, T_base_tcp)
 
+    def drop_clutch(self) -> None:
+        """The robot tripped: the mapper disengages until re-enabled (`ClutchMapper`)."""
+        with self._lock:
+            self.mapper.drop_clutch()
+
+    def resume_after_trip(self) -> None:
+        """The robot was re-enabled: the next engaged frame clutches in afresh."""
+        with self._lock:
+            self.mapper.resume_after_trip()
+
     def send_haptic(self, strength: float, duration: float, reason: str) -> bool:
         """Forward a vibration request to the client. False if no client or send failed."""
         with self._lock:
@@ -231,6 +243,8 @@ class BridgeServer:
                 callback_errors=c["callback_errors"],
                 frames_without_tcp_pose=self.mapper.frames_without_tcp_pose,
                 anchors_refused=self.mapper.anchors_refused,
+                clutch_ins=self.mapper.clutch_ins,
+                clutch_drops=self.mapper.clutch_drops,
             )
 
     # ---- threads ---------------------------------------------------------------------

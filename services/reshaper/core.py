@@ -10,7 +10,11 @@ Modes of the output (`ReshapedSetpoint` flags):
   T0 is then a passthrough anchor (the pose where passthrough began, moved to the current
   command when the rotation from it passes `reanchor_angle`), lam_des = log(T0^-1 T_des).
 - holding: no fresh command (none newer than `stale_after`, or the bridge flagged it stale:
-  also `stale`), or enable released: the last setpoint is repeated.
+  also `stale`), or enable released. The hold rule (the controller's stale-setpoint rule
+  too): hold the robot's MEASURED TCP pose at the moment the hold begins (`update`'s
+  `measured`, the latest TcpState), not the last setpoint the arm was still lagging, so
+  the arm stops where it is and nothing moves when commands resume (they blend in from
+  there). Without a measured pose the last setpoint is repeated.
 - blending: a hand-over (handover.py) is in progress: the setpoint is moving from where it
   was to the new target at bounded extra speed. After a constraint arrives or changes, the
   mode switches or commands resume, it is not on the line yet (on_line False); after a
@@ -168,11 +172,14 @@ class Reshaper:
         t: float,
         command: OperatorInput | None,
         constraint: se3.ConstraintLine | None,
+        measured: ArrayLike | None = None,
     ) -> ReshapedSetpoint | None:
         """One reshaper step at time t [s] (eqs. 14-16, 18).
 
         command: the newest operator command (None or a repeated seq: nothing new).
         constraint: the current constraint estimate (None: none identified / cleared).
+        measured: (4, 4) the robot's latest measured TCP pose (base frame), if known: a
+            hold that begins at this update holds it (module docstring, hold rule).
         Returns None only before the first command when `seed` was never called.
         """
         self._check_time(t)
@@ -187,14 +194,27 @@ class Reshaper:
         cmd = self._cmd
         fresh = cmd is not None and not cmd.stale and t - self._cmd_t <= self.config.stale_after
         if cmd is None or not fresh or not cmd.enable:
-            return self._hold(t, stale=not fresh)
+            return self._hold(t, stale=not fresh, measured=measured)
         return self._active(t, cmd)
 
     # --- internals ----------------------------------------------------------------------
-    def _hold(self, t: float, stale: bool) -> ReshapedSetpoint | None:
+    def _hold(self, t: float, stale: bool, measured: ArrayLike | None = None
+              ) -> ReshapedSetpoint | None:
+        starting = not self._holding
         self._holding = True
         if self._last is None:
             return None
+        if starting and measured is not None:
+            # the hold rule: stop where the robot is (its T0 kept, lambda re-expressed)
+            T = self._check_pose(measured, "measured TCP pose")
+            self._last = replace(
+                self._last, t=t, T_des=T, lambda_des=se3.log(se3.inverse(self._last.T0) @ T),
+                lambda_dot_des=np.zeros(6), holding=True, stale=stale, blending=False,
+                on_line=False, anchor_changed=False,
+            )
+            self._handover = None
+            self._path_handover = None
+            return self._last
         self._last = replace(
             self._last, t=t, lambda_dot_des=np.zeros(6), holding=True, stale=stale,
             blending=False, anchor_changed=False,

@@ -1,10 +1,20 @@
 """Reshaper node: operator command (+ constraint) -> setpoint, one per operator command.
 
-Inputs ``operator/command`` and ``identifier/constraint``; output ``reshaper/setpoint``.
+Inputs ``operator/command``, ``identifier/constraint`` and ``state/tcp`` (the measured TCP
+pose: a hold holds it, see below); output ``reshaper/setpoint``.
 Time given to the core: lock-step, the command's stamp (the simulator time of its tick, so the
 Setpoint's stamp tells the controller from which step it applies); real time, the receiver's
 clock, plus a 50 Hz timer so a silent operator stream becomes a hold (the core's staleness
 rule) even when no command arrives.
+
+Hold rule (shared with the controller's stale-setpoint latch, docs/runtime.md): a hold
+(operator stream stale or silent, enable released, the bridge's clutch dropped after a
+trip) holds the robot's measured TCP pose at the moment it begins, so the arm stops where
+it is and nothing moves when commands resume. Real time: the latest TcpState; lock-step:
+the TcpState of the command's tick (the latest one if it has not arrived, counted
+``measured_pose_unkeyed``). A restarted bridge (seq back) seeds the fresh core there too,
+and so does a hold before the first setpoint (the reshaper started while the bridge
+holds), so setpoints flow.
 """
 
 from __future__ import annotations
@@ -14,11 +24,13 @@ import logging
 import threading
 import time
 
-from schemas import ConstraintEstimate, OperatorCommand, Setpoint
+import numpy as np
+
+from schemas import ConstraintEstimate, OperatorCommand, Setpoint, TcpState
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg
-from screwrail.runtime.limits import check_constraint, check_operator_command
+from screwrail.runtime.limits import check_constraint, check_operator_command, check_tcp
 from screwrail.runtime.node import Node, serve
 from se3 import ConstraintLine
 from services.reshaper import OperatorInput, ReshapedSetpoint, Reshaper, ReshaperError
@@ -28,6 +40,8 @@ log = logging.getLogger(__name__)
 SERVICE = "reshaper"
 TIMER_PERIOD_S = 0.02
 IDENTIFY_WAIT_S = 10.0  # [s] lock-step: longest wait for the estimate of a demonstration
+DT = 1e-3  # [s] simulator step (lock-step stamps are k * DT)
+TCP_KEEP = 64  # lock-step: measured poses kept by state seq
 
 
 def operator_input(msg: OperatorCommand) -> OperatorInput:
@@ -67,15 +81,38 @@ class ReshaperNode(Node):
         self._t_last = -float("inf")
         self._last_cmd_seq = -1
         self._last_setpoint: Setpoint | None = None
+        self._out: ReshapedSetpoint | None = None  # the core's last output (None: none yet)
         self._identify_prev = False
         self._awaiting: float | None = None  # lock-step: stamp of the awaited estimate
         self._awaiting_since = 0.0
         self._estimate_stamps: set[float] = set()  # stamps of the estimates received
         self._queue: list[OperatorCommand] = []
         self.identify_wait_s = IDENTIFY_WAIT_S
+        self._tcp: dict[int, TcpState] = {}  # measured poses by state seq (lock-step)
+        self._tcp_last: TcpState | None = None
         self._k = self.key(Setpoint)
         self.subscribe(OperatorCommand, self._on_command, check_operator_command)
         self.subscribe(ConstraintEstimate, self._on_constraint, check_constraint)
+        self.subscribe(TcpState, self._on_tcp, check_tcp)
+
+    def _on_tcp(self, msg: TcpState) -> None:
+        with self._lock_core:
+            self._tcp_last = msg  # the newest (a restarted robot's seq starts again at 0)
+            if self.lockstep:
+                self._tcp[msg.answers_state_seq] = msg
+                if len(self._tcp) > TCP_KEEP:
+                    for k in sorted(self._tcp)[: len(self._tcp) - TCP_KEEP]:
+                        del self._tcp[k]
+
+    def _measured(self, stamp: float) -> np.ndarray | None:
+        """The measured TCP pose a hold starting now holds (module docstring); lock held."""
+        msg = self._tcp_last
+        if self.lockstep:
+            keyed = self._tcp.get(int(round(stamp / DT)))
+            if keyed is None and msg is not None:
+                self.count("measured_pose_unkeyed")
+            msg = keyed or msg
+        return None if msg is None else pose_matrix(msg.pose)
 
     def _on_constraint(self, msg: ConstraintEstimate) -> None:
         try:
@@ -131,8 +168,12 @@ class ReshaperNode(Node):
         self.count("source_restarts")
         old = self.core
         self.core = Reshaper(old.config)
-        if self._last_setpoint is not None:
-            t = msg.stamp if self.lockstep else time.monotonic()
+        self._out = None
+        t = msg.stamp if self.lockstep else time.monotonic()
+        measured = self._measured(msg.stamp)
+        if measured is not None:
+            self.core.seed(measured, max(t, self._t_last))
+        elif self._last_setpoint is not None:
             self.core.seed(pose_matrix(self._last_setpoint.pose_des), max(t, self._t_last))
         self._last_cmd_seq = -1
         self._queue = []
@@ -158,8 +199,15 @@ class ReshaperNode(Node):
                 self.count("commands_out_of_order")
                 return
             self._t_last = t
+            measured = self._measured(stamp)
+            if (self._out is None and measured is not None
+                    and (cmd is None or cmd.stale or not cmd.enable)):
+                # a hold before any setpoint (e.g. started while the bridge's clutch is
+                # dropped after a trip): hold the measured pose too, so setpoints flow
+                self.core.seed(measured, t)
+                self.count("seeded_at_measured_pose")
             try:
-                out = self.core.update(t, cmd, self._line)
+                out = self.core.update(t, cmd, self._line, measured)
             except ReshaperError as exc:
                 self.count("core_rejected")
                 log.warning("reshaper core rejected a command: %s", exc)
@@ -167,6 +215,7 @@ class ReshaperNode(Node):
             if out is None:
                 self.count("no_setpoint_yet")
                 return
+            self._out = out
             sp = setpoint_msg(out, self.next_seq(self._k), stamp)
             self._last_setpoint = sp
             self.bus.publish(self._k, sp)

@@ -239,3 +239,54 @@ def test_disconnect_emits_stale_hold_with_buttons_released() -> None:
     c2 = m.on_frame(frame_of(np.eye(4), 0, 0.0, enable=True), 0.2)  # a new client, seq 0
     assert c2 is not None and c2.engaged and not c2.stale
     assert m.poll(0.21) is None
+
+
+def test_a_trip_drops_the_clutch_until_re_enable_then_re_anchors_at_the_robot() -> None:
+    """Enable held throughout: a trip disengages (frozen command, `tripped`), the hand moves
+    on while the robot is stopped, and after `resume_after_trip` the next frame clutches in
+    at the robot's measured pose: the command does not jump to where the hand went."""
+    m = ClutchMapper(MappingConfig())
+    m.update_tcp_pose(T_TCP, 0.0)
+    dev0 = pose(np.eye(3), (0.0, 0.0, 1.0))
+    m.on_frame(frame_of(dev0, 0, 0.0, enable=True), 0.0)
+    c = m.on_frame(frame_of(shifted(dev0, (0.1, 0, 0)), 1, 0.02, enable=True), 0.02)
+    assert c is not None and c.engaged and not c.tripped
+    frozen = c.T_base_tcp
+    m.drop_clutch()
+    m.drop_clutch()  # the same trip reported twice counts once
+    assert m.tripped and m.clutch_drops == 1
+    for i in range(5):  # the hand keeps moving, enable held: nothing follows it
+        c = m.on_frame(frame_of(shifted(dev0, (0.1 + 0.05 * i, 0, 0)), 2 + i, 0.04 + 0.02 * i,
+                                enable=True), 0.04 + 0.02 * i)
+        assert c is not None and c.tripped and not c.engaged and c.buttons.enable
+        np.testing.assert_array_equal(c.T_base_tcp, frozen)
+    T_robot = shifted(T_TCP, (0.0, 0.0, -0.01))  # where safe hold left the arm
+    m.update_tcp_pose(T_robot, 0.2)
+    m.resume_after_trip()
+    hand = shifted(dev0, (0.4, 0, 0))
+    c = m.on_frame(frame_of(hand, 20, 0.2, enable=True), 0.2)
+    assert c is not None and c.engaged and not c.tripped
+    np.testing.assert_allclose(c.T_base_tcp, T_robot, atol=1e-12)  # not frozen + 0.3 m
+    c = m.on_frame(frame_of(shifted(hand, (0.02, 0, 0)), 21, 0.22, enable=True), 0.22)
+    assert c is not None
+    np.testing.assert_allclose(c.T_base_tcp[:3, 3], T_robot[:3, 3] + (0.02, 0, 0), atol=1e-12)
+    assert m.clutch_ins == 2
+
+
+def test_a_fresh_enable_press_after_a_trip_re_engages_at_the_robot() -> None:
+    """The operator's way out of a trip (the press that asks for the re-enable): release,
+    press -> clutch-in at the measured pose, even if no re_enabled event was seen."""
+    m = ClutchMapper(MappingConfig())
+    m.update_tcp_pose(T_TCP, 0.0)
+    dev0 = np.eye(4)
+    m.on_frame(frame_of(dev0, 0, 0.0, enable=True), 0.0)
+    m.drop_clutch()
+    c = m.on_frame(frame_of(shifted(dev0, (0, 0.2, 0)), 1, 0.02, enable=True), 0.02)
+    assert c is not None and c.tripped and not c.engaged
+    c = m.on_frame(frame_of(shifted(dev0, (0, 0.3, 0)), 2, 0.04), 0.04)  # released
+    assert c is not None and c.tripped and not c.engaged
+    T_robot = shifted(T_TCP, (0.005, 0.0, 0.0))
+    m.update_tcp_pose(T_robot, 0.05)
+    c = m.on_frame(frame_of(shifted(dev0, (0, 0.3, 0)), 3, 0.06, enable=True), 0.06)
+    assert c is not None and c.engaged and not c.tripped
+    np.testing.assert_allclose(c.T_base_tcp, T_robot, atol=1e-12)

@@ -23,6 +23,18 @@ def procs(tmp_path: Path) -> Iterator[Processes]:
         p.stop_all()
 
 
+@pytest.fixture(scope="module")
+def module_procs(tmp_path_factory: pytest.TempPathFactory,
+                 request: pytest.FixtureRequest) -> Iterator[Processes]:
+    """Children shared by the tests of one module (one stack set up once); stopped at the
+    module's end."""
+    p = Processes(tmp_path_factory.mktemp(request.module.__name__.rsplit(".", 1)[-1]))
+    try:
+        yield p
+    finally:
+        p.stop_all()
+
+
 @pytest.fixture
 def zport() -> int:
     """A free loopback TCP port for the test's router."""

@@ -9,6 +9,11 @@ Faults come from a JSON control file the test rewrites while running (polled eve
   {"up_delay_ms": 0, "down_delay_ms": 0, "up_drop": 0.0, "down_drop": 0.0, "hold": false}
 ``hold`` buffers everything until released (a latency spike). Counters are written to
 ``--stats`` (JSON) every 100 ms: forwarded/dropped per direction.
+
+Without delay or hold a sample is forwarded from Zenoh's callback itself (no hand-over to
+the sender thread: a thread switch costs up to the interpreter's switch interval, 5 ms by
+default, per hop; `sys.setswitchinterval` shortens it for the delayed path), so the relay
+adds one Python callback per hop, like a node does.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import json
 import os
 import random
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -36,6 +42,7 @@ def main() -> int:
     ap.add_argument("--stats", type=Path, required=True)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    sys.setswitchinterval(2e-4)
     rng = random.Random(args.seed)
     cfg = zenoh.Config()
     cfg.insert_json5("mode", '"client"')
@@ -58,17 +65,24 @@ def main() -> int:
         return pubs[key]
 
     def on_sample(direction: str, out_key: str) -> Any:
+        pub = publisher(out_key)
+
         def cb(sample: Any) -> None:
             payload = sample.payload.to_bytes()
             with lock:
                 if rng.random() < float(params.get(f"{direction}_drop", 0.0)):
                     counters[f"{direction}_dropped"] += 1
                     return
-                due = time.monotonic() + float(params.get(f"{direction}_delay_ms", 0)) / 1e3
-                order[0] += 1
-                heapq.heappush(queue, (due, order[0], out_key, payload))
+                delay = float(params.get(f"{direction}_delay_ms", 0)) / 1e3
                 counters[f"{direction}_forwarded"] += 1
-                lock.notify()
+                direct = delay <= 0 and not params.get("hold") and not queue
+                if not direct:
+                    order[0] += 1
+                    heapq.heappush(queue, (time.monotonic() + delay, order[0], out_key,
+                                           payload))
+                    lock.notify()
+            if direct:  # the fast path: forward now, from this callback
+                pub.put(payload)
         return cb
 
     subs = []

@@ -157,6 +157,35 @@ class StateRow:
     dq: tuple[float, ...]
 
 
+@dataclass(frozen=True)
+class PoseRow:
+    """A pose-carrying message as the observer received it: the simulator step it had seen
+    last (`step`), the position, and the message's flags."""
+
+    step: int
+    position: tuple[float, ...]
+    enable: bool = True  # OperatorCommand: buttons.enable as published
+    stale: bool = False  # OperatorCommand: stale
+    answers: int = -1  # Setpoint: answers_command_seq
+
+
+_FK: list[object] = []
+
+
+def tcp_position(q: Sequence[float]) -> tuple[float, float, float]:
+    """The TCP position (base frame) the controller reports for joint positions q (the same
+    nominal model: robots.indy7)."""
+    if not _FK:
+        from robots.indy7 import RobotModel
+        _FK.append(RobotModel())
+    T = _FK[0].fk(list(q))  # type: ignore[attr-defined]
+    return (float(T[0, 3]), float(T[1, 3]), float(T[2, 3]))
+
+
+def distance(a: Sequence[float], b: Sequence[float]) -> float:
+    return math.dist(a, b)
+
+
 @dataclass
 class Observer:
     """Records what the stack publishes (the simulator's log, as a supervisor sees it)."""
@@ -174,6 +203,9 @@ class Observer:
     max_force: float = 0.0
     max_torque: float = 0.0
     non_finite: int = 0
+    setpoint_log: list[PoseRow] = field(default_factory=list)
+    command_log: list[PoseRow] = field(default_factory=list)
+    stats_received: dict[str, int] = field(default_factory=dict)
 
     def __call__(self, key: str, msg: Message) -> None:
         with self.cond:
@@ -192,15 +224,39 @@ class Observer:
                 self.events.append(msg)
             elif isinstance(msg, NodeStats):
                 self.stats[msg.service] = msg
+                self.stats_received[msg.service] = self.stats_received.get(msg.service, 0) + 1
             elif isinstance(msg, Setpoint):
                 self.setpoints += 1
+                self.setpoint_log.append(PoseRow(self._step(), msg.pose_des.position,
+                                                 answers=msg.answers_command_seq))
             elif isinstance(msg, OperatorCommand):
                 self.operator_commands += 1
+                self.command_log.append(PoseRow(self._step(), msg.pose.position,
+                                                enable=msg.buttons.enable, stale=msg.stale))
             elif isinstance(msg, ConstraintEstimate):
                 self.constraints += 1
             self.cond.notify_all()
 
+    def _step(self) -> int:
+        return self.states[-1].seq if self.states else -1
+
     # ---- queries (take the lock) -------------------------------------------------------
+    def state_at(self, step: int) -> StateRow:
+        """The last state published at or before `step` (searched from the newest)."""
+        with self.cond:
+            for row in reversed(self.states):
+                if row.seq <= step:
+                    return row
+            return self.states[0]
+
+    def wait_fresh_stats(self, services: Sequence[str], timeout: float) -> None:
+        """Until every service's NodeStats has come twice more: its counters then include
+        everything it had received when this was called (one full 1 s period)."""
+        with self.cond:
+            start = {svc: self.stats_received.get(svc, 0) for svc in services}
+        self.wait(lambda: all(self.stats_received.get(svc, 0) >= n + 2
+                              for svc, n in start.items()), timeout, f"NodeStats of {services}")
+
     @property
     def last(self) -> StateRow | None:
         with self.cond:
@@ -220,8 +276,12 @@ class Observer:
             return 0 if st is None else int(st.counters.get(name, 0))
 
     def states_since(self, seq: int) -> list[StateRow]:
+        """The states from `seq` on (searched from the newest: the log grows at 1 kHz)."""
         with self.cond:
-            return [row for row in self.states if row.seq >= seq]
+            i = len(self.states)
+            while i > 0 and self.states[i - 1].seq >= seq:
+                i -= 1
+            return self.states[i:]
 
     def wait(self, pred: Callable[[], bool], timeout: float, what: str,
              on_fail: Callable[[], str] = lambda: "") -> None:
@@ -383,7 +443,7 @@ def valid_samples() -> dict[type[s.Message], s.Message]:
         s.Setpoint(seq=1, stamp=0.1, t0=_pose(0.4), lambda_des=z6, pose_des=_pose(0.4),
                    constrained=False, alpha=0.0, answers_command_seq=1),
         s.ConstraintEstimate(
-            seq=1, stamp=0.1, t0=_pose(0.4), line=(1.0, 0, 0, 0, 0, 0), lambda_bar=z6, rho=0.1,
+            seq=1, stamp=0.1, t0=_pose(0.4), line=(0.1, 0, 0, 0, 0, 0), lambda_bar=z6, rho=0.1,
             kind="prismatic", axis=(1.0, 0.0, 0.0), point=None, pitch=None, radius=None,
             uncertainty=s.Uncertainty(axis_deg=1.0, radius_m=None, pitch_m_per_rad=None),
             med=0.01, samples_used=100, singular_value_ratio=0.01),

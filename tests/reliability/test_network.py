@@ -1,29 +1,48 @@
 """The network misbehaves: latency, loss and latency spikes between the controller and the
-simulator (a relay process in between), and a router restart while running. Real time: the
-watchdog (own steps, freshness by sequence number) trips and recovery needs fresh commands
-and a re-enable. Asserts on events, statuses and counters, never on wall-clock time."""
+simulator (a relay process in between), a command answering a state from the future, and a
+router restart while running. Real time: the watchdog (own steps, freshness by sequence
+number) trips and recovery needs fresh commands and a re-enable. Asserts on events,
+statuses and counters, never on wall-clock time. The relay test has its own stack; the
+other two share one (module fixture `held_rt`, the router restart last)."""
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
 from reliability_harness import (
     REPO,
+    ROBOT,
+    WATCHDOG_STEPS,
     Enabler,
     Observer,
     Processes,
     Stack,
     client_bus,
+    free_port,
     observe,
     wait_port,
 )
 
+import schemas as s
+
 START_TIMEOUT = 150.0
 RELAY = str(REPO / "tests" / "reliability" / "relay.py")
 CTL_ROBOT = "ctlr"
-RELAY_WATCHDOG = 100
+RELAY_WATCHDOG = 5 * WATCHDOG_STEPS
+"""The simulator's limit in this test (100 steps; default 20). A property of the test rig,
+not of the stack: the relay puts two more router traversals and a Python process (one
+callback per message and direction, forwarded from Zenoh's callback itself since this
+session) into each state -> command round trip, and phase (1) drops every other command;
+on this shared 2-core machine (load 27-29 at 13:49 UTC) the default 20-step limit then
+tripped again right after every re-enable: 300 consecutive ok steps never came within 60
+s. The rules under test (freshness = answers one of the last N states; trip after N steps
+without a fresh command) are the same for any N; the stack's own loop meets the default
+(test_chain.py, test_faults.py, test_netns.py run with it)."""
 
 
 class Relay:
@@ -62,14 +81,13 @@ class Relay:
 def test_delay_loss_and_spikes_between_controller_and_simulator(
     procs: Processes, zport: int, tmp_path: Path
 ) -> None:
-    """Real time, arm holding, watchdog limit RELAY_WATCHDOG steps (the relay's two extra
-    Python hops make the round trip exceed 20 ms often on this loaded 2-core machine, so the
-    default 20 trips continually; measured, docs/performance.md). (1) 50 % of the commands
-    lost: still runs ok (re-enabled if a stall trips it). (2) 3x the limit of one-way command
-    latency: every command answers a state older than the freshness window -> never fresh
-    (stale_commands counted), watchdog trip, re-enables refused while it lasts. (3) latency
-    removed -> re-enable recovers. (4) a latency spike (everything held, then released in a
-    burst): trip; the burst's stale commands do not re-enable; a re-enable recovers."""
+    """Real time, arm holding, watchdog limit RELAY_WATCHDOG steps (why: its docstring).
+    (1) 50 % of the commands lost: still runs ok (re-enabled if a stall trips it).
+    (2) 3x the limit of one-way command latency: every command answers a state older than
+    the freshness window -> never fresh (stale_commands counted), watchdog trip, re-enables
+    refused while it lasts. (3) latency removed -> re-enable recovers. (4) a latency spike
+    (everything held, then released in a burst): trip; the burst's stale commands do not
+    re-enable; a re-enable recovers."""
     ep = f"tcp/127.0.0.1:{zport}"
     sim = Stack(ep, clock="realtime", scenario="hold",
                 sim_extra=("--watchdog-steps", str(RELAY_WATCHDOG)))
@@ -96,7 +114,7 @@ def test_delay_loss_and_spikes_between_controller_and_simulator(
         en.until_ok(obs, 60, run=300, on_fail=procs.logs)  # still running under the loss
 
         # (2) latency beyond the freshness window
-        trips = obs.n_events("watchdog_trip")
+        trips = spurious = obs.n_events("watchdog_trip")
         stale0 = obs.counter("simulator", "stale_commands")
         relay.set(up_delay_ms=3 * RELAY_WATCHDOG)
         relay.wait_applied({"up_delay_ms": 3 * RELAY_WATCHDOG})
@@ -132,52 +150,100 @@ def test_delay_loss_and_spikes_between_controller_and_simulator(
         assert obs.non_finite == 0
         assert obs.n_events("protective_stop") == 0
         print("relay", relay.stats(), "trips", obs.n_events("watchdog_trip"),
+              "spurious trips before the latency phase", spurious,
               "stale", obs.counter("simulator", "stale_commands"))
 
 
-def test_router_restart_services_reconnect_without_restarts(
-    procs: Processes, zport: int
-) -> None:
-    """Real time, the whole stack but the operator: SIGKILL the router, start a new one on the
-    same port. No service is restarted (same processes); each publishes NodeStats again; the
-    watchdog trip this causes is reported (counter + status; its event, raised while no router
-    was there, is lost) and a re-enable recovers."""
-    ep = f"tcp/127.0.0.1:{zport}"
+@dataclass
+class HeldRealtime:
+    procs: Processes
+    stack: Stack
+    obs: Observer
+    en: Enabler
+    endpoint: str
+
+
+HELD_SERVICES = ("simulator", "controller", "reshaper", "identifier", "operator_bridge")
+
+
+@pytest.fixture(scope="module")
+def held_rt(module_procs: Processes) -> Iterator[HeldRealtime]:
+    """Real time, the whole stack but the operator, arm holding (one stack for the tests
+    below; the router restart goes last)."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
     stack = Stack(ep, clock="realtime", scenario="hold")
-    services = ("simulator", "controller", "reshaper", "identifier", "operator_bridge")
     obs = Observer()
-    stack.start(procs, services=())
+    stack.start(module_procs, services=())
     with client_bus(ep) as bus:
         observe(bus, obs)
         en = Enabler(bus)
-        stack.start(procs, services, router=False)
-        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
-        en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
-        pids = {s: procs.proc(s).pid for s in services}
-        obs.wait(lambda: "simulator" in obs.stats, 30, "simulator NodeStats")
-        trips = obs.counter("simulator", "watchdog_trips")
-        step_before = obs.step()
-        procs.kill("router")
-        time.sleep(1.0)  # the clients notice the lost router
-        with obs.cond:
-            obs.stats.clear()
-            n_before = len(obs.states)
-        procs.spawn("router", stack.args("router"))
-        wait_port(zport, proc=procs.proc("router"))
-        obs.wait(lambda: obs.step() > step_before + 100, 60, "states through the new router",
-                 procs.logs)
-        obs.wait(lambda: all(s in obs.stats for s in services), 30,
-                 "NodeStats of every service through the new router", procs.logs)
-        # the trip happened while no router carried events/safety: that event is lost (no
-        # history on the key), but the simulator's counter and its status report it
-        with obs.cond:
-            first = obs.states[n_before]  # the first state through the new router
-        print("router restart: step before", step_before, "first after", first,
-              "trips", trips, obs.counter("simulator", "watchdog_trips"))
-        # (a spurious trip just before the kill may already have been counted in `trips`)
-        assert obs.counter("simulator", "watchdog_trips") >= max(trips, 1)
-        assert first.status == "safe_hold", first
-        en.until_ok(obs, 60, on_fail=procs.logs)
-        assert {s: procs.proc(s).pid for s in services} == pids
-        assert all(procs.alive(s) for s in services)
-        assert obs.non_finite == 0
+        stack.start(module_procs, HELD_SERVICES, router=False)
+        obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", module_procs.logs)
+        en.until_ok(obs, START_TIMEOUT, on_fail=module_procs.logs)
+        yield HeldRealtime(module_procs, stack, obs, en, ep)
+
+
+def test_one_command_answering_a_future_state_does_not_lock_out_the_controller(
+    held_rt: HeldRealtime
+) -> None:
+    """Real time, arm holding: one TorqueCommand (zero torque, seq 2^62) answering a state a
+    million steps ahead. The simulator has not published that state, so it must not count as
+    fresh (`commands_future`), and the real controller's next answers must still be
+    accepted: the arm keeps running ok, or at worst a re-enable brings it back."""
+    obs, en, procs = held_rt.obs, held_rt.en, held_rt.procs
+    en.until_ok(obs, 60)
+    with client_bus(held_rt.endpoint) as attacker:
+        k = obs.step()
+        attacker.publish(s.key_for(s.TorqueCommand, ROBOT), s.TorqueCommand(
+            seq=2**62, stamp=0.0, tau=(0.0,) * 6, answers_state_seq=k + 10**6))
+        obs.wait_steps(500, 60)
+    try:
+        en.until_ok(obs, 30)
+    except AssertionError:
+        obs.wait_fresh_stats(("simulator",), 30)
+        sim = obs.stats["simulator"].counters
+        pytest.fail(
+            "one command answering state k + 1e6 locked the controller out "
+            f"(commands_out_of_order {sim.get('commands_out_of_order', 0)}, "
+            f"stale_commands {sim.get('stale_commands', 0)}, re_enable_refused "
+            f"{sim.get('re_enable_refused', 0)}); status {obs.last}")
+    assert procs.alive("simulator") and procs.alive("controller")
+
+
+def test_router_restart_services_reconnect_without_restarts(held_rt: HeldRealtime) -> None:
+    """SIGKILL the router, start a new one on the same port. No service is restarted (same
+    processes); each publishes NodeStats again; the watchdog trip this causes is reported
+    (counter + status; its event, raised while no router was there, is lost) and a re-enable
+    recovers."""
+    obs, en, procs, stack = held_rt.obs, held_rt.en, held_rt.procs, held_rt.stack
+    zport = int(held_rt.endpoint.rsplit(":", 1)[1])
+    en.until_ok(obs, 60)
+    pids = {s: procs.proc(s).pid for s in HELD_SERVICES}
+    obs.wait(lambda: "simulator" in obs.stats, 30, "simulator NodeStats")
+    trips = obs.counter("simulator", "watchdog_trips")
+    step_before = obs.step()
+    procs.kill("router")
+    # the clients notice the lost router: the simulator trips on its own clock meanwhile
+    with obs.cond:
+        obs.stats.clear()
+        n_before = len(obs.states)
+    time.sleep(0.5)  # no router at all for a while (nothing to wait for: nothing arrives)
+    procs.spawn("router", stack.args("router"))
+    wait_port(zport, proc=procs.proc("router"))
+    obs.wait(lambda: obs.step() > step_before + 100, 60, "states through the new router",
+             procs.logs)
+    obs.wait(lambda: all(s in obs.stats for s in HELD_SERVICES), 30,
+             "NodeStats of every service through the new router", procs.logs)
+    # the trip happened while no router carried events/safety: that event is lost (no
+    # history on the key), but the simulator's counter and its status report it
+    with obs.cond:
+        first = obs.states[n_before]  # the first state through the new router
+    print("router restart: step before", step_before, "first after", first,
+          "trips", trips, obs.counter("simulator", "watchdog_trips"))
+    # (a spurious trip just before the kill may already have been counted in `trips`)
+    assert obs.counter("simulator", "watchdog_trips") >= max(trips, 1)
+    assert first.status == "safe_hold", first
+    en.until_ok(obs, 60, on_fail=procs.logs)
+    assert {s: procs.proc(s).pid for s in HELD_SERVICES} == pids
+    assert all(procs.alive(s) for s in HELD_SERVICES)
+    assert obs.non_finite == 0

@@ -57,7 +57,8 @@ class Bridge:
     def __init__(self, port: int, rec: Frames, clock: str) -> None:
         mapper = ClutchMapper(MappingConfig(R_base_device=R_Z_UP_FROM_Y_UP))
         self.server = ClockedBridgeServer(mapper, lambda cmd: None, ServerConfig(port=port),
-                                          recorder=rec).start()
+                                          recorder=rec)
+        self.server.start()
         self.done = threading.Event()
         self.thread = threading.Thread(target=self._clock, daemon=True)
         if clock == "lockstep":

@@ -76,7 +76,16 @@ def test_access_control_lets_only_the_tables_publishers_publish(
     reader = client_bus(ep, dep.client("telemetry"))  # its own session: no local delivery
     try:
         reader.subscribe(f"screwrail/{ROBOT}/**", on_msg)
-        time.sleep(1.0)  # the subscription's declaration reaches every publisher's session
+        # until the subscription's declaration has reached every publisher's session: each
+        # one's own stats key (allowed to it) gets probes until the reader has one of them
+        probe = 10**9
+        deadline = time.monotonic() + 60
+        for j, svc in enumerate(SERVICES):
+            key = s.key_for(s.NodeStats, ROBOT, svc)
+            while (key, probe + j) not in got and time.monotonic() < deadline:
+                buses[svc].publish(key, s.NodeStats(seq=probe + j, stamp=0.0, service=svc,
+                                                    counters={}))
+                time.sleep(0.1)
         expected: set[tuple[str, int]] = set()
         for i, (key, cls) in enumerate(keys):
             allowed = resolve(key).publishers
@@ -93,7 +102,7 @@ def test_access_control_lets_only_the_tables_publishers_publish(
             time.sleep(0.1)
         time.sleep(1.0)  # anything denied would have arrived by now too
         with lock:
-            received = set(got)
+            received = {(key, seq) for key, seq in got if seq < probe}
         assert expected - received == set(), "allowed publications were dropped"
         assert received - expected == set(), "denied publications got through"
         torque = {seq % 1000 for key, seq in received if key.endswith("/cmd/torque")}

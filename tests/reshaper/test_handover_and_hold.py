@@ -203,3 +203,46 @@ def test_seed_restarts_the_command_sequence(lines: dict[str, se3.ConstraintLine]
     assert held.holding and held.answers_seq == -1
     again = r.update(0.06, OperatorInput(line.pose_at(0.2), True, True, 1), line)
     assert again is not None and again.answers_seq == 1 and not again.holding
+
+
+@pytest.mark.parametrize("cause", ["silence", "bridge_stale", "enable_released"])
+def test_a_hold_holds_the_measured_pose_where_it_begins(
+    lines: dict[str, se3.ConstraintLine], cause: str
+) -> None:
+    """The hold rule (the controller's too): a hold that begins with a measured TCP pose given
+    holds THAT pose, not the last setpoint the arm lags behind; it stays there (later
+    measured poses do not move it), and resuming blends in from it (bounded speed)."""
+    line = lines["door_r30"]
+    cfg = ReshaperConfig(stale_after=0.2)
+    r = Reshaper(cfg)
+    sp = None
+    for k in range(10):  # the operator moves along the door
+        sp = r.update(k * DT, OperatorInput(line.pose_at(0.02 * k), True, True, k), line)
+    assert sp is not None and not sp.holding and sp.on_line
+    lagging = line.pose_at(0.02 * 9 - 0.05)  # the arm, a bit behind its setpoint
+    t = 9 * DT
+    if cause == "silence":
+        t += 0.25
+        held = r.update(t, None, line, measured=lagging)
+    elif cause == "bridge_stale":
+        t += DT
+        held = r.update(t, OperatorInput(sp.T_des, True, True, 10, stale=True), line,
+                        measured=lagging)
+    else:
+        t += DT
+        held = r.update(t, OperatorInput(line.pose_at(0.5), True, False, 10), line,
+                        measured=lagging)
+    assert held is not None and held.holding and held.stale == (cause != "enable_released")
+    np.testing.assert_array_equal(held.T_des, lagging)
+    np.testing.assert_allclose(se3.exp(held.lambda_des), se3.inverse(held.T0) @ lagging,
+                               atol=1e-12)
+    assert not np.any(held.lambda_dot_des)
+    later = r.update(t + DT, None, line, measured=line.pose_at(0.3))  # still holding
+    assert later is not None and later.holding
+    np.testing.assert_array_equal(later.T_des, lagging)
+    resumed = r.update(t + 2 * DT, OperatorInput(line.pose_at(0.4), True, True, 20), line,
+                       measured=lagging)
+    assert resumed is not None and not resumed.holding and resumed.blending
+    dp, dth = _step(lagging, resumed.T_des)
+    assert dp <= cfg.handover_linear_speed * DT + TOL
+    assert dth <= cfg.handover_angular_speed * DT + TOL
