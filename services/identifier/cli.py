@@ -1,6 +1,11 @@
 """`screwrail identify FILE.csv [--json]`: identify the constraint of a recorded demonstration.
 
-Runs the batch fit (identify.py) on every row of the file. Exit codes: 0 identified (the
+Runs the batch fit (identify.py) on every row of the file. The wrench columns are the
+environment's wrench on the tool (f [N], n [N m]) in the TCP frame, about the TCP unless
+`--sensor-origin` says where the F/T sensor's origin is (TCP frame, axes parallel). With
+`--grasp-stiffness KT KR` the poses are corrected for a compliant grasp before the fit
+(compliance.py): without it a door held through soft fingers can come out with a spurious
+pitch. Exit codes: 0 identified (the
 type may be "unknown"), 2 bad input (one line on stderr naming the problem and the line).
 Also runnable as `python -m services.identifier.cli identify FILE.csv [--json]`.
 """
@@ -39,7 +44,25 @@ def register(subparsers: Any) -> None:
         "fx,fy,fz,mx,my,mz optional",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--grasp-stiffness", nargs=2, type=float, metavar=("KT", "KR"), default=None,
+        help="stated grasp stiffness, translational [N/m] and rotational [N m/rad]: correct "
+        "the poses for the grasp's deflection (needs the wrench columns)",
+    )
+    parser.add_argument(
+        "--sensor-origin", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
+        help="origin of the wrench columns in the TCP frame [m] (default: at the TCP)",
+    )
     parser.set_defaults(handler=run)
+
+
+def config_from_args(args: argparse.Namespace) -> IdentifierConfig:
+    """The identifier's configuration for the command-line flags."""
+    if args.grasp_stiffness is None:
+        return IdentifierConfig()
+    kt, kr = args.grasp_stiffness
+    ox, oy, oz = args.sensor_origin
+    return IdentifierConfig(grasp_stiffness=(kt, kr), wrench_origin_in_tcp=(ox, oy, oz))
 
 
 def _floats(a: np.ndarray | None) -> list[float] | None:
@@ -106,9 +129,12 @@ def summary(e: ConstraintEstimate, path: str) -> str:
 def run(args: argparse.Namespace) -> int:
     """Handler of `screwrail identify`."""
     try:
+        config = config_from_args(args)
         demo = read_demonstration(args.file)
-        estimate = identify(demo.poses, demo.wrenches, IdentifierConfig(), t_last=float(demo.t[-1]))
-    except (DemonstrationError, IdentificationError) as exc:
+        if config.grasp_stiffness is not None and demo.wrenches is None:
+            raise DemonstrationError("--grasp-stiffness needs the columns fx,fy,fz,mx,my,mz")
+        estimate = identify(demo.poses, demo.wrenches, config, t_last=float(demo.t[-1]))
+    except (DemonstrationError, IdentificationError, ValueError) as exc:
         sys.stderr.write(f"screwrail identify: error: {exc}\n")
         return EXIT_BAD_INPUT
     if args.json:

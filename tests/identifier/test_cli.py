@@ -14,7 +14,12 @@ import pytest
 
 import se3
 from services.identifier import cli
-from services.identifier.synthetic import BENCH_NOISE, make_truth, synthesize
+from services.identifier.synthetic import (
+    BENCH_NOISE,
+    compliant_demonstration,
+    make_truth,
+    synthesize,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 JSON_KEYS = {
@@ -168,3 +173,31 @@ def test_screwrail_console_script_runs_identify(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["type"] == "revolute"
+
+
+def test_grasp_stiffness_flag_corrects_a_compliant_door(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A door held through a soft grasp: helical without the flag, revolute with it."""
+    k = (3.0e4, 300.0)
+    truth = make_truth("revolute", [0, 0, -1.0], 0.30, 0.0, np.deg2rad(60.0))
+    demo = compliant_demonstration(truth, k, 1.0, np.random.default_rng(0))
+    p, q = se3.pq_from_pose(demo.poses)
+    rows = [[float(t), *pi, *qi, *fi] for t, pi, qi, fi in zip(demo.t, p, q, demo.wrenches,
+                                                                 strict=True)]
+    path = write(tmp_path, rows)
+    code, out, _ = run(["identify", str(path), "--json"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "helical"
+    code, out, _ = run(["identify", str(path), "--json", "--grasp-stiffness", "3e4", "300"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "revolute", out
+
+
+def test_grasp_stiffness_needs_the_wrench(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows = [r[:8] for r in door_rows()]
+    path = write(tmp_path, rows, header="t,x,y,z,qx,qy,qz,qw")
+    code, _, err = run(["identify", str(path), "--grasp-stiffness", "3e4", "300"], capsys)
+    assert code == cli.EXIT_BAD_INPUT and "fx,fy,fz,mx,my,mz" in err
+    code, _, err = run(["identify", str(path), "--grasp-stiffness", "-1", "300"], capsys)
+    assert code == cli.EXIT_BAD_INPUT and "grasp_stiffness" in err
