@@ -5,8 +5,9 @@ router (the router was restarted, the link was cut) reaches nobody. The outbox k
 last `capacity` events this node published; the node reports the router link it sees
 (`link`, the set of router ids, polled about once per `poll_s`); when the link comes back —
 routers seen again after none, or a *different* router id (a restart shorter than the poll)
-— every kept event raised since the last poll that saw the old link up (minus one poll
-period of margin, for events in flight when it broke) is re-published, oldest first, at
+— every kept event raised since the last poll that saw the old link up, minus `margin_s`
+(10 s: a killed router stays listed by the session for a while, and events in flight when
+the link broke are lost too), is re-published, oldest first, at
 each delay of `replay_after_s` after the reconnection (receivers reconnect on their own
 schedule, a second or two apart). Events raised after the reconnection and before the last
 replay are included (a receiver may not be back yet).
@@ -33,10 +34,13 @@ class OutboxSettings:
     capacity: int = 64
     poll_s: float = 0.5
     replay_after_s: tuple[float, ...] = (0.0, 1.0, 3.0)
+    margin_s: float = 10.0
+    """Replay events from this long before the last poll that saw the old link: a killed
+    router stays listed for a while (up to Zenoh's lease, 10 s by default)."""
 
     def __post_init__(self) -> None:
         if self.capacity < 1 or not self.poll_s > 0 or not self.replay_after_s or any(
-                d < 0 for d in self.replay_after_s):
+                d < 0 for d in self.replay_after_s) or self.margin_s < 0:
             raise ValueError(f"bad outbox settings: {self}")
 
 
@@ -71,7 +75,7 @@ class EventOutbox:
         if prev is not None and routers != prev:  # back after none, or a new router
             self.reconnects += 1
             last = self._last_good if self._last_good is not None else t
-            self._replay_from = last - self.settings.poll_s
+            self._replay_from = last - self.settings.margin_s
             self._replays = sorted(t + d for d in self.settings.replay_after_s)
         self._last_good = t
         if not self._replays or self._replays[0] > t:

@@ -18,7 +18,8 @@ def event(seq: int, kind: str = "watchdog_trip") -> SafetyEvent:
 
 
 def outbox(**kw: object) -> EventOutbox:
-    return EventOutbox(OutboxSettings(**{"poll_s": 0.5, "replay_after_s": (0.0, 1.0), **kw}))  # type: ignore[arg-type]
+    return EventOutbox(OutboxSettings(**{"poll_s": 0.5, "replay_after_s": (0.0, 1.0),
+                                         "margin_s": 0.5, **kw}))  # type: ignore[arg-type]
 
 
 def test_nothing_is_replayed_while_the_link_stays_up() -> None:
@@ -48,8 +49,8 @@ def test_events_raised_during_an_outage_are_replayed_in_order_at_each_delay() ->
 
 
 def test_events_just_before_the_outage_are_replayed_too() -> None:
-    """One poll period of margin: an event published shortly before the last good poll may
-    still have been in flight when the link broke."""
+    """A margin (here 0.5 s): an event published shortly before the last good poll may have
+    been lost (a dead router is still listed for a while)."""
     ob = outbox()
     ob.record(event(0), 1.0)  # more than a poll period before the last good poll
     ob.record(event(1), 4.8)
@@ -77,7 +78,7 @@ def test_the_outbox_is_bounded_and_keeps_the_newest() -> None:
 
 
 @pytest.mark.parametrize("kw", [{"capacity": 0}, {"poll_s": 0.0}, {"replay_after_s": ()},
-                                {"replay_after_s": (-1.0,)}])
+                                {"replay_after_s": (-1.0,)}, {"margin_s": -1.0}])
 def test_bad_settings_are_refused(kw: dict[str, object]) -> None:
     with pytest.raises(ValueError, match="outbox"):
         OutboxSettings(**kw)  # type: ignore[arg-type]

@@ -169,7 +169,7 @@ def test_safety_event_raised_while_the_router_is_down_arrives_after_its_restart(
             wait_for(lambda: trip.seq in {e.seq for e in ctl.received("watchdog_trip")},
                      "the trip event through the new router")
             got = [e for e in ctl.received("watchdog_trip") if e.seq == trip.seq]
-            assert all(e == trip for e in got)  # the same message, re-published
+            assert all(e == trip for e in got), (got, trip)  # the same message, re-published
             assert node._outbox.reconnects >= 1
             assert node.counter("events_republished") >= 1
         finally:
