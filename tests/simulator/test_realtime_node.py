@@ -47,8 +47,13 @@ def start_router(endpoint: str, log: Path) -> subprocess.Popen[bytes]:
         [sys.executable, "-m", "screwrail.runtime.cli", "run", "router", "--listen", endpoint],
         cwd=REPO, env={**os.environ, "PYTHONUNBUFFERED": "1"},
         stdout=log.open("ab"), stderr=subprocess.STDOUT)
-    wait_for(lambda: _listening(port) or proc.poll() is not None, f"router on {endpoint}")
-    assert proc.poll() is None, log.read_text()
+    try:
+        wait_for(lambda: _listening(port) or proc.poll() is not None, f"router on {endpoint}")
+        assert proc.poll() is None, log.read_text()
+    except BaseException:
+        proc.kill()  # never leave a router behind when the start fails
+        proc.wait(10)
+        raise
     return proc
 
 
