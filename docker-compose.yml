@@ -80,6 +80,10 @@ services:
     environment:
       <<: *stack-env
       ZENOH_CONFIG: ${ZENOH_CONFIG_IDENTIFIER:-}
+      # the simulated gripper's stated grasp stiffness [N/m, N m/rad] (mismatch.DEFAULT);
+      # set it empty for a rigid grasp, or to your gripper's for a real robot
+      IDENTIFIER_GRASP_STIFFNESS: ${IDENTIFIER_GRASP_STIFFNESS-30000 300}
+      IDENTIFIER_PUBLISH_ESTIMATE: ${IDENTIFIER_PUBLISH_ESTIMATE:-}
 
   operator_bridge:
     <<: *service

@@ -102,9 +102,10 @@ class OnlineStage:
 class DemonstrationStage:
     """The identifier node's keyed batch fit of each demonstration (module docstring)."""
 
-    def __init__(self, every: int, edges: Edges) -> None:
+    def __init__(self, every: int, edges: Edges, config: IdentifierConfig | None = None) -> None:
         self.every = every
         self.edges = edges
+        self.config = config
         self.recorder = DemoRecorder()
         self.samples = 0
         self.fits = 0
@@ -126,7 +127,7 @@ class DemonstrationStage:
         samples = self.recorder.stop(t)
         self.fits += 1
         try:
-            est = fit(samples, samples[-1].stamp if samples else t)
+            est = fit(samples, samples[-1].stamp if samples else t, self.config)
         except (IdentificationError, ValueError, np.linalg.LinAlgError) as exc:
             log.warning("identification (%d samples) failed: %s", len(samples), exc)
             return []

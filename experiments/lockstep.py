@@ -440,7 +440,7 @@ def _identifier(spec: RunSpec, edges: Edges) -> IdentifierStage | None:
     if not spec.identify:
         return None
     if spec.constraint_source is ConstraintSource.DEMONSTRATION:
-        return DemonstrationStage(spec.identifier_every, edges)
+        return DemonstrationStage(spec.identifier_every, edges, spec.identifier_config)
     return OnlineStage(spec.identifier_every, spec.identifier_config)
 
 

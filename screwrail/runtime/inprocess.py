@@ -4,7 +4,8 @@ The composition is the experiments' (`experiments.lockstep.run`); this picks wha
 distributed lock-step stack does: the wire's edge conversions (screwrail/runtime/edges.py),
 the scenario's emulated operator answering the bridge's clock ticks, the reshaper node's
 rules (unseeded; the operator's constrain latch decides the projection), the identifier
-node's keyed fit of each demonstration, no automatic re-enable. A run of `steps` steps
+node's keyed fit of each demonstration (with the simulated grasp's stated stiffness, as
+docker-compose.yml gives the identifier node), no automatic re-enable. A run of `steps` steps
 equals `screwrail up` / `tests/runtime/test_parity.py`'s stack bit for bit.
 """
 
@@ -15,6 +16,8 @@ import math
 from experiments.lockstep import ConstraintSource, RunSpec, ScenarioSource, Trajectory, run
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.node import DT
+from services.identifier.compliance import grasp_config
+from services.simulator.mismatch import DEFAULT
 
 
 def run_inprocess(
@@ -35,5 +38,6 @@ def run_inprocess(
         constraint_source=ConstraintSource.DEMONSTRATION, identify=True,
         tail=math.inf, re_enable_after=None, tick_every=tick_every,
         identifier_every=sample_every, name=f"{scenario}_inprocess",
+        identifier_config=grasp_config(DEFAULT.attachment_stiffness),
         operator_constrains=True, seed_reshaper=False, wire=True,
     ))

@@ -16,6 +16,10 @@ previously identified estimate (`load_estimate`: the wire message as JSON, e.g. 
 stamp 0, once the consumers (reshaper, controller) are up, until their NodeStats count it
 (at most `PRESET_TIMEOUT_S`); only then does this node publish its first NodeStats, so a
 simulator waiting for the identifier (SIM_WAIT_FOR) starts with the constraint in force.
+
+``--grasp-stiffness KT KR`` (env IDENTIFIER_GRASP_STIFFNESS, "KT KR" or empty = rigid): the
+grasp's stated stiffness [N/m, N m/rad]; the fit corrects the poses for the grasp's deflection
+(services/identifier/compliance.py). docker-compose.yml states the simulated gripper's.
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.limits import check_tcp, check_wrench
 from screwrail.runtime.node import Node, serve
+from services.identifier.compliance import grasp_config
+from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate as CoreEstimate
 from services.identifier.identify import IdentificationError, identify
 
@@ -182,11 +188,27 @@ class DemoRecorder:
         return sorted(self.demo or [], key=lambda s: s.k)
 
 
-def fit(samples: list[Sample], t_last: float) -> CoreEstimate:
+def fit(
+    samples: list[Sample], t_last: float, config: IdentifierConfig | None = None
+) -> CoreEstimate:
     """The batch fit of a demonstration (services.identifier.identify)."""
     poses = np.array([s.T for s in samples])
     wrenches = np.array([s.wrench for s in samples])
-    return identify(poses, wrenches, t_last=t_last)
+    return identify(poses, wrenches, config, t_last=t_last)
+
+
+def parse_stiffness(text: str | None) -> tuple[float, float] | None:
+    """ "KT KR" (N/m, N m/rad; comma or space separated) -> (KT, KR); empty/None -> None."""
+    if not text or not text.strip():
+        return None
+    parts = text.replace(",", " ").split()
+    try:
+        kt, kr = (float(x) for x in parts)
+    except ValueError as exc:
+        raise ValueError(f"grasp stiffness must be two numbers 'KT KR', got {text!r}") from exc
+    if not (kt > 0 and kr > 0 and np.isfinite(kt) and np.isfinite(kr)):
+        raise ValueError(f"grasp stiffness must be positive and finite, got {text!r}")
+    return kt, kr
 
 
 def _vec(obj: Mapping[str, Any], name: str) -> tuple[float, ...]:
@@ -246,8 +268,10 @@ class IdentifierNode(Node):
         max_samples: int = 20000, preset: ConstraintEstimate | None = None,
         preset_consumers: tuple[str, ...] = PRESET_CONSUMERS,
         preset_timeout_s: float = PRESET_TIMEOUT_S,
+        config: IdentifierConfig | None = None,
     ) -> None:
         super().__init__(cfg, bus)
+        self.config = config
         self.sample_every = max(1, sample_every)
         self.refit_every = refit_every
         self.lockstep = cfg.clock == "lockstep"
@@ -383,7 +407,7 @@ class IdentifierNode(Node):
 
     def _publish_fit(self, samples: list[Sample], stamp: float, why: str) -> None:
         try:
-            est = fit(samples, samples[-1].stamp if samples else stamp)
+            est = fit(samples, samples[-1].stamp if samples else stamp, self.config)
         except (IdentificationError, ValueError, np.linalg.LinAlgError) as exc:
             self.count(f"fits_failed.{why}")
             log.warning("identification (%s, %d samples) failed: %s", why, len(samples), exc)
@@ -408,9 +432,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="publish this stored estimate at start-up (JSON: the wire message, "
                         "the demo's summary.json, or `screwrail identify --json`; env "
                         "IDENTIFIER_PUBLISH_ESTIMATE)")
+    parser.add_argument("--grasp-stiffness", default=env("IDENTIFIER_GRASP_STIFFNESS", ""),
+                        metavar="'KT KR'",
+                        help="stated grasp stiffness [N/m, N m/rad]: correct the poses for the "
+                        "grasp's deflection before the fit (empty: rigid grasp; env "
+                        "IDENTIFIER_GRASP_STIFFNESS)")
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        config = grasp_config(parse_stiffness(args.grasp_stiffness))
+    except ValueError as exc:
+        log.error("--grasp-stiffness: %s", exc)
+        return 2
     preset = None
     if args.publish_estimate is not None:
         try:
@@ -420,5 +454,6 @@ def run(args: argparse.Namespace) -> int:
             return 2
     return serve(
         node_config(SERVICE, args),
-        lambda c, b: IdentifierNode(c, b, args.sample_every, args.refit_every, preset=preset),
+        lambda c, b: IdentifierNode(c, b, args.sample_every, args.refit_every, preset=preset,
+                                    config=config),
     )

@@ -18,6 +18,8 @@ import yaml
 from screwrail.runtime import cli as runtime_cli
 from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, interpolate, load_compose, services
 from screwrail.runtime.launcher import add_arguments, build
+from services.identifier.node import parse_stiffness
+from services.simulator.mismatch import DEFAULT
 
 # compose_spec.json is vendored from the PyPI package docker-compose 1.29.2
 # (compose/config/compose_spec.json, Apache-2.0): the compose specification's JSON Schema.
@@ -119,3 +121,19 @@ def test_dockerfile_installs_the_package_on_python_311_slim() -> None:
         top = pattern.rstrip("*")
         assert f"COPY {top} ./{top}" in text, f"Dockerfile does not copy {top}/"
     assert yaml.safe_load(COMPOSE_FILE.read_text())["services"]["router"]["build"] == "."
+
+
+def test_identifier_is_told_the_simulated_grasp_stiffness() -> None:
+    """The identifier's default grasp stiffness is the simulated gripper's (one value, two
+    places: docker-compose.yml for the processes, mismatch.DEFAULT for the plant)."""
+    env = {s.name: s for s in services({})}["identifier"].environment
+    assert parse_stiffness(env["IDENTIFIER_GRASP_STIFFNESS"]) == DEFAULT.attachment_stiffness
+    rigid = {s.name: s for s in services({"IDENTIFIER_GRASP_STIFFNESS": ""})}["identifier"]
+    assert parse_stiffness(rigid.environment["IDENTIFIER_GRASP_STIFFNESS"]) is None
+    assert env["IDENTIFIER_PUBLISH_ESTIMATE"] == ""
+
+
+@pytest.mark.parametrize("text", ["1", "a b", "0 300", "3e4 -1", "nan 1", "1 2 3"])
+def test_bad_grasp_stiffness_is_refused(text: str) -> None:
+    with pytest.raises(ValueError, match="grasp stiffness"):
+        parse_stiffness(text)

@@ -18,11 +18,13 @@ import pytest
 
 from schemas import ConstraintEstimate, JointState, Message, Setpoint
 from screwrail.bus import ZenohBus
+from screwrail.runtime.compose import services
 from screwrail.runtime.convert import constraint_line
 from screwrail.runtime.inprocess import run_inprocess
 
 SEED = 3
 CASES = [("door_short", 1600), ("door_identify", 3400)]
+IDENTIFIER_ENV = {s.name: s for s in services({})}["identifier"].environment
 
 
 class Recorder:
@@ -51,7 +53,9 @@ def test_lockstep_over_zenoh_equals_in_process(
     assert moved > 1e-3, f"the reference run barely moves ({moved} rad): not a useful check"
     env = {"SCREWRAIL_SCENARIO": scenario, "SCREWRAIL_SEED": str(SEED),
            "SCREWRAIL_TICK_EVERY": "20", "OPERATOR_PORT": str(port),
-           "SIM_WAIT_FOR": "controller,reshaper,identifier,operator_bridge"}
+           "SIM_WAIT_FOR": "controller,reshaper,identifier,operator_bridge",
+           # as `screwrail up` gives it (docker-compose.yml): the simulated grasp's stiffness
+           "IDENTIFIER_GRASP_STIFFNESS": IDENTIFIER_ENV["IDENTIFIER_GRASP_STIFFNESS"]}
     common = ["--connect", router]
     rec = Recorder()
     with ZenohBus.connect(router) as bus:
