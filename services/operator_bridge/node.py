@@ -152,24 +152,33 @@ class BridgeNode(Node):
         if not (self.lockstep and tick > 0 and k % tick == 0):
             return
         j = k // tick
+        # Decide under _tick_lock, send outside it: the server's threads hold the server's
+        # lock when they call _on_command (which takes _tick_lock), so sending (server lock)
+        # while holding _tick_lock could deadlock. The tick is claimed before the line goes
+        # out, so the client's answer (which may come at once) is never cleared here.
         with self._tick_lock:
             if j < self._clocked_tick:
                 return
-            if j == self._clocked_tick and self._tick_command is not None:
-                # the simulator re-published its state: replay this tick's command (the
-                # first may have been published before a subscriber joined); never re-map
-                self.bus.publish(self._k_cmd, self._tick_command)
-                self.count("command_replayed")
-                return
-            if self.server.send_line(clock_line(j, k * DT)):
-                if j == self._clocked_tick:
-                    self.count("clock_resent")
-                else:
-                    self._tick_command = None
-                self._clocked_tick = j
-                self.count("clock_ticks")
-            else:
-                self.count("clock_no_client")
+            replay = self._tick_command if j == self._clocked_tick else None
+            previous = (self._clocked_tick, self._tick_command)
+            resend = j == self._clocked_tick
+            if replay is None:
+                self._clocked_tick, self._tick_command = j, None
+        if replay is not None:
+            # the simulator re-published its state: replay this tick's command (the first
+            # may have been published before a subscriber joined); never re-map
+            self.bus.publish(self._k_cmd, replay)
+            self.count("command_replayed")
+            return
+        if self.server.send_line(clock_line(j, k * DT)):
+            if resend:
+                self.count("clock_resent")
+            self.count("clock_ticks")
+            return
+        with self._tick_lock:  # nobody got the line: the tick is not claimed after all
+            if self._clocked_tick == j and self._tick_command is None:
+                self._clocked_tick, self._tick_command = previous
+        self.count("clock_no_client")
 
     def _on_haptic(self, msg: HapticFeedback) -> None:
         duration = min(msg.duration_s, 5.0)
