@@ -282,6 +282,7 @@ def run(
     if spec.seed_reshaper:
         T_now, _ = ctl.evaluator.tcp_state(state.q, state.dq)
         reshaper.seed(T_now, 0.0)
+    reshaped = spec.seed_reshaper  # the reshaper has (or will have) an output
     setpoint: ControlSetpoint | None = None
     last_cmd: BridgeCommand | None = None
     prev_haptic = False
@@ -314,8 +315,14 @@ def run(
                 asked = cmd.constrained if spec.operator_constrains else projects
                 inp = edges.operator_input(cmd, asked)
             may_project = projects or spec.operator_constrains
-            out = reshaper.update(t, inp, line if may_project else None)
+            # the reshaper node's hold rule (services/reshaper/node.py): a hold holds the
+            # measured TCP pose, also a hold before any setpoint
+            measured = edges.tcp_pose(T_meas)
+            if not reshaped and (inp is None or inp.stale or not inp.enable):
+                reshaper.seed(measured, t)
+            out = reshaper.update(t, inp, line if may_project else None, measured)
             if out is not None:
+                reshaped = True
                 setpoint = edges.control_setpoint(out, t, line, vf)
             phase = source.phase()
             phases.append(phase)
