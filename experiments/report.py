@@ -74,23 +74,24 @@ def table1_findings(rows: list[table1.Table1Row]) -> str:
     if missing:
         out.append(f"- No estimate for {', '.join(missing)}.")
     if ax:
-        out.append(f"- Axis error: ours max {max(ax):.2f} deg, paper max {max(pax):.2f} deg."
-                   if pax else f"- Axis error: ours max {max(ax):.2f} deg.")
+        out.append(f"- Axis error: ours max {max(ax):.4f} deg, paper max {max(pax):.2f} deg."
+                   if pax else f"- Axis error: ours max {max(ax):.4f} deg.")
     re = [r.r_error_cm for r in rot if r.r_error_cm is not None]
     if re:
-        out.append(f"- Radius error: ours max {max(re):.2f} cm, paper max 0.18 cm "
+        out.append(f"- Radius error: ours max {max(re) * 10:.3f} mm, paper max 1.8 mm "
                    "(|25.09 - 25|, |30.18 - 30|, ...).")
     he = [abs((r.lead_identified_cm_per_rev or 0) - (r.lead_true_cm_per_rev or 0))
           for r in hel if r.lead_identified_cm_per_rev is not None]
     if he:
-        out.append(f"- Helical pitch as lead: ours max error {max(he):.2f} cm/rev against "
+        out.append(f"- Helical pitch as lead: ours max error {max(he) * 10:.3f} mm/rev against "
                    "the realised lead; paper max 0.61 cm (printed units).")
     sp = [abs(r.lead_identified_cm_per_rev) for r in rev
           if r.lead_identified_cm_per_rev is not None]
     if sp:
         out.append(f"- Revolute joints: spurious pitch, ours |lead| max {max(sp):.2f} cm/rev "
-                   f"({max(sp) / (0.2 * math.pi):.2f} mm/rad); the paper's printed spurious h "
-                   "is 0.95-1.21 cm.")
+                   f"({max(sp) / (0.2 * math.pi):.2f} mm/rad; a joint typed revolute has its "
+                   "pitch set to 0 by the type rule, the fitted pitch is in the reason of its "
+                   "estimate); the paper's printed spurious h is 0.95-1.21 cm.")
     wrong = [f"{r.scene} -> {r.kind_identified}" for r in rows
              if r.kind_identified not in ("none", r.kind_true)]
     if wrong:

@@ -219,10 +219,10 @@ def markdown(rows: list[Table1Row]) -> str:
     for r in rows:
         lines.append(
             f"| {r.id} | {r.scene} | {r.kind_identified} | {_vec(r.S_identified)} "
-            f"| {_vec(r.S_true)} | {_f(r.axis_error_deg)} / {_f(r.paper_axis_error_deg)} "
-            f"| {_f(r.r_identified_cm)} / {_f(r.r_true_cm)} "
+            f"| {_vec(r.S_true)} | {_f(r.axis_error_deg, '.4f')} / {_f(r.paper_axis_error_deg)} "
+            f"| {_f(r.r_identified_cm, '.4f')} / {_f(r.r_true_cm, '.4f')} "
             f"| {_f(r.paper_r_id_cm)} / {_f(r.paper_r_gt_cm)} "
-            f"| {_f(r.h_identified_mm_per_rad)} / {_f(r.h_true_mm_per_rad)} "
+            f"| {_f(r.h_identified_mm_per_rad, '.3f')} / {_f(r.h_true_mm_per_rad, '.3f')} "
             f"| {_f(r.lead_identified_cm_per_rev)} / {_f(r.lead_true_cm_per_rev)} "
             f"| {_f(r.paper_h_id_cm)} / {_f(r.paper_h_gt_cm)} "
             f"| {r.haptic_warnings} / {r.protective_stops} |"
