@@ -47,6 +47,10 @@ services:
       # `screwrail up` sets loopback. Not published to the host.
       ZENOH_LISTEN: ${ZENOH_LISTEN:-tcp/0.0.0.0:7447}
       ZENOH_CONFIG: ${ZENOH_CONFIG_ROUTER:-}
+      # the motion path (router, simulator, controller) at SCHED_FIFO when set
+      # (`screwrail up --rt-priority N`; in Docker also needs the SYS_NICE capability below)
+      SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
+    cap_add: [SYS_NICE]
     volumes:
       - *zenoh-config
 
@@ -56,8 +60,10 @@ services:
     environment:
       <<: *stack-env
       ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR:-}
+      SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
       # the first step waits until these are up, so no service misses the start
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge}
+    cap_add: [SYS_NICE]
 
   controller:
     <<: *service
@@ -66,6 +72,8 @@ services:
       <<: *stack-env
       ZENOH_CONFIG: ${ZENOH_CONFIG_CONTROLLER:-}
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
+      SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
+    cap_add: [SYS_NICE]
 
   reshaper:
     <<: *service

@@ -11,9 +11,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
+
+from screwrail.runtime.scheduling import apply_requested_scheduling
 
 SERVICE_MODULES: dict[str, str] = {
     "router": "screwrail.runtime.router",
@@ -69,6 +72,7 @@ def service_parser(name: str) -> argparse.ArgumentParser:
 def run_service(args: argparse.Namespace) -> int:
     """Handler of ``run``: parse the service's flags and run it."""
     name = args.service
+    apply_requested_scheduling(os.environ)  # before the service starts any thread
     sargs = service_parser(name).parse_args(args.service_args)
     return int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
 

@@ -25,6 +25,7 @@ from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, ServiceSpec, serv
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS
+from screwrail.runtime.scheduling import RT_PRIORITY_VARIABLE
 from screwrail.runtime.supervisor import ProcessSpec, Supervisor, SupervisorReport
 
 log = logging.getLogger(__name__)
@@ -67,6 +68,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE)
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
+    parser.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100),
+                        metavar="N",
+                        help="run the motion path (router, simulator, controller) at "
+                        "SCHED_FIFO N (needs root or CAP_SYS_NICE; 0 = normal scheduling)")
 
 
 def stack_variables(args: argparse.Namespace) -> dict[str, str]:
@@ -90,6 +95,8 @@ def stack_variables(args: argparse.Namespace) -> dict[str, str]:
         out["TELEMETRY_RECORD"] = str(args.record.resolve())
     if args.steps:
         out["SIM_MAX_STEPS"] = str(args.steps)
+    if getattr(args, "rt_priority", 0):
+        out[RT_PRIORITY_VARIABLE] = str(args.rt_priority)
     return out
 
 
