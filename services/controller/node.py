@@ -4,7 +4,10 @@ Inputs: ``state/joint`` + ``state/wrench`` (joined by state seq), ``reshaper/set
 ``identifier/constraint``, ``controller/mode``. Outputs per state k: ``state/tcp`` (TcpState
 answering k, published as soon as state k is in: it needs no setpoint), then
 ``cmd/torque`` (TorqueCommand answering k); ``operator/haptic`` + ``events/safety`` on a
-haptic-warning rising edge.
+haptic-warning rising edge. Safety events are kept in a bounded outbox and re-published,
+same seq and stamp, when the router link comes back after an outage (the simulator's rule,
+`screwrail.runtime.event_outbox`; receivers dedupe); ``router_reconnects`` and
+``events_republished`` count it.
 
 Freshness (the controller never acts on stale input):
 - state: each state seq is answered once; an older seq is dropped (counted); a repeated seq
@@ -53,6 +56,7 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import (
     check_constraint,
     check_joint_state,
@@ -84,6 +88,7 @@ class ControllerNodeConfig:
     setpoint_max_age_s: float = 0.2  # real time: older setpoints are stale
     haptic_strength: float = 0.8
     haptic_duration_s: float = 0.3
+    outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
 
 
 def tick_of(stamp: float, dt: float = DT) -> int:
@@ -137,6 +142,8 @@ class ControllerNode(Node):
         self._started = False  # False until the first state is answered (or after a restart)
         self._run_mode = self.core.mode if self.core.mode != "hold" else node_cfg.mode
         self._work = threading.Event()
+        self._outbox = EventOutbox(node_cfg.outbox)
+        self._event_lock = threading.Lock()  # publish + record of an event vs. its replay
         self._k_tcp = self.key(TcpState)
         self._k_tau = self.key(TorqueCommand)
         self.subscribe(Wrench, self._on_wrench, check_wrench)
@@ -258,9 +265,22 @@ class ControllerNode(Node):
             with self._lock:
                 self._process_pending()
 
+    def watch_router_link(self) -> None:
+        """Re-publish the outbox's events when the router link comes back (until stopped);
+        no-op on a bus without a Zenoh session (InMemoryBus: no router to lose)."""
+        session = getattr(self.bus, "session", None)
+        if session is None:
+            return
+        ke = self.key(SafetyEvent)
+        watch_router_link(session, self._outbox, lambda m: self.bus.publish(ke, m),
+                          self.stop_event, self._event_lock, time.monotonic,
+                          lambda n: self.count("events_republished", n))
+
     def run(self) -> None:
         if self.cfg.clock == "realtime":
             threading.Thread(target=self._worker, name="controller-step", daemon=True).start()
+        threading.Thread(target=self.watch_router_link, name="router-link",
+                         daemon=True).start()
         super().run()
 
     def _process_pending(self) -> None:
@@ -374,16 +394,21 @@ class ControllerNode(Node):
         self.bus.publish(kh, HapticFeedback(
             seq=self.next_seq(kh), stamp=st.stamp, strength=self.node_cfg.haptic_strength,
             duration_s=self.node_cfg.haptic_duration_s, reason="wrench_warning"))
-        self.bus.publish(ke, SafetyEvent(
-            seq=self.next_seq(ke), stamp=st.stamp, kind="haptic_warning", source=SERVICE,
-            detail=f"wrench |f| = {fn:.1f} N, |n| = {nn:.1f} Nm above the vibration threshold",
-            values={"force_norm_N": fn, "moment_norm_Nm": nn}))
+        with self._event_lock:
+            event = SafetyEvent(
+                seq=self.next_seq(ke), stamp=st.stamp, kind="haptic_warning", source=SERVICE,
+                detail=f"wrench |f| = {fn:.1f} N, |n| = {nn:.1f} Nm above the vibration "
+                "threshold", values={"force_norm_N": fn, "moment_norm_Nm": nn})
+            self.bus.publish(ke, event)
+            self._outbox.record(event, time.monotonic())
 
     def counters(self) -> dict[str, int]:
         out = super().counters()
         out["last_answered_state"] = max(self._last_k, 0)
         out["return_engagements"] = self._return.engagements
         out["return_limited_steps"] = self._return.limited_steps
+        out["router_reconnects"] = self._outbox.reconnects
+        out.setdefault("events_republished", 0)
         return out
 
 

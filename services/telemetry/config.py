@@ -26,6 +26,8 @@ class TelemetryConfig:
         real-time files several MB/min smaller (live viewers lag by up to this much).
     counter_batch_s: NodeStats and telemetry's own counters are buffered and written as one
         chunk per counter every this many seconds of receive time [s] (and at close).
+    event_dedupe: how many recent safety-event keys (key, source, seq, stamp) are kept to
+        drop the copies a publisher's outbox re-publishes after a router outage.
     """
 
     decimation: int = 10
@@ -38,6 +40,7 @@ class TelemetryConfig:
     answer_window: int = 4096
     flush_tick_s: float = 1.0
     counter_batch_s: float = 10.0
+    event_dedupe: int = 1024
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
@@ -46,6 +49,8 @@ class TelemetryConfig:
             raise ValueError(f"path_samples must be >= 2, got {self.path_samples}")
         if self.answer_window < 1:
             raise ValueError(f"answer_window must be >= 1, got {self.answer_window}")
+        if self.event_dedupe < 1:
+            raise ValueError(f"event_dedupe must be >= 1, got {self.event_dedupe}")
         for name in ("trail_s", "min_path_span", "axis_length_m", "deviation_half_width",
                      "flush_tick_s", "counter_batch_s"):
             if not getattr(self, name) > 0:

@@ -36,6 +36,7 @@ from schemas import (
     TorqueCommand,
     Wrench,
 )
+from screwrail.runtime.event_outbox import EventDedupe
 from services.metrics import track_closest_alphas
 from services.telemetry import paths
 from services.telemetry.config import DEFAULT_CONFIG, TelemetryConfig
@@ -75,6 +76,9 @@ class TelemetryCounts:
     """Rejections reported through `log_rejection`, by SchemaError reason."""
     invalid_constraints: int
     """Constraint estimates whose line could not be built (not drawn, not used)."""
+    duplicate_events: int = 0
+    """Safety events received again (a publisher's outbox re-publishes them after a router
+    outage, same key, source, seq and stamp): dropped, not handled or logged twice."""
 
 
 class _AnswerClock:
@@ -210,6 +214,7 @@ class Telemetry:
         self._rejected: Counter[str] = Counter()
         self._unmatched = 0
         self._invalid_constraints = 0
+        self._events = EventDedupe(config.event_dedupe)
         self._seen: Counter[str] = Counter()  # per decimated stream (by key)
         self._t_first: float | None = None
         self._last_stamp = 0.0
@@ -247,6 +252,8 @@ class Telemetry:
             known = ", ".join(sorted(c.__name__ for c in self._dispatch))
             raise TypeError(f"telemetry cannot log a {type(msg).__name__} (key {key!r}); "
                             f"known: {known}")
+        if isinstance(msg, SafetyEvent) and not self._events.first(key, msg):
+            return  # a re-published copy (screwrail.runtime.event_outbox): once is enough
         self._handled[msg.type] += 1
         if not isinstance(msg, NodeStats):
             self._last_stamp = msg.stamp  # sim "now", for stats and counters
@@ -272,7 +279,8 @@ class Telemetry:
     def counts(self) -> TelemetryCounts:
         """A snapshot of what was handled, logged and rejected."""
         return TelemetryCounts(dict(self._handled), dict(self._logged), self._unmatched,
-                               dict(self._rejected), self._invalid_constraints)
+                               dict(self._rejected), self._invalid_constraints,
+                               self._events.duplicates)
 
     def close(self) -> None:
         """Flush the stream to its sinks and disconnect them (the file is complete after)."""

@@ -58,6 +58,14 @@ class TelemetryNode(Node):
             self.core.handle(key, msg, receive_time)
         self.count("messages")
 
+    def counters(self) -> dict[str, int]:
+        """Node and bus counters, plus ``duplicate_events`` (re-published safety events
+        dropped by the core)."""
+        out = super().counters()
+        with self._core_lock:
+            out["duplicate_events"] = self.core.counts().duplicate_events
+        return out
+
     def publish_stats(self) -> None:
         """Log the node's and its bus's counters into the recording, then publish NodeStats."""
         counters = self.counters()

@@ -35,6 +35,7 @@ from schemas.keys import KEYS
 from schemas.keys import SERVICES as SERVICE_ROLES
 from screwrail.bus import ZenohBus, ZenohSettings
 from screwrail.runtime.enable import request_enable
+from screwrail.runtime.event_outbox import EventDedupe
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT = "indy7"
@@ -206,6 +207,9 @@ class Observer:
     setpoint_log: list[PoseRow] = field(default_factory=list)
     command_log: list[PoseRow] = field(default_factory=list)
     stats_received: dict[str, int] = field(default_factory=dict)
+    event_dedupe: EventDedupe = field(default_factory=EventDedupe)
+    """Drops the copies of safety events an outbox re-publishes after a router outage
+    (same key, source, seq, stamp): `events` and `n_events` count each event once."""
 
     def __call__(self, key: str, msg: Message) -> None:
         with self.cond:
@@ -221,7 +225,8 @@ class Observer:
                 self.last_cmd_answers = max(self.last_cmd_answers, msg.answers_state_seq)
                 self.last_cmd_seq = max(self.last_cmd_seq, msg.seq)
             elif isinstance(msg, SafetyEvent):
-                self.events.append(msg)
+                if self.event_dedupe.first(key, msg):
+                    self.events.append(msg)
             elif isinstance(msg, NodeStats):
                 self.stats[msg.service] = msg
                 self.stats_received[msg.service] = self.stats_received.get(msg.service, 0) + 1

@@ -1,11 +1,11 @@
-"""The safety-event outbox's re-publication rule (pure; services/simulator/outbox.py)."""
+"""The safety-event outbox's re-publication rule (pure; screwrail/runtime/event_outbox.py)."""
 
 from __future__ import annotations
 
 import pytest
 
 from schemas import SafetyEvent
-from services.simulator.outbox import EventOutbox, OutboxSettings
+from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings
 
 A = frozenset({"router-a"})
 B = frozenset({"router-b"})
