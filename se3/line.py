@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from se3.group import exp, inverse, log
@@ -48,6 +49,7 @@ class ConstraintLine:
     rho: float = DEFAULT_RHO  # [m]
     _w: Array = field(init=False, repr=False, compare=False)
     _lambda_perp: Array = field(init=False, repr=False, compare=False)
+    _T0_inv: Array = field(init=False, repr=False, compare=False)  # inverse(T0), once
 
     def __post_init__(self) -> None:
         T0 = np.array(self.T0, dtype=np.float64)
@@ -67,6 +69,7 @@ class ConstraintLine:
         object.__setattr__(self, "line", line / norm_w)
         object.__setattr__(self, "lambda_bar", lambda_bar)
         object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_T0_inv", inverse(T0))
         unit = line / norm_w
         object.__setattr__(self, "_lambda_perp", lambda_bar - unit * float(unit @ (w * lambda_bar)))
 
@@ -95,7 +98,7 @@ class ConstraintLine:
 
     def lambda_of_pose(self, T: ArrayLike) -> Array:
         """lam = log(T0^-1 T) (eqs. 1-2, 17-18), principal branch."""
-        return log(inverse(self.T0) @ np.asarray(T, dtype=np.float64))
+        return log(self._T0_inv @ np.asarray(T, dtype=np.float64))
 
     # --- group side -------------------------------------------------------------------
     def pose_at(self, alpha: ArrayLike) -> Array:
@@ -110,6 +113,13 @@ class ConstraintLine:
         """Rotation angle |xi| of the path point at alpha relative to T0 [rad]."""
         return np.linalg.norm(self.lambda_at(alpha)[..., 3:], axis=-1)
 
+    def _positions(self, alphas: Array) -> Array:
+        """Positions (n, 3) of the path points at the 1-D alphas: the translation of
+        pose_at(alphas) without building the 4x4 products (closest-point searches)."""
+        t = np.array([pin.exp6(x).translation for x in self.lambda_at(alphas)])
+        R0 = self.T0[:3, :3]
+        return np.asarray(t @ R0.T + self.T0[:3, 3], dtype=np.float64)
+
     def _squared_distance_derivatives(self, alpha: float, p: Array) -> tuple[float, float, float]:
         """f = |p(alpha) - p|^2 / 2 and its first two alpha-derivatives.
 
@@ -117,7 +127,7 @@ class ConstraintLine:
         truncation ~1e-8 relative, far below the tolerances of every caller).
         """
         h = 1e-4
-        positions = self.pose_at(np.array([alpha - h, alpha, alpha + h]))[:, :3, 3]
+        positions = self._positions(np.array([alpha - h, alpha, alpha + h]))
         e = positions[1] - p
         d1 = (positions[2] - positions[0]) / (2 * h)
         d2 = (positions[2] - 2 * positions[1] + positions[0]) / h**2
@@ -135,7 +145,7 @@ class ConstraintLine:
         p = np.asarray(p_world, dtype=np.float64)
         lo, hi = alpha_guess - half_width, alpha_guess + half_width
         grid = np.linspace(lo, hi, CLOSEST_POINT_GRID)
-        d2 = np.sum((self.pose_at(grid)[:, :3, 3] - p) ** 2, axis=-1)
+        d2 = np.sum((self._positions(grid) - p) ** 2, axis=-1)
         k = int(np.argmin(d2))
         spacing = float(grid[1] - grid[0])
         basin_lo, basin_hi = max(lo, grid[k] - spacing), min(hi, grid[k] + spacing)

@@ -84,6 +84,33 @@ class JointGuard:
         """(guard torque (6,) [Nm], active); the torque is exactly zero when not active."""
         if self._inside(q, dq):
             return np.zeros(6), False
+        m_diag = np.diag(M)  # the guard uses only the diagonal of M
+        if all_finite(q) and all_finite(dq) and all_finite(m_diag):
+            return self._torque_floats(q.tolist(), dq.tolist(), m_diag.tolist())
+        return self.torque_numpy(q, dq, M)
+
+    def _torque_floats(
+        self, q: list[float], dq: list[float], m_diag: list[float]
+    ) -> tuple[Array, bool]:
+        """`torque_numpy` for finite inputs, joint by joint in Python floats: the same
+        elementwise IEEE operations in the same order (bitwise equal, tested), ~4x faster
+        than numpy's per-call overhead on 6-vectors (the N1 slowdown steps)."""
+        k, d, kv = self.stiffness, self.damping, self.velocity_damping
+        tau = []
+        active = False
+        for x, v, m, (lo, hi, vmax) in zip(q, dq, m_diag, self._bounds, strict=True):
+            depth_lo = max(0.0, lo - x)
+            depth_hi = max(0.0, x - hi)
+            toward = (max(v, 0.0) if depth_hi > 0 else 0.0) + (min(v, 0.0) if depth_lo > 0 else 0.0)
+            t = m * (k * (depth_lo - depth_hi) - d * toward)
+            sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+            excess = sign * max(0.0, abs(v) - vmax)
+            tau.append(t - m * kv * excess)
+            active = active or depth_lo > 0 or depth_hi > 0 or excess != 0
+        return np.array(tau), active
+
+    def torque_numpy(self, q: Array, dq: Array, M: Array) -> tuple[Array, bool]:
+        """The guard torque and flag in numpy (any input, NaN included)."""
         vmax = self.velocity_fraction * self.velocity_limit
         depth_lo = np.maximum(0.0, (self.lower + self.margin) - q)
         depth_hi = np.maximum(0.0, q - (self.upper - self.margin))
