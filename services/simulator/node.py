@@ -29,7 +29,7 @@ Clocks (docs/runtime.md):
   ``--rt-spin-us`` busy-waits the last part of each period.
 
 Safety events (either clock) are kept in a bounded outbox and re-published, same seq, when the
-router link comes back after an outage (`services.simulator.outbox`; receivers dedupe by
+router link comes back after an outage (`screwrail.runtime.event_outbox`; receivers dedupe by
 (source, seq)); ``router_reconnects`` and ``events_republished`` count it.
 
 Driver contract (docs/driver-contract.md):
@@ -67,12 +67,12 @@ from schemas import (
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_msg, vec
+from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
 from services.simulator.inbox import PolledInbox
-from services.simulator.outbox import EventOutbox, OutboxSettings
 from services.simulator.rtclock import ClockSettings, DeadlineClock, apply_scheduling
 from services.simulator.safety import EventKind, SafetyEventRecord
 from services.simulator.watchdog import Watchdog, WatchdogState
@@ -275,7 +275,7 @@ class SimulatorNode(Node):
 
     def publish_event(self, rec: SafetyEventRecord) -> None:
         """A core safety event -> SafetyEvent on events/safety, kept in the outbox (it is
-        re-published if the router link was down, services/simulator/outbox.py)."""
+        re-published if the router link was down, screwrail/runtime/event_outbox.py)."""
         self.count(f"events.{rec.kind.value}")
         log.warning("safety event at step %d: %s: %s", rec.sim_step, rec.kind.value, rec.detail)
         with self._event_lock:
@@ -297,24 +297,9 @@ class SimulatorNode(Node):
         session = getattr(self.bus, "session", None)
         if session is None:
             return
-        while not self.stop_event.wait(self.sim_cfg.outbox.poll_s):
-            try:
-                routers = frozenset(str(z) for z in session.info.routers_zid())
-            except Exception:  # the session is closing
-                log.debug("router link poll failed", exc_info=True)
-                continue
-            with self._event_lock:
-                n_reconnects = self._outbox.reconnects
-                replay = self._outbox.link(routers, time.monotonic())
-                for msg in replay:
-                    self.bus.publish(self._k_event, msg)
-            if self._outbox.reconnects != n_reconnects:
-                log.info("router link back (%s): safety events since the outage will be "
-                         "re-published", ", ".join(sorted(routers)))
-            if replay:
-                self.count("events_republished", len(replay))
-                log.info("re-published %d safety event(s), seq %d..%d", len(replay),
-                         replay[0].seq, replay[-1].seq)
+        watch_router_link(session, self._outbox, lambda m: self.bus.publish(self._k_event, m),
+                          self.stop_event, self._event_lock, time.monotonic,
+                          lambda n: self.count("events_republished", n))
 
     def start_link_watch(self) -> None:
         threading.Thread(target=self.watch_router_link, name="router-link",

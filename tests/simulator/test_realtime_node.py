@@ -24,9 +24,9 @@ from schemas import JointState, Message, NodeStats, SafetyEvent, TorqueCommand
 from screwrail.bus import InMemoryBus, ZenohBus, ZenohSettings
 from screwrail.runtime.config import NodeConfig
 from screwrail.runtime.enable import request_enable
+from screwrail.runtime.event_outbox import OutboxSettings
 from services.simulator.inbox import PolledInbox
 from services.simulator.node import SimNodeConfig, SimulatorNode
-from services.simulator.outbox import OutboxSettings
 from services.simulator.rtclock import ClockSettings, DeadlineClock, set_realtime_priority
 from services.simulator.watchdog import WatchdogState
 
