@@ -36,12 +36,29 @@ def requested_priority(environ: Mapping[str, str]) -> int:
     return priority
 
 
-def _threads() -> list[int]:
-    """The process's threads now (imports may have started some: OpenBLAS's workers)."""
+def set_fifo(priority: int, whole_process: bool = True) -> str:
+    """SCHED_FIFO `priority` for every thread of the process now (threads started later
+    inherit it) or, without `whole_process`, for the calling thread. 0: leave scheduling
+    alone. Never raises: not permitted -> a warning and normal scheduling. Returns what is in
+    effect, e.g. ``"SCHED_FIFO 50 (all threads)"`` or ``"normal"``."""
+    if priority <= 0:
+        return "normal"
+    tids = [0]
+    if whole_process:
+        try:  # imports may have started threads already (OpenBLAS's workers)
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:
+            log.warning("no /proc/self/task: SCHED_FIFO for the calling thread only")
     try:
-        return [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        return [0]
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # a thread that ended meanwhile
+                continue
+    except (OSError, AttributeError) as exc:  # PermissionError is an OSError
+        log.warning("SCHED_FIFO %d not permitted (%s): normal scheduling", priority, exc)
+        return "normal"
+    return f"SCHED_FIFO {priority}" + (" (all threads)" if whole_process else "")
 
 
 def apply_requested_scheduling(environ: Mapping[str, str]) -> str:
@@ -52,16 +69,7 @@ def apply_requested_scheduling(environ: Mapping[str, str]) -> str:
     except ValueError as exc:
         log.error("%s: normal scheduling", exc)
         return "normal"
-    if priority == 0:
-        return "normal"
-    try:
-        for tid in _threads():
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            except ProcessLookupError:  # a thread that ended meanwhile
-                continue
-    except (OSError, AttributeError) as exc:  # PermissionError is an OSError
-        log.warning("SCHED_FIFO %d not permitted (%s): normal scheduling", priority, exc)
-        return "normal"
-    log.info("SCHED_FIFO %d (threads started from now on inherit it)", priority)
-    return f"SCHED_FIFO {priority}"
+    effect = set_fifo(priority)
+    if effect != "normal":
+        log.info("%s (threads started from now on inherit it)", effect)
+    return effect

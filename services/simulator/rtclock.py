@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from screwrail.runtime.scheduling import set_fifo
+
 log = logging.getLogger(__name__)
 
 HIST_EDGES_US: tuple[int, ...] = (50, 100, 200, 300, 500, 800, 1000, 2000, 5000, 20000)
@@ -79,24 +81,7 @@ def set_realtime_priority(priority: int, whole_process: bool = False) -> str:
     0: leave scheduling alone. Never raises: without the permission (not root, no
     CAP_SYS_NICE, a container) it logs and keeps normal scheduling. Returns what is in
     effect, e.g. ``"SCHED_FIFO 50"`` or ``"normal"``."""
-    if priority <= 0:
-        return "normal"
-    tids = [0]
-    if whole_process:
-        try:
-            tids = [int(t) for t in os.listdir("/proc/self/task")]
-        except OSError:
-            log.warning("no /proc/self/task: SCHED_FIFO for the loop thread only")
-    try:
-        for tid in tids:
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            except ProcessLookupError:  # a thread that ended meanwhile
-                continue
-    except (OSError, AttributeError) as exc:  # PermissionError is an OSError
-        log.warning("SCHED_FIFO %d not permitted (%s): normal scheduling", priority, exc)
-        return "normal"
-    return f"SCHED_FIFO {priority}" + (" (all threads)" if whole_process else "")
+    return set_fifo(priority, whole_process)
 
 
 def set_nice(nice: int) -> str:
