@@ -5,6 +5,7 @@ S seconds of random jumping commands (the 60 s check of issue 5) and reports NaN
 velocity and workspace violations.
 
 Run: .venv/bin/python -m bench.control [--steps 3000] [--validate-seconds 60] [--modes N1 C4]
+     [--setpoint-period 20]
 """
 
 from __future__ import annotations
@@ -57,8 +58,12 @@ def _command(mode: str, T0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return T
 
 
-def run_mode(mode: str, steps: int, seed: int = 0) -> dict[str, object]:
-    """Closed loop for ``steps`` ms; times every controller step; checks bounds."""
+def run_mode(
+    mode: str, steps: int, seed: int = 0, setpoint_period: int | None = None
+) -> dict[str, object]:
+    """Closed loop for ``steps`` ms; times every controller step; checks bounds. A new
+    setpoint every ``setpoint_period`` steps (e.g. 20: the operator's 50 Hz), or after a
+    random 200–1000 steps when None."""
     load = os.getloadavg()[0]  # per mode: the machine is shared, the load moves
     scene, attached = _scene(mode)
     sim = Simulator(scene, DEFAULT, SimConfig(attached=attached, seed=seed))
@@ -76,7 +81,9 @@ def run_mode(mode: str, steps: int, seed: int = 0) -> dict[str, object]:
     for k in range(steps):
         if k >= next_jump:
             sp = ControlSetpoint(pose_des=_command(mode, T0, rng), constraint=line)
-            next_jump = k + int(rng.integers(200, 1000))
+            next_jump = k + (
+                setpoint_period if setpoint_period else int(rng.integers(200, 1000))
+            )
         sample = RobotSample(js.q, js.dq, wr)
         c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
         out = ctl.step(sample, sp, mode)
@@ -123,6 +130,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000, help="timed steps per mode")
     ap.add_argument("--validate-seconds", type=float, default=0.0,
                     help="also run every mode this long (random commands) and check bounds")
+    ap.add_argument("--setpoint-period", type=int, default=None,
+                    help="steps between setpoints (20 = 50 Hz; default random 200-1000)")
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES,
                     help="modes to run (default: all)")
     args = ap.parse_args()
@@ -136,7 +145,9 @@ def main() -> None:
             lambda: se3.dexp_dot(np.full(6, 0.2), np.full(6, 0.1))
         ),
         "aim_p99_us": 150.0,
-        "modes": {m: run_mode(m, args.steps) for m in args.modes},
+        "setpoint_period": args.setpoint_period,
+        "modes": {m: run_mode(m, args.steps, setpoint_period=args.setpoint_period)
+                  for m in args.modes},
     }
     if args.validate_seconds > 0:
         n = int(args.validate_seconds * 1000)
