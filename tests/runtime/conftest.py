@@ -7,7 +7,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -110,3 +110,22 @@ def procs(tmp_path: Path) -> Iterator[Processes]:
 def port() -> int:
     """A free loopback TCP port."""
     return free_port()
+
+
+WAIT_TIMEOUT = 60.0  # [s] bound of a `wait_for` on this loaded machine (never a timing assertion)
+Waiter = Callable[[Callable[[], bool], str], None]
+
+
+def wait_for(pred: Callable[[], bool], what: str) -> None:
+    """Poll `pred` every 20 ms until it holds; TimeoutError naming `what` after WAIT_TIMEOUT."""
+    deadline = time.monotonic() + WAIT_TIMEOUT
+    while not pred():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what}: not within {WAIT_TIMEOUT} s")
+        time.sleep(0.02)
+
+
+@pytest.fixture
+def wait() -> Waiter:
+    """`wait_for` for the tests of this folder."""
+    return wait_for

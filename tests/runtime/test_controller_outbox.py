@@ -11,7 +11,6 @@ assertion: waits are bounded by timeouts only.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -26,20 +25,6 @@ from services.controller.node import ControllerNode, ControllerNodeConfig
 R = "ctlbox"
 TIMEOUT = 60.0  # bound of every wait on this loaded machine (never a timing assertion)
 DT = 1e-3
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(pred: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + TIMEOUT
-    while not pred():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{what}: not within {TIMEOUT} s")
-        time.sleep(0.02)
 
 
 def state(seq: int, force_n: float) -> tuple[Wrench, JointState]:
@@ -73,8 +58,10 @@ class Receiver:
             return list(self.events)
 
 
-def test_haptic_warning_raised_while_the_router_is_down_arrives_after_its_restart() -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+def test_haptic_warning_raised_while_the_router_is_down_arrives_after_its_restart(
+    port: int, wait: Callable[[Callable[[], bool], str], None]
+) -> None:
+    endpoint = f"tcp/127.0.0.1:{port}"
     router = open_router([endpoint])
     nbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
     node = ControllerNode(
@@ -94,12 +81,12 @@ def test_haptic_warning_raised_while_the_router_is_down_arrives_after_its_restar
                 bus.publish(key_for(Wrench, R), w0)
                 bus.publish(key_for(JointState, R), js0)
                 time.sleep(0.1)
-            wait_for(lambda: len(rx.got()) >= 1, "the first haptic warning")
+            wait(lambda: len(rx.got()) >= 1, "the first haptic warning")
             first = rx.got()[0]
             assert first.kind == "haptic_warning" and first.source == "controller"
 
             router.close()  # the outage
-            wait_for(lambda: not list(nbus.session.info.routers_zid()),
+            wait(lambda: not list(nbus.session.info.routers_zid()),
                      "the controller's session losing the router")
             for k, f in ((1, 0.0), (2, 50.0)):  # the warning's falling, then rising edge
                 w, js = state(k, f)
@@ -111,7 +98,7 @@ def test_haptic_warning_raised_while_the_router_is_down_arrives_after_its_restar
             assert trip.seq not in {e.seq for e in rx.got()}  # lost: no router
 
             router = open_router([endpoint])
-            wait_for(lambda: trip.seq in {e.seq for e in rx.got()},
+            wait(lambda: trip.seq in {e.seq for e in rx.got()},
                      "the warning through the new router")
             got = [e for e in rx.got() if e.seq == trip.seq]
             assert all(e == trip for e in got), (got, trip)  # the same message, re-published

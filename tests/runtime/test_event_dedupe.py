@@ -3,7 +3,6 @@ EventDedupe): the pure rule, and the telemetry node over a real Zenoh router on 
 
 from __future__ import annotations
 
-import socket
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,20 +23,6 @@ TIMEOUT = 30.0  # bound of every wait (never a timing assertion)
 def event(seq: int, stamp: float, source: str = "simulator") -> SafetyEvent:
     return SafetyEvent(seq=seq, stamp=stamp, kind="watchdog_trip", source=source,
                        detail=f"trip {seq}", values={"steps": float(seq)})
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(pred: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + TIMEOUT
-    while not pred():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{what}: not within {TIMEOUT} s")
-        time.sleep(0.02)
 
 
 def test_dedupe_key_is_key_source_seq_and_stamp() -> None:
@@ -63,10 +48,12 @@ def test_dedupe_memory_is_bounded_to_the_last_capacity_keys() -> None:
         EventDedupe(capacity=0)
 
 
-def test_telemetry_over_zenoh_records_a_replayed_event_once(tmp_path: Path) -> None:
+def test_telemetry_over_zenoh_records_a_replayed_event_once(
+    tmp_path: Path, port: int, wait: Callable[[Callable[[], bool], str], None]
+) -> None:
     """Publish an event, the same event again (an outbox replay), a new one and a restarted
     publisher's seq 0: telemetry handles and logs 3, counts 1 duplicate."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{port}"
     router = open_router([endpoint])
     try:
         with ZenohBus.connect(endpoint) as sub_bus, ZenohBus.connect(endpoint) as pub_bus:
@@ -88,7 +75,7 @@ def test_telemetry_over_zenoh_records_a_replayed_event_once(tmp_path: Path) -> N
                 c = core.counts()
                 return c.handled.get("safety_event", 0) + c.duplicate_events
 
-            wait_for(lambda: arrived() >= len(sent), "the four events")
+            wait(lambda: arrived() >= len(sent), "the four events")
             counts = core.counts()
             dup = node.counters()["duplicate_events"]
             node.close_recording()
