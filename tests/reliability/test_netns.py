@@ -117,15 +117,7 @@ def test_stack_across_namespaces_link_cut_holds_and_recovers(
             obs.wait(lambda: bool(obs.states), START_TIMEOUT, "first state", procs.logs)
             en.until_ok(obs, START_TIMEOUT, on_fail=procs.logs)
             en.until_ok(obs, 60, run=300)  # across namespaces, running
-            trips = obs.n_events("watchdog_trip")
-            hosts.set_link("ctl", up=False)
-            obs.wait(lambda: obs.n_events("watchdog_trip") > trips, 60, "trip after the cut")
-            trip = [e for e in obs.events if e.kind == "watchdog_trip"][trips]
-            step_at_trip = round(trip.stamp / DT)
-            assert trip.values["steps_without_command"] == WATCHDOG_STEPS
-            obs.wait_steps(1000, 60, "held steps while the link is cut")
-            with obs.cond:  # every command that got through before the cut has arrived
-                last_answered = obs.last_cmd_answers
+            step_at_trip, last_answered = cut_until_trip(obs, en, hosts, procs)
             # the last fresh command answered a state <= last_answered and was applied at
             # most WATCHDOG_STEPS later; the trip follows WATCHDOG_STEPS after that
             assert last_answered < step_at_trip <= last_answered + 2 * WATCHDOG_STEPS + 1
@@ -142,3 +134,36 @@ def test_stack_across_namespaces_link_cut_holds_and_recovers(
                   f"trips {obs.n_events('watchdog_trip')}")
     finally:
         procs.stop_all()
+
+
+CUT_ATTEMPTS = 3
+
+
+def cut_until_trip(obs: Observer, en: Enabler, hosts: Hosts, procs: Processes) -> tuple[int, int]:
+    """Cut the controller's link and return (step of the trip it caused, last state answered).
+
+    The trip that the cut causes is the first one after the last command that got through.
+    A trip the OS caused just before the cut (a stall of the real-time loop) is not it: the
+    controller went on answering states until the cut. If such a trip left the stack in safe
+    hold when the link went down, the cut cannot trip it again; the link is restored, the
+    stack re-enabled and the cut repeated (bounded)."""
+    for attempt in range(CUT_ATTEMPTS):
+        trips_before = obs.n_events("watchdog_trip")
+        cut_step = obs.step()
+        hosts.set_link("ctl", up=False)
+        obs.wait(lambda n=trips_before, c=cut_step: obs.n_events("watchdog_trip") > n
+                 or obs.step() >= c + 1000, 60, "a trip or 1000 steps after the cut")
+        obs.wait_steps(1000, 60, "held steps while the link is cut")
+        with obs.cond:  # every command that got through before the cut has arrived
+            last_answered = obs.last_cmd_answers
+            trips = [e for e in obs.events if e.kind == "watchdog_trip"][trips_before:]
+        caused = [e for e in trips if round(e.stamp / DT) > last_answered]
+        if caused:
+            trip = caused[0]
+            assert trip.values["steps_without_command"] == WATCHDOG_STEPS
+            return round(trip.stamp / DT), last_answered
+        print(f"netns: attempt {attempt}: trips {[round(e.stamp / DT) for e in trips]} all "
+              f"before the last answered state {last_answered} (an OS stall); cut again")
+        hosts.set_link("ctl", up=True)
+        en.until_ok(obs, 90, on_fail=procs.logs)
+    raise AssertionError(f"no trip caused by the cut in {CUT_ATTEMPTS} attempts")
