@@ -50,9 +50,11 @@ __all__ = [
     "VELOCITY_LIMITS",
     "Payload",
     "RobotModel",
+    "VisualPrimitive",
     "mjcf_spec",
     "mjcf_xml",
     "pinocchio_model",
+    "visual_primitives",
 ]
 
 _DESC: ArmDescription = load_description()
@@ -98,6 +100,49 @@ def _set_inertial(body: mujoco.MjsBody, mass: float, com: Sequence[float], inert
         inertia[0, 2],
         inertia[1, 2],
     ]
+
+
+@dataclass(frozen=True)
+class VisualPrimitive:
+    """One primitive of the arm's geometry, in the frame of the Pinocchio frame ``frame``.
+
+    ``shape`` is ``capsule``, ``cylinder`` or ``sphere``; ``segment`` its axis (from, to) [m]
+    (both ends equal for a sphere); ``radius`` [m]; ``rgba`` in 0..1. The MJCF uses the same
+    primitives (`mjcf_spec`), so what a viewer draws is what MuJoCo collides with.
+    """
+
+    name: str
+    frame: str
+    shape: str
+    segment: tuple[tuple[float, float, float], tuple[float, float, float]]
+    radius: float
+    rgba: tuple[float, float, float, float]
+
+
+_GREY_RGBA = (0.75, 0.75, 0.78, 1.0)
+_BLUE_RGBA = (0.25, 0.45, 0.85, 1.0)
+_HOUSING_RGBA = (0.2, 0.2, 0.2, 1.0)
+_TOOL_RGBA = (0.9, 0.5, 0.1, 1.0)
+
+
+def _shape(spec: BodySpec) -> str:
+    a, b = np.array(spec.segment[0]), np.array(spec.segment[1])
+    if np.linalg.norm(b - a) < 1e-6:
+        return "sphere"
+    return "cylinder" if spec.name in ("ft_housing", "tool") else "capsule"
+
+
+def visual_primitives() -> tuple[VisualPrimitive, ...]:
+    """The arm's geometry: a primitive per link (frame ``link0..link6``), the F/T housing
+    and the tool (frame ``ft_sensor``); colours as in the MJCF."""
+    d = _DESC
+    out = [VisualPrimitive(body.name, body.name, _shape(body), body.segment, body.radius,
+                           _GREY_RGBA if k == 0 or k % 2 else _BLUE_RGBA)
+           for k, body in enumerate(d.links)]
+    for body, rgba in ((d.ft_housing, _HOUSING_RGBA), (d.tool, _TOOL_RGBA)):
+        out.append(VisualPrimitive(body.name, "ft_sensor", _shape(body), body.segment,
+                                   body.radius, rgba))
+    return tuple(out)
 
 
 def _add_geom(body: mujoco.MjsBody, spec: BodySpec, rgba: Sequence[float]) -> None:

@@ -7,6 +7,11 @@ import rerun.blueprint as rrb
 from services.telemetry import paths
 from services.telemetry.config import DEFAULT_CONFIG, TelemetryConfig
 
+SCENE_TARGET = (0.45, 0.0, 0.3)
+"""[m] Where the 3-D view looks at first: the task region in front of the arm (base frame)."""
+SCENE_EYE = (1.7, -1.3, 1.1)
+"""[m] Where the 3-D view's camera starts: the whole arm and its task in view."""
+
 
 def _plus(*entity_paths: str) -> list[str]:
     return [f"+ /{p}" for p in entity_paths]
@@ -23,10 +28,12 @@ def default_blueprint(config: TelemetryConfig = DEFAULT_CONFIG) -> rrb.Blueprint
         name="scene (base frame)",
         origin="/",
         contents=_plus(
-            paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
-            paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.SIM_TCP,
+            f"{paths.ARM}/**", paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND,
+            paths.SETPOINT, paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.SIM_TCP,
         ),
         time_ranges=[trail],
+        eye_controls=rrb.EyeControls3D(position=SCENE_EYE, look_target=SCENE_TARGET,
+                                       eye_up=(0.0, 0.0, 1.0)),
     )
     plots = rrb.Vertical(
         rrb.TimeSeriesView(name="deviation from the constraint [mm]", origin="/",

@@ -39,6 +39,7 @@ from schemas import (
 from screwrail.runtime.event_outbox import EventDedupe
 from services.metrics import track_closest_alphas
 from services.telemetry import paths
+from services.telemetry.arm import ArmDrawing
 from services.telemetry.config import DEFAULT_CONFIG, TelemetryConfig
 
 log = logging.getLogger(__name__)
@@ -49,6 +50,15 @@ _GREY = (150, 150, 150)
 _ORANGE = (255, 150, 0)
 _RED = (230, 40, 40)
 _PURPLE = (170, 90, 220)
+_CYAN = (40, 190, 220)
+
+# Marker sizes in UI points (negative radii in Rerun): the same on screen at any zoom, so a
+# trail of commands never hides the arm or the path when the camera is close.
+_TRAIL_UI = -2.0
+_COMMAND_UI = -4.0
+_SETPOINT_UI = -3.0
+_TRUTH_UI = -1.5
+_LINE_UI = -1.5
 
 _SAFETY_LEVEL: Mapping[str, rr.TextLogLevel] = {
     "haptic_warning": rr.TextLogLevel.WARN,
@@ -218,6 +228,7 @@ class Telemetry:
         self._seen: Counter[str] = Counter()  # per decimated stream (by key)
         self._t_first: float | None = None
         self._last_stamp = 0.0
+        self._arm = ArmDrawing()
         self._last_status: str | None = None
         self._state_rx = _AnswerClock(config.answer_window)
         self._command_rx = _AnswerClock(config.answer_window)
@@ -302,15 +313,18 @@ class Telemetry:
         """Styling logged once (static): frame convention, colours, radii, series names."""
         s = self.stream
         s.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        s.log(paths.TCP_ACTUAL, rr.Points3D.from_fields(radii=0.003, colors=_BLUE), static=True)
+        s.log(paths.TCP_ACTUAL, rr.Points3D.from_fields(radii=_TRAIL_UI, colors=_BLUE),
+              static=True)
         s.log(paths.TCP_FRAME, rr.TransformAxes3D(0.05), static=True)
-        s.log(paths.OPERATOR_COMMAND, rr.Points3D.from_fields(radii=0.004), static=True)
-        s.log(paths.SETPOINT, rr.Points3D.from_fields(radii=0.004), static=True)
-        s.log(paths.SIM_TCP, rr.Points3D.from_fields(radii=0.002, colors=_PURPLE), static=True)
-        s.log(paths.CONSTRAINT_PATH, rr.LineStrips3D.from_fields(radii=0.002, colors=_RED),
+        s.log(paths.OPERATOR_COMMAND, rr.Points3D.from_fields(radii=_COMMAND_UI), static=True)
+        s.log(paths.SETPOINT, rr.Points3D.from_fields(radii=_SETPOINT_UI), static=True)
+        s.log(paths.SIM_TCP, rr.Points3D.from_fields(radii=_TRUTH_UI, colors=_PURPLE),
               static=True)
-        s.log(paths.CONSTRAINT_AXIS, rr.Arrows3D.from_fields(radii=0.004, colors=_RED),
+        s.log(paths.CONSTRAINT_PATH, rr.LineStrips3D.from_fields(radii=_LINE_UI, colors=_RED),
               static=True)
+        s.log(paths.CONSTRAINT_AXIS, rr.Arrows3D.from_fields(radii=_LINE_UI, colors=_RED),
+              static=True)
+        self._arm.log_static(s)
         series = {
             paths.JOINT_Q: _JOINT_NAMES,
             paths.JOINT_TAU_MEASURED: _JOINT_NAMES,
@@ -345,6 +359,7 @@ class Telemetry:
         self._at(msg.stamp, receive_time)
         self.stream.log(paths.JOINT_Q, rr.Scalars(msg.q))
         self.stream.log(paths.JOINT_TAU_MEASURED, rr.Scalars(msg.tau_measured))
+        self._arm.log_pose(self.stream, msg.q)
         self._logged[msg.type] += 1
 
     def log_wrench(self, msg: Wrench, receive_time: float, key: str = "") -> None:
@@ -414,7 +429,7 @@ class Telemetry:
         """Projected setpoint position (orange when constrained), alpha, command latency."""
         self._at(msg.stamp, receive_time)
         self.stream.log(paths.SETPOINT, rr.Points3D(
-            [_position(msg.pose_des)], colors=_ORANGE if msg.constrained else _GREY))
+            [_position(msg.pose_des)], colors=_ORANGE if msg.constrained else _CYAN))
         if msg.constrained:
             self.stream.log(paths.SETPOINT_ALPHA, rr.Scalars(msg.alpha))
         self._answer(self._command_rx, msg.answers_command_seq, receive_time,

@@ -11,6 +11,7 @@ RECEIVE_TIME = "receive_time"
 """Timeline from the caller's receive time [s], relative to the first message handled."""
 
 # robot (simulator / driver and controller)
+ARM = "robot/arm"  # robot/arm/<frame>: Transform3D per joint state; static primitives below
 TCP_ACTUAL = "robot/tcp/actual"  # Points3D, one per decimated TcpState: the trail
 TCP_FRAME = "robot/tcp/frame"  # Transform3D + axes: latest TCP orientation
 TCP_SPEED = "robot/tcp/speed_m_s"  # Scalars |v|

@@ -447,3 +447,26 @@ def test_node_counters_are_batched_into_few_chunks(tmp_path: Path) -> None:
     assert col.times.tolist() == [0.0] * 10  # wall-clock stamps kept off sim_time
     received = scalars(chunks, f"{paths.STATS}/controller/bus.received")
     assert received.values == [100.0 * i for i in range(10)]
+
+
+def test_the_arm_is_drawn_where_the_robot_model_puts_it(recording: tuple[Path, Telemetry, list[
+        tuple[str, Message, float]]]) -> None:
+    """Every link's primitive is stored once (static) under robot/arm/<frame>; each logged
+    joint state moves the frames to the poses of an independent FK evaluation (the robot
+    model's `fk` per frame), to float32 resolution."""
+    from robots import indy7
+
+    path, _, messages = recording
+    _, chunks = read(path)
+    static = {c.entity_path for c in chunks if c.is_static}
+    prims = indy7.visual_primitives()
+    assert {f"/{paths.ARM}/{p.frame}/{p.name}" for p in prims} <= static
+    states = [m for _, m, _ in messages if isinstance(m, JointState)]
+    model = indy7.RobotModel()
+    for frame in ("link0", "link3", "link6", "ft_sensor"):
+        col = column(chunks, f"{paths.ARM}/{frame}", "Transform3D:translation")
+        assert len(col.times) >= 2
+        for t, translation in zip(col.times[:3], col.values[:3], strict=False):
+            q = next(s.q for s in states if abs(s.stamp - t) < 1e-9)
+            expected = model.fk(np.array(q), frame)[:3, 3]
+            assert np.allclose(np.array(translation, dtype=float), expected, atol=F32), frame
