@@ -1,8 +1,8 @@
 """µs per controller step for every mode (p50, p99, max; wall and thread CPU time) in a
 closed loop with the simulator core, with same-run baselines (one pin.computeAllTerms call,
 one se3.dexp_dot call), as JSON. With ``--validate-seconds S`` it also runs every mode for
-S seconds of random jumping commands (the 60 s check of issue 5) and reports NaNs, torque,
-velocity and workspace violations.
+S seconds of random jumping commands (the 60 s-per-mode robustness check) and reports NaNs,
+torque, velocity and workspace violations.
 
 Run: .venv/bin/python -m bench.control [--steps 3000] [--validate-seconds 60] [--modes N1 C4]
      [--setpoint-period 20]

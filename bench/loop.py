@@ -31,7 +31,7 @@ exceeded the period).
 and so does the bare timer loop; ``--rt-services``: these services too (started by this
 bench, not by `screwrail up`), and then this observer and the ping-pong floors as well;
 ``--nice N``: the simulator and the bare loop at nice N instead (normal scheduling).
-Prints one JSON object (times in ms; histograms in µs buckets). Aims (issue 9): stack
+Prints one JSON object (times in ms; histograms in µs buckets). Aims: stack
 round-trip p50 <= 1.5x the Zenoh ping-pong's; deadline-miss rate <= 1.5x the bare loop's.
 """
 

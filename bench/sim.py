@@ -43,7 +43,7 @@ def _rtf(fn, steps: int, dt: float) -> float:  # type: ignore[no-untyped-def]
 def _message_builder(sim: Simulator, tau: np.ndarray):  # type: ignore[no-untyped-def]
     try:
         from schemas.robot import JointState, Wrench
-    except ImportError as exc:  # schemas is another helper's package
+    except ImportError as exc:  # the message layer is optional for this bench
         return None, f"schemas not importable: {exc}"
     probe = sim.step(tau)
     try:

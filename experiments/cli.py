@@ -1,7 +1,7 @@
 """`screwrail experiment table1|free-motion|interaction|all [--out DIR] [--seed N]`.
 
-Also `python -m experiments.cli ...` (same arguments). The lead wires `register` into
-screwrail/cli.py (COMMAND_MODULES: "experiments.cli").
+Also `python -m experiments.cli ...` (same arguments). `register` adds the sub-command to
+the `screwrail` CLI (screwrail/cli.py, COMMAND_MODULES).
 """
 
 from __future__ import annotations

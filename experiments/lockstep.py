@@ -1,4 +1,4 @@
-"""Clock 1 of ARCHITECTURE.md: every core composed in one process, lock-step, on simulated time.
+"""Clock 1 (docs/architecture.md): every core composed in one process, lock-step, on simulated time.
 
 The one in-process composition: the experiments run it with direct edges, the parity
 reference of the distributed stack (`screwrail.runtime.inprocess`) with the wire's edge

@@ -5,7 +5,7 @@ operator means exactly the constraint the plant realises. Its direction is the f
 demonstration range (``Scene.demo_range``: the drawer is pulled toward the robot, the door
 opened toward the robot, the valve turned by half a turn), so the task axis is the fixture
 axis oriented along the demonstrated motion; the identifier orients its line the same way
-(ARCHITECTURE.md, "Sign of l").
+(docs/architecture.md, "Sign of l").
 
 Ground truth: the path {exp(theta S) T_start} of the fixture's screw with the realised pitch
 (MuJoCo's soft helical coupling realises a pitch slightly different from the commanded one;

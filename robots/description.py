@@ -1,7 +1,7 @@
 """One Python description of an Indy7-class arm: the source of the MJCF and the Pinocchio model.
 
-Kinematics, masses and inertias come from ``robots/data/indy7.json`` (a copy of the public
-figures in ``shared/data/indy7.json``). What the source does not give is chosen here, once:
+Kinematics, masses and inertias come from ``robots/data/indy7.json`` (the public
+figures of the Indy7 data sheet). What the source does not give is chosen here, once:
 
 - **Centres of mass.** The source gives none. Each link's geometry is a capsule from the link
   frame's origin to the next joint's origin (link6: to the flange), and its COM is placed at the

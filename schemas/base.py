@@ -1,6 +1,6 @@
 """Shared building blocks: the message header, vector types and the `Pose` sub-model.
 
-Conventions (ARCHITECTURE.md): SI units; twists (v, ω); wrenches (f, n); quaternions
+Conventions (docs/architecture.md): SI units; twists (v, ω); wrenches (f, n); quaternions
 (x, y, z, w). Every float on the wire is finite (NaN/Inf are rejected by `allow_inf_nan`).
 """
 

@@ -1,7 +1,7 @@
 """Constraint messages: the identified constraint line and the reshaped setpoint.
 
 λ = log(T0⁻¹ T) are exponential coordinates (v, ω) [m, rad] in the T0 body frame; T0 is on
-the wire with every line, since l and λ̄ mean nothing without it (ARCHITECTURE.md).
+the wire with every line, since l and λ̄ mean nothing without it (docs/architecture.md).
 """
 
 from __future__ import annotations

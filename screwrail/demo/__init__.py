@@ -1,4 +1,4 @@
-"""`screwrail demo`: the issue-7 demo (see screwrail/demo/run.py and docs/demo.md).
+"""`screwrail demo`: the main demonstration (see screwrail/demo/run.py and docs/demo.md).
 
     screwrail demo [--out DIR] [--clock lockstep|realtime] [--seed N] [--quick] [--verbose]
 

@@ -1,5 +1,6 @@
-"""The demo's operator in real time (`--clock realtime`): the operator-bridge helper's
-50 Hz streaming client records; a 50 Hz wall-clock player replays the same frames."""
+"""The demo's operator in real time (`--clock realtime`): the operator bridge's
+50 Hz streaming client (services/operator_bridge/emulated_client.py) records; a 50 Hz
+wall-clock player replays the same frames."""
 
 from __future__ import annotations
 

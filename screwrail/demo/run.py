@@ -1,4 +1,4 @@
-"""The demo (issue 7): identify the attached door once, then one careless stream under C3 and C4.
+"""The demo: identify the attached door once, then one careless stream under C3 and C4.
 
 Phases, each a fresh `screwrail up` stack (paced lock-step by default), the orchestrator a
 Zenoh client of its router and the operator-protocol client of its bridge (the stack runs

@@ -19,7 +19,7 @@ the router likewise (``screwrail run router --zenoh-config router.json5``). Opti
 (server-authenticated or mutual) is added to the same files (`TlsFiles`). docs/security.md
 says how to deploy them.
 
-CLI (module ``screwrail.runtime.access_control``, to be wired into screwrail/cli.py):
+CLI (also ``python -m screwrail.runtime.access_control``):
 ``screwrail acl DIR [--robot R] [--services ...] [--tls-ca CA --tls-cert C --tls-key K]``.
 """
 
@@ -215,7 +215,7 @@ def register(subparsers: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m screwrail.runtime.access_control DIR ...`` (until `screwrail acl` is wired)."""
+    """``python -m screwrail.runtime.access_control DIR ...``: the same as `screwrail acl`."""
     parser = argparse.ArgumentParser(prog="screwrail acl", description=__doc__.split("\n")[0])
     add_arguments(parser)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")

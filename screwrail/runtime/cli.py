@@ -1,6 +1,6 @@
 """`screwrail run <service>` and `screwrail up`: the runtime's command group.
 
-Wire into screwrail/cli.py with the module name ``screwrail.runtime.cli``; until then::
+Part of the `screwrail` CLI (screwrail/cli.py); also runnable on its own::
 
     python -m screwrail.runtime.cli run router
     python -m screwrail.runtime.cli up --duration 5

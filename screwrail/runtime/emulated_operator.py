@@ -9,8 +9,8 @@ A lost connection (bridge restarted, or it dropped us) is retried with backoff
 (`BACKOFF_S`) and streaming goes on with the same operator core: lock-step at the bridge's
 next clock line, real time at the tick the wall clock has reached (`_Streamer`).
 
-The operator core, its profiles and the device-frame inverse mapping are the operator-bridge
-helper's (services/operator_bridge/emulated_*.py); this is only the lock-step adapter.
+The operator core, its profiles and the device-frame inverse mapping live in the operator
+bridge (services/operator_bridge/emulated_*.py); this is only the lock-step adapter.
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@
 Free motion (IV-B): N1 task PD, N2 PD + VF, N3 Lie control + projection, N4 N3 + bounded
 energy flow. Interaction (IV-C): C1 conventional admittance (Λ = I, τ_fb = 0), C2 C1 + VF,
 C3 modified admittance (bounded flow), C4 proposed (C3 + projection + Lie control).
-Our reading (notes/admittance-structure.md): every configuration runs the same nominal
-robot + NRIC structure; N1–N3 and C1–C2 use Λ = I, N4, C3, C4 the bound c. "IDENT" is the
-identification run of IV-A: modified admittance (C3's structure) with eq. 24's gains.
+Our reading (docs/architecture.md, "Admittance structure"): every configuration runs the
+same nominal robot + NRIC structure; N1–N3 and C1–C2 use Λ = I, N4, C3, C4 the bound c.
+"IDENT" is the identification run of IV-A: modified admittance (C3's structure) with eq. 24's gains.
 
 Gains: eq. 25 for the task PD and VF (N1, N2 and, "the same as in the previous experiment",
 C1–C3); eq. 26 for the Lie controller (N3, N4, C4); c = (10, 10, 8, 6, 5, 3) Nm.

@@ -1,6 +1,6 @@
 """The controller core: one call per 1 kHz real-robot sample -> torque + status + TCP state.
 
-Per step (notes/admittance-structure.md, paper Fig. 3):
+Per step (docs/architecture.md, "Admittance structure"; paper Fig. 3):
  1. seed the nominal robot from the real one if needed (start, restart, leaving hold);
  2. nominal-model terms at (q_n, q̇_n);
  3. τ_c = motion law (eq. 4 or eqs. 17–23) [+ VF] + joint guard, on the nominal state;

@@ -1,6 +1,6 @@
 r"""NRIC auxiliary torque (eq. 5) and the bounded bidirectional energy flow (eq. 6).
 
-Structure (notes/admittance-structure.md):
+Structure (docs/architecture.md, "Admittance structure"):
 
     nominal:  M(q_n) q̈_n + C q̇_n + g = τ_c + J_ftᵀ F_ext + τ_fb
     real:     τ_real = τ_c + Λτ_a

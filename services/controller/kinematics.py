@@ -1,6 +1,6 @@
 """Nominal-model terms for the control laws, from one Pinocchio model (robots.indy7).
 
-Conventions (ARCHITECTURE.md): J is the LOCAL (body) Jacobian of the frame, rows (v, ω) in the
+Conventions (docs/architecture.md): J is the LOCAL (body) Jacobian of the frame, rows (v, ω) in the
 frame's own axes; J̇q̇ is Pinocchio's LOCAL spatial acceleration with q̈ = 0
 (`getFrameAcceleration(..., LOCAL)`), i.e. d/dt(J q̇) at q̈ = 0 — the derivative of the body
 twist's components, NOT the classical acceleration. tests/controller checks both against

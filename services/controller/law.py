@@ -8,7 +8,7 @@ from services.controller.records import ControlSetpoint, LawOutput, ModelTerms
 
 
 class ControlLaw(Protocol):
-    """A motion law evaluated on the NOMINAL robot's state (τ_c of notes/admittance-structure).
+    """A motion law evaluated on the NOMINAL robot's state (τ_c of docs/architecture.md).
 
     Laws may keep small internal state (e.g. the virtual fixture's tracked path parameter);
     ``reset`` clears it. ``dt`` [s] is the control period.

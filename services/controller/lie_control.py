@@ -18,7 +18,7 @@ Differences from the paper, stated: (1) the error λ_des − λ_cur is clipped t
 norm in the ρ metric, scaling the vector (direction kept), so a jumping command along the
 line gives a bounded acceleration that still points along the line (a clipped error of two
 points of the line is still along the line); (2) T_cur is the NOMINAL robot's tcp pose (the
-law runs on the nominal robot of the admittance structure, notes/admittance-structure.md).
+law runs on the nominal robot of the admittance structure, docs/architecture.md).
 Setpoint source: λ_des from the setpoint; if the configuration projects and the setpoint
 carries a constraint that is not yet applied, λ_des = P λ_cmd + (I − P) λ̄ (eq. 15) via the
 one path function; with no T0 at all, T0 = T_des and λ_des = 0.

@@ -1,4 +1,4 @@
-"""metrics: the experiment metrics, defined once (notes/admittance-structure.md, "Metrics").
+"""metrics: the experiment metrics, defined once (docs/architecture.md, "Metrics").
 
 Used by experiments, telemetry and tests alike:
 - deviation of the TCP position from a constraint path [mm] (ground truth and identified);

@@ -1,7 +1,8 @@
 """Constraint paths from ground-truth screws, and deviation of a TCP trajectory from a path.
 
 Both the fixture's ground truth and an identified estimate are `se3.ConstraintLine`s, so the
-one path function and its bracketed closest-point search serve both (ARCHITECTURE.md).
+one path function and its bracketed closest-point search serve both (docs/architecture.md,
+"One path function").
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ Modes of the output (`ReshapedSetpoint` flags):
   mode switches or commands resume, it is not on the line yet (on_line False); after a
   re-anchor it moves along the line (on_line True, alpha not yet the command's).
 
-Branch of log (ARCHITECTURE.md): lam_cmd = log(T0^-1 T_cmd) is taken relative to the anchor
+Branch of log (docs/architecture.md): lam_cmd = log(T0^-1 T_cmd) is taken relative to the anchor
 in force. Whenever the projected path point's rotation from the anchor passes
 `reanchor_angle`, the anchor moves to that point (ConstraintLine.reanchored) and the path
 parameter offset accumulates, so `alpha` is continuous over any number of turns while every

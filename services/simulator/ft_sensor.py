@@ -1,6 +1,6 @@
 """Wrist F/T sensor: MuJoCo's raw reading -> the wrench our convention puts on the wire.
 
-Convention (ARCHITECTURE.md): the wrench (f, n) the ENVIRONMENT exerts on the TOOL, at the
+Convention (docs/architecture.md): the wrench (f, n) the ENVIRONMENT exerts on the TOOL, at the
 sensor origin, in the sensor frame, bias- and tool-weight-compensated. MuJoCo's force/torque
 sensors on the site ``ft_sensor`` report the wrench the parent (sensor housing) exerts on the
 child subtree (tool + payload), in the site frame, weight included. In static equilibrium

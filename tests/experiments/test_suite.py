@@ -74,7 +74,7 @@ def test_projection_beats_task_pd_in_free_motion(suite: SuiteResult) -> None:
 
 
 def test_cli_registers_the_experiment_command() -> None:
-    """`screwrail experiment ...` parses to the handler (the lead wires `register` in)."""
+    """`screwrail experiment ...` parses to the handler that `register` installs."""
     import argparse
 
     from experiments.cli import handle, register

@@ -136,10 +136,10 @@ def _at_arm(obs: Observer, row: PoseRow) -> float:
 
 
 @pytest.mark.xfail(
-    reason="open gap (session 2): on this 2-core machine the module's real-time stack re-trips "
-    "its 20-step watchdog ~0.1 s after each re-enable (6 trips in 30 s, idle, 14:55 UTC), so "
-    "the operator often never engages before the test's wait ends; failed 4 of 4 runs at "
-    "14:50-14:58 incl. at its own commit 2a01568 (passed at 14:10). The clutch drop and "
+    reason="open gap: on a 2-core machine the module's real-time stack re-trips its 20-step "
+    "watchdog ~0.1 s after each re-enable (measured idle: 6 trips in 30 s), so the operator "
+    "often never engages before the test's wait ends (failed 4 of 4 consecutive runs, "
+    "passed once before them). The clutch drop and "
     "re-engagement are also checked by test_faults' controller-kill test.",
     strict=False,
 )

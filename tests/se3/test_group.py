@@ -94,7 +94,7 @@ def test_dexp_equals_series_and_pinocchio(xi: np.ndarray) -> None:
     for D in both_paths(se3.dexp, xi):
         assert np.all(np.isfinite(D))
         np.testing.assert_allclose(D, series_dexp(xi), atol=1e-12)
-    # ARCHITECTURE.md: pin.Jexp6(x) = dexp_{-x}, pin.Jlog6(exp x) = dexp_{-x}^{-1}; Pinocchio
+    # docs/architecture.md: pin.Jexp6(x) = dexp_{-x}, pin.Jlog6(exp x) = dexp_{-x}^{-1}; Pinocchio
     # 4.1 loses accuracy below ~0.05 rad (see se3.group.PIN_JACOBIAN_MIN_ANGLE).
     angle = np.linalg.norm(xi[3:])
     if angle >= 0.05:
