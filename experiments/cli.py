@@ -1,7 +1,11 @@
-"""`screwrail experiment table1|free-motion|interaction|all [--out DIR] [--seed N]`.
+"""`screwrail experiment table1|free-motion|interaction|all`: the paper's section IV, simulated.
 
-Also `python -m experiments.cli ...` (same arguments). `register` adds the sub-command to
-the `screwrail` CLI (screwrail/cli.py, COMMAND_MODULES).
+table1 identifies the eight constraints of Table I; free-motion runs N1-N4 on the detached
+door (Figs. 8, 9); interaction runs C1-C4 attached to a drawer, a door and a valve (Fig. 10);
+all runs the three. Every run is one process per worker on simulated time, deterministic
+from --seed; --out gets report.md, JSON metrics, the figures, and per run a Rerun recording,
+a CSV and the command stream (docs/experiments.md). `python -m experiments.cli ...` takes
+the same arguments.
 """
 
 from __future__ import annotations

@@ -1,4 +1,10 @@
-"""`screwrail demo`: the main demonstration (see screwrail/demo/run.py and docs/demo.md).
+"""`screwrail demo`: the distributed stack identifies an attached door, then C4 vs C3.
+
+Three fresh `screwrail up` stacks on the door of Table I (r = 30 cm): a careful operator
+demonstrates the door and the identifier fits it; a careless operator then opens it under
+C4 (projection + Lie group control) with that constraint, and the same recorded stream is
+replayed under C3. The summary compares the identified and true screw and the contact
+forces (docs/demo.md).
 
     screwrail demo [--out DIR] [--clock lockstep|realtime] [--seed N] [--quick] [--verbose]
 
