@@ -155,14 +155,22 @@ def test_turning_beyond_half_a_turn_along_the_path(
 ) -> None:
     outs, alphas_true, cmds = _turn(turning_line, degrees, off_path=False)
     reanchor = ReshaperConfig().reanchor_angle
+    speed = float(np.linalg.norm(turning_line.line[3:]))  # rad per unit alpha
     for out, a, T_cmd in zip(outs, alphas_true, cmds, strict=True):
         assert not out.blending and out.mode is Mode.CONSTRAINED
         np.testing.assert_allclose(out.T_des, T_cmd, atol=1e-9)  # on-path command kept
         assert out.alpha == pytest.approx(a, abs=1e-9)  # continuous over the turns
         assert np.linalg.norm(out.lambda_des[3:]) <= reanchor + 1e-9  # principal branch
-        assert np.linalg.norm(out.lambda_des[3:]) == pytest.approx(
-            float(turning_line.rotation_at(out.alpha_local)) if out.line is turning_line
-            else np.linalg.norm(out.lambda_des[3:]))
+        # The rotation in lambda_des is the turn from the anchor in use to the command,
+        # recomputed here from the rotation matrices (trace formula) and from the turn the
+        # test drove: on this line (lam_bar = 0) the anchor sits at the path point
+        # alpha - alpha_local, so the angle is |alpha_local| * speed, re-anchored or not.
+        R_rel = out.T0[:3, :3].T @ T_cmd[:3, :3]
+        angle = float(np.arccos(np.clip((np.trace(R_rel) - 1.0) / 2.0, -1.0, 1.0)))
+        assert np.linalg.norm(out.lambda_des[3:]) == pytest.approx(angle, abs=1e-7)
+        assert angle == pytest.approx(abs(out.alpha_local) * speed, abs=1e-7)
+        np.testing.assert_allclose(out.T0, turning_line.pose_at(out.alpha - out.alpha_local),
+                                   atol=1e-9)
     for a, b in zip(outs, outs[1:], strict=False):  # velocity on the line, also at re-anchors
         assert b.line is not None
         np.testing.assert_allclose(b.lambda_dot_des, (b.alpha - a.alpha) / DT * b.line.line,
@@ -171,7 +179,6 @@ def test_turning_beyond_half_a_turn_along_the_path(
     assert anchors >= int(degrees // np.rad2deg(reanchor))
     # The naive projection on the original anchor flips branch: this test can fail.
     naive = float(turning_line.alpha_of(turning_line.lambda_of_pose(cmds[-1])))
-    speed = float(np.linalg.norm(turning_line.line[3:]))
     assert abs(naive - alphas_true[-1]) * speed > np.pi / 2  # e.g. 200 -> -160 degrees
 
 
