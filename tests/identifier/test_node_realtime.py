@@ -110,18 +110,20 @@ class Rig:
 
 @pytest.fixture
 def rig_factory() -> Iterator[Callable[..., Rig]]:
-    """`make(**node_kwargs)` -> an identifier node (real time) behind an in-process router,
+    """`make(sample_every, ...)` -> an identifier node (real time) behind an in-process router,
     and a test session subscribed to its estimates."""
     cleanup: list[Callable[[], None]] = []
 
-    def make(**kw: int) -> Rig:
+    def make(sample_every: int, refit_every: int = 0, max_samples: int = 20000) -> Rig:
         endpoint = f"tcp/127.0.0.1:{_free_port()}"
         router = open_router([endpoint])
         cleanup.append(router.close)
         nbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
         cleanup.append(nbus.close)
         node = IdentifierNode(NodeConfig("identifier", robot=R, connect=(endpoint,),
-                                         clock="realtime", stats_period_s=0.5), nbus, **kw)
+                                         clock="realtime", stats_period_s=0.5), nbus,
+                              sample_every=sample_every, refit_every=refit_every,
+                              max_samples=max_samples)
         th = threading.Thread(target=node.run, name="identifier-under-test", daemon=True)
         th.start()
 
