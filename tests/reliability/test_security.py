@@ -35,6 +35,12 @@ from screwrail.bus import ZenohBus, ZenohSettings
 from screwrail.runtime.access_control import TlsFiles, client_config, write_deployment
 
 START_TIMEOUT = 150.0
+ROUND = 10**6
+"""seq stride of one publication round (the per-round seq stays below it)."""
+ROGUE = 10**6
+"""seq offset of the rogue session's commands in the TLS test."""
+CONTROL_ROUNDS = 10
+"""The controller's commands that must arrive in the TLS test (the positive control)."""
 
 
 def _message_for(key: str, cls: type[s.Message], seq: int) -> s.Message:
@@ -56,6 +62,7 @@ def _router(procs: Processes, config: Path | None, port: int,
     return ep
 
 
+@pytest.mark.slow
 def test_access_control_lets_only_the_tables_publishers_publish(
     procs: Processes, zport: int, tmp_path: Path
 ) -> None:
@@ -86,23 +93,38 @@ def test_access_control_lets_only_the_tables_publishers_publish(
                 buses[svc].publish(key, s.NodeStats(seq=probe + j, stamp=0.0, service=svc,
                                                     counters={}))
                 time.sleep(0.1)
-        expected: set[tuple[str, int]] = set()
-        for i, (key, cls) in enumerate(keys):
-            allowed = resolve(key).publishers
-            for j, svc in enumerate(SERVICES):
-                seq = 1000 * i + j
-                buses[svc].publish(key, _message_for(key, cls, seq))
-                if svc in allowed:
-                    expected.add((key, seq))
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
+        # Rounds of every (key, publisher) pair, until every allowed pair of a round after
+        # the first has arrived: each denied pair of the earlier rounds was published before
+        # that, on the same key (same priority and path), so had it got through it would have
+        # arrived too. seq = ROUND * round + 1000 * key index + publisher index.
+        allowed_pairs = {(key, j) for key, _ in keys for j, svc in enumerate(SERVICES)
+                         if svc in resolve(key).publishers}
+
+        def arrived_in(rnd: int) -> set[tuple[str, int]]:
             with lock:
-                if expected <= got:
-                    break
-            time.sleep(0.1)
-        time.sleep(1.0)  # anything denied would have arrived by now too
+                return {(key, seq % 1000) for key, seq in got if seq // ROUND == rnd}
+
+        published = 0
+        deadline = time.monotonic() + 60
+        while True:
+            for i, (key, cls) in enumerate(keys):
+                for j, svc in enumerate(SERVICES):
+                    buses[svc].publish(key, _message_for(key, cls, ROUND * published
+                                                         + 1000 * i + j))
+            published += 1
+            if published >= 2 and any(allowed_pairs <= arrived_in(r)
+                                      for r in range(1, published)):
+                break
+            assert time.monotonic() < deadline, (
+                f"after {published} rounds no later round arrived whole; missing "
+                f"{sorted(allowed_pairs - arrived_in(published - 1))[:5]}")
+            time.sleep(0.2)
         with lock:
-            received = {(key, seq) for key, seq in got if seq < probe}
+            received = {(key, seq % ROUND) for key, seq in got if seq < probe}
+            rounds = {seq // ROUND for key, seq in got if seq < probe}
+        expected = {(key, 1000 * i + j) for i, (key, _) in enumerate(keys)
+                    for j in range(len(SERVICES)) if (key, j) in allowed_pairs}
+        assert rounds <= set(range(published))
         assert expected - received == set(), "allowed publications were dropped"
         assert received - expected == set(), "denied publications got through"
         torque = {seq % 1000 for key, seq in received if key.endswith("/cmd/torque")}
@@ -120,6 +142,7 @@ def test_access_control_lets_only_the_tables_publishers_publish(
             ZenohBus(ZenohSettings(connect=(ep,), config_file=bad, connect_timeout_s=2.0))
 
 
+@pytest.mark.slow
 def test_rogue_torque_commands_never_reach_the_simulator(
     procs: Processes, zport: int, tmp_path: Path
 ) -> None:
@@ -155,7 +178,8 @@ def test_rogue_torque_commands_never_reach_the_simulator(
             for b in sessions:
                 b.close()
         obs.wait_steps(500, 60, "steps after the flood")
-        time.sleep(1.2)  # a NodeStats period
+        # the simulator's and the controller's counters then include the whole flood
+        obs.wait_fresh_stats(("simulator", "controller"), 60)
         obs.wait_steps(50, 30)
         after = obs.states_since(step0)
         drift = max(max_abs(row.q, q0) for row in after)
@@ -181,6 +205,7 @@ def _non_loopback_sockets(pids: list[int]) -> list[str]:
     return bad
 
 
+@pytest.mark.slow
 def test_every_listener_of_screwrail_up_binds_loopback(procs: Processes, tmp_path: Path) -> None:
     """`screwrail up` (the whole stack from docker-compose.yml): every listening TCP socket
     and every bound UDP socket of every process is on a loopback address, and the router's
@@ -230,6 +255,7 @@ def _make_certs(d: Path) -> tuple[str, str, str]:
     return str(d / "ca.pem"), str(d / "router.pem"), str(d / "router.key")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
 def test_tls_with_authentication_and_access_control(
     procs: Processes, zport: int, tmp_path: Path
@@ -255,21 +281,31 @@ def test_tls_with_authentication_and_access_control(
             client_bus(tls_ep, dep.client("controller")) as ctl, \
             client_bus(tls_ep, dep.client("reshaper")) as rogue:
         reader.subscribe(key_tau, on_msg)
-        time.sleep(1.0)
-        for i in range(5):
-            ctl.publish(key_tau, s.TorqueCommand(seq=i, stamp=0.0, tau=(0.0,) * 6,
-                                                 answers_state_seq=i))
-            rogue.publish(key_tau, s.TorqueCommand(seq=100 + i, stamp=0.0, tau=(0.0,) * 6,
-                                                   answers_state_seq=i))
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
+        # Rounds of (controller, reshaper) torque commands until the controller's commands
+        # of CONTROL_ROUNDS rounds have arrived: the reshaper's of every earlier round were
+        # published before those, on the same key, so had they got through they would have
+        # arrived as well (this also waits out the subscription's propagation).
+        rounds = 0
+        deadline = time.monotonic() + 60
+        while True:
             with lock:
-                if len(got) >= 5:
-                    break
-            time.sleep(0.1)
-        time.sleep(0.5)
+                controls = [seq for _, seq in got if seq < ROGUE]
+            if len(controls) >= CONTROL_ROUNDS:
+                break
+            assert time.monotonic() < deadline, f"{len(controls)} of the controller's " \
+                f"commands arrived in {rounds} rounds"
+            ctl.publish(key_tau, s.TorqueCommand(seq=rounds, stamp=0.0, tau=(0.0,) * 6,
+                                                 answers_state_seq=rounds))
+            rogue.publish(key_tau, s.TorqueCommand(seq=ROGUE + rounds, stamp=0.0,
+                                                   tau=(0.0,) * 6, answers_state_seq=rounds))
+            rounds += 1
+            time.sleep(0.05)
     with lock:
-        assert sorted(seq for _, seq in got) == [0, 1, 2, 3, 4]
+        seqs = sorted(seq for _, seq in got)
+    assert [q for q in seqs if q >= ROGUE] == [], "the reshaper's torque commands got through"
+    assert len(seqs) >= CONTROL_ROUNDS and seqs == sorted(set(seqs)) and seqs[-1] < rounds
+    # the first controls may precede the subscription's arrival; after that none is lost
+    assert seqs == list(range(seqs[0], seqs[-1] + 1)), seqs
     no_ca = tmp_path / "no_ca.json5"
     no_ca.write_text(json.dumps(client_config("controller", dep.passwords["controller"])))
     with pytest.raises(ConnectionError):
