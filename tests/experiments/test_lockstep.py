@@ -25,6 +25,15 @@ from services.simulator.mismatch import DEFAULT
 
 SHORT = replace(CARELESS, lead_in=0.2)
 
+N3_MAX_MM = 0.5
+"""N3 on the door: docs/experiments.md gives max 0.3 mm (full run); this 2.5 s replay measures
+0.25 mm (N1 8.1 mm). 0.2 mm margin for another task length."""
+IDENT_AXIS_MAX_DEG = 0.2
+"""The short online identification below (2 s, ~23 deg of door) measures 0.07 deg; no
+documented figure is for so short a run (Table I's full runs: <= 0.002 deg). 0.2 deg: ~3x."""
+IDENT_RADIUS_MAX_M = 1e-3
+"""Same run: 0.22 mm measured; 1 mm bound (~4.5x)."""
+
 
 def _door_spec(controller: str = "N1", seed: int = 0, op_seed: int = 3) -> RunSpec:
     task = task_for_scene("door_free", duration=1.5, travel=0.3)
@@ -85,7 +94,9 @@ def test_projection_keeps_the_door_on_its_arc(door_n1: Trajectory) -> None:
 
     d1 = path_deviation(line, door_n1.position[::10]).max_mm
     d3 = path_deviation(line, n3.position[::10]).max_mm
-    assert d3 < 0.5 * d1, (d1, d3)
+    assert d3 <= N3_MAX_MM, (d1, d3)
+    assert d3 < 0.1 * d1, (d1, d3)
+    assert n3.counters.protective_stops == 0
 
 
 def test_identifier_runs_online_while_identifying() -> None:
@@ -96,10 +107,15 @@ def test_identifier_runs_online_while_identifying() -> None:
     tr = run(spec)
     assert tr.identifying.any() and not tr.identifying[0]
     assert tr.counters.identifier_samples > 50
-    assert tr.estimate is not None
-    assert tr.estimate.base.radius is not None
-    assert abs(tr.estimate.base.radius - 0.30) < 0.02
-    assert np.degrees(np.arccos(abs(tr.estimate.base.axis[2]))) < 3.0
+    est = tr.estimate
+    assert est is not None
+    assert str(est.kind) == "revolute", est.evidence.reason
+    gt = ground_truth("revolute_r30", DEFAULT)
+    assert est.base.radius is not None and gt.radius is not None
+    assert abs(est.base.radius - gt.radius) < IDENT_RADIUS_MAX_M, est.base.radius
+    angle = np.degrees(np.arccos(min(1.0, abs(float(np.asarray(est.base.axis) @ gt.axis)))))
+    assert angle < IDENT_AXIS_MAX_DEG, angle
+    assert est.base.pitch == 0.0
 
 
 def test_spec_validation() -> None:
