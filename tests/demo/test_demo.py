@@ -2,10 +2,11 @@
 
 Three `screwrail up` stacks (router + simulator + controller + reshaper + operator bridge,
 + identifier in the first) in paced lock-step, the demo's orchestrator as Zenoh client and
-operator-protocol client. Passes when the identified screw is within 1 deg and 5 mm of the
-fixture (recomputed here from the estimate and the scene, not from the demo's own verdict),
-C4 has no protective stop, and summary.json and the Rerun recording are written (read back
-with Rerun's chunk reader, as tests/telemetry does). Takes 2-5 min on the shared machines.
+operator-protocol client. Passes when the identified screw is a revolute joint within the
+documented accuracy of the fixture (recomputed here from the estimate and the scene, not
+from the demo's own verdict), C4 has no protective stop, and summary.json and the Rerun
+recording are written (read back with Rerun's chunk reader, as tests/telemetry does).
+Takes 2-5 min on the shared machines.
 """
 
 from __future__ import annotations
@@ -29,7 +30,19 @@ from services.telemetry import paths
 
 # the demo subprocess may take up to 1500 s on a loaded machine (its own timeout below);
 # pytest's default 300 s per test would cut the module's fixture short
-pytestmark = pytest.mark.timeout(1600)
+pytestmark = [pytest.mark.timeout(1600), pytest.mark.slow]
+
+# docs/demo.md, `--quick` with the grasp correction: revolute, axis error 0.004 deg, axis
+# location 0.01 mm, radius 0.3000 m. Lock-step makes the run repeatable on one machine; the
+# margins cover other CPUs / BLAS builds (the fit's last bits) and stay far inside the
+# demo's own 1 deg / 5 mm tolerance, so a regression to the uncorrected grasp (helical,
+# 0.2-0.5 deg) fails here.
+AXIS_MAX_DEG = 0.02
+"""Documented 0.004 deg + 0.016 deg margin."""
+LOCATION_MAX_M = 0.1e-3
+"""Documented 0.01 mm + 0.09 mm margin."""
+RADIUS_MAX_M = 0.1e-3
+"""Documented 0.3000 m (error < 0.05 mm) + margin: 0.1 mm."""
 
 
 @pytest.fixture(scope="module")
@@ -48,19 +61,18 @@ def test_identified_screw_matches_the_fixture(demo: tuple[Path, dict[str, Any], 
     _, summary, _ = demo
     est = summary["estimate"]
     truth = ground_truth(get_scenario("demo_identify").get_scene(), DEFAULT)
-    # the spec is geometric (1 deg, 5 mm); the kind is reported: on the 30 deg --quick door
-    # the identifier may call it helical with a sub-mm/rad pitch (see docs/demo.md)
-    assert est["kind"] in ("revolute", "helical")
+    assert truth.kind.value == "revolute"
+    assert est["kind"] == "revolute", est  # a door, typed from the data
     a = np.asarray(est["axis"], dtype=float)
     angle = math.degrees(math.acos(float(np.clip(a @ truth.axis / np.linalg.norm(a), -1, 1))))
-    assert angle < 1.0, f"axis off by {angle:.3f} deg"
-    assert truth.point is not None
+    assert angle < AXIS_MAX_DEG, f"axis off by {angle:.4f} deg"
+    assert truth.point is not None and truth.radius is not None
     d = np.asarray(est["point"], dtype=float) - truth.point
     off = float(np.linalg.norm(d - (d @ truth.axis) * truth.axis))
-    assert off < 5e-3, f"axis {off * 1e3:.2f} mm from the hinge"
-    axial = abs(est["pitch"] or 0.0) * math.radians(30.0)  # the --quick door's travel
-    assert axial < 5e-3, f"pitch {est['pitch']} m/rad moves the path {axial * 1e3:.2f} mm"
-    assert summary["screw"]["within_tolerance"]
+    assert off < LOCATION_MAX_M, f"axis {off * 1e3:.3f} mm from the hinge"
+    assert abs(est["radius"] - truth.radius) < RADIUS_MAX_M, est["radius"]
+    assert est["pitch"] == 0.0  # revolute: the type rule sets it
+    assert summary["screw"]["within_tolerance"] and summary["screw"]["kind_correct"]
 
 
 def test_c4_has_no_protective_stop(demo: tuple[Path, dict[str, Any], str]) -> None:
