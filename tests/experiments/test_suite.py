@@ -1,4 +1,12 @@
-"""A shortened run of every experiment: files written, metrics finite, N3 below N1."""
+"""The experiment suite: Table I as documented (all eight fixtures, full length, 2 worker
+processes) against docs/experiments.md's results, and a shortened run of every experiment
+(files written, metrics finite and within the documented figures plus stated margins).
+
+Both are lock-step runs: deterministic on one machine. The margins cover other CPUs and BLAS
+builds (the last bits of a fit) and the shortened tasks; they are far tighter than the
+paper's errors, so a regression (e.g. the grasp's compliance no longer corrected: axis
+0.11 deg, the 30 cm door typed helical) fails.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +18,38 @@ from pathlib import Path
 import pytest
 
 from experiments.cli import main
-from experiments.settings import Settings
+from experiments.settings import TABLE1_SCENES, Settings
 from experiments.suite import SuiteResult, run_suite
 from services.operator_bridge.emulated_operator import CAREFUL, CARELESS
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
+
+# Table I, docs/experiments.md (seed 0, full settings): all eight types right, axis error
+# <= 0.002 deg, radius error <= 0.009 mm, lead error <= 0.03 mm/rev.
+T1_AXIS_MAX_DEG = 0.005
+"""Documented 0.002 deg + 0.003 deg margin."""
+T1_RADIUS_MAX_MM = 0.02
+"""Documented 0.009 mm + 0.011 mm margin."""
+T1_LEAD_MAX_MM_PER_REV = 0.06
+"""Documented 0.03 mm/rev + 0.03 mm/rev margin."""
+# Free motion, door, docs/experiments.md (full length): N3 = N4 max 0.3 mm, RMS 0.1 mm; the
+# shortened run below measures 0.23 / 0.09 mm (N1 5.2 mm: a shorter, slower motion).
+N3_MAX_MM = 0.5
+"""Documented 0.3 mm + 0.2 mm margin (another task length: another worst moment)."""
+N3_RMS_MM = 0.2
+"""Documented 0.1 mm + 0.1 mm margin."""
+# Interaction, door, docs/experiments.md: C4 peak |f| 1.6 N (1.6-3.1 N over the fixtures),
+# no protective stop; the shortened run measures 1.6 N (C3 7.8 N).
+C4_PEAK_MAX_N = 3.0
+"""Documented 1.6 N on the door + 1.4 N margin (still below the 3.1 N of the valve)."""
+
+
+@pytest.fixture(scope="module")
+def table_one(tmp_path_factory: pytest.TempPathFactory) -> SuiteResult:
+    """Table I exactly as documented: default settings (seed 0, careful operator, every
+    fixture at full length), 2 worker processes; no per-run files (they are tested below)."""
+    settings = Settings(jobs=2, rrd=False, csv=False)
+    return run_suite({"table1"}, settings, tmp_path_factory.mktemp("table1"))
 
 
 @pytest.fixture(scope="module")
@@ -67,10 +104,44 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
     assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4"}
 
 
-def test_projection_beats_task_pd_in_free_motion(suite: SuiteResult) -> None:
+def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteResult) -> None:
+    rows = table_one.table1_rows
+    assert table_one.table1_complete
+    assert [r.scene for r in rows] == list(TABLE1_SCENES) and len(rows) == 8
+    for r in rows:
+        assert r.kind_identified == r.kind_true, (r.scene, r.kind_identified)
+        assert r.axis_error_deg is not None and r.axis_error_deg <= T1_AXIS_MAX_DEG, (
+            r.scene, r.axis_error_deg)
+        assert r.protective_stops == 0, r.scene
+        if r.kind_true == "prismatic":
+            continue
+        assert r.r_error_cm is not None and r.r_error_cm * 10 <= T1_RADIUS_MAX_MM, (
+            r.scene, r.r_error_cm)
+        assert r.lead_identified_cm_per_rev is not None
+        assert r.lead_true_cm_per_rev is not None
+        lead_err_mm = abs(r.lead_identified_cm_per_rev - r.lead_true_cm_per_rev) * 10
+        assert lead_err_mm <= T1_LEAD_MAX_MM_PER_REV, (r.scene, lead_err_mm)
+        if r.kind_true == "revolute":
+            assert r.h_identified_mm_per_rad == 0.0  # the type rule sets it
+    report = (table_one.out_dir / "report.md").read_text()
+    assert "Table I" in report
+
+
+def test_projection_keeps_the_door_on_its_path_in_free_motion(suite: SuiteResult) -> None:
     by = {r.controller: r for r in suite.free_rows}
-    assert by["N3"].max_mm_truth < by["N1"].max_mm_truth
-    assert by["N3"].rms_mm_truth < by["N1"].rms_mm_truth
+    assert by["N3"].max_mm_truth <= N3_MAX_MM, by["N3"]
+    assert by["N3"].rms_mm_truth <= N3_RMS_MM, by["N3"]
+    assert abs(by["N4"].max_mm_truth - by["N3"].max_mm_truth) <= 0.05  # bound never reached
+    assert by["N3"].max_mm_truth < 0.1 * by["N1"].max_mm_truth
+    assert by["N2"].max_mm_truth < by["N1"].max_mm_truth
+    assert all(r.protective_stops == 0 for r in suite.free_rows)
+
+
+def test_c4_contact_force_within_the_documented_figure(suite: SuiteResult) -> None:
+    by = {r.controller: r for r in suite.interaction_rows}
+    assert by["C4"].force_peak_N <= C4_PEAK_MAX_N, by["C4"]
+    assert by["C4"].force_peak_N < 0.5 * by["C3"].force_peak_N
+    assert all(r.protective_stops == 0 for r in suite.interaction_rows)
 
 
 def test_cli_registers_the_experiment_command() -> None:
@@ -94,15 +165,13 @@ def test_cli_main_needs_an_experiment() -> None:
 
 
 def test_recordings_verify_with_the_rerun_cli(suite: SuiteResult) -> None:
-    import shutil
+    """The rerun CLI that rerun-sdk ships (its `rerun_cli` package, run with this
+    interpreter: no PATH lookup, no skip)."""
     import subprocess
     import sys
 
-    rerun = Path(sys.executable).parent / "rerun"
-    exe = str(rerun) if rerun.exists() else shutil.which("rerun")
-    if exe is None:
-        pytest.skip("no rerun CLI in this environment")
     rrd = suite.out_dir / "runs" / "free_N3.rrd"
-    done = subprocess.run([exe, "rrd", "verify", str(rrd)], capture_output=True, text=True,
-                          timeout=120, check=False)
+    done = subprocess.run([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(rrd)],
+                          capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr
+    assert "verified" in done.stdout + done.stderr
