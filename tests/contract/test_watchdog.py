@@ -13,18 +13,22 @@ import os
 import signal
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+import pytest
 from contract_harness import (
     HOLD_DAMPING,
     REALTIME_STALL,
     REALTIME_WATCHDOG,
     Driver,
     DriverClient,
+    DriverConfig,
     DriverFactory,
     ModelLaws,
     re_enable,
     same_torque,
+    stop,
 )
 
 from schemas import JointState
@@ -34,6 +38,11 @@ OK_RUN = 50
 """Consecutive ok states before the commands stop."""
 QUIET_STEPS = 100
 """Steps watched for a recovery that must not happen."""
+REALTIME_STARTUP = DriverConfig(clock="realtime", attached=False, tag="startup")
+"""A driver of its own for the start-up test: no other test may have commanded it, whatever
+the order the tests run in."""
+
+pytestmark = pytest.mark.slow
 
 
 def _ok_run(c: DriverClient, n: int) -> bool:
@@ -62,16 +71,20 @@ def _first(states: list[JointState], pred: Callable[[JointState], bool]) -> Join
     return next((s for s in states if pred(s)), None)
 
 
-def test_startup_held_without_fault(drivers: DriverFactory) -> None:
-    """Until the first command after start-up the robot is held, without a fault."""
-    d = drivers(REALTIME_WATCHDOG)
-    c = d.client
-    assert not c.sent, "this driver instance must not have been commanded yet"
-    c.wait(lambda: c.max_seq() >= STARTUP_STEPS, f"{STARTUP_STEPS} steps after start-up")
-    states = c.states_between(0, STARTUP_STEPS)
-    not_held = [(s.seq, s.status) for s in states if s.status != "safe_hold"]
-    assert not not_held, f"before the first command, not safe_hold: {not_held}"
-    assert not c.events, [(e.kind, e.detail) for e in c.events]
+def test_startup_held_without_fault(drivers: DriverFactory, _driver_pool: Any) -> None:
+    """Until the first command after start-up the robot is held, without a fault (a fresh
+    driver, stopped again after the test: a spinning one would load the others)."""
+    d = drivers(REALTIME_STARTUP)
+    try:
+        c = d.client
+        assert not c.sent, "this driver instance must not have been commanded yet"
+        c.wait(lambda: c.max_seq() >= STARTUP_STEPS, f"{STARTUP_STEPS} steps after start-up")
+        states = c.states_between(0, STARTUP_STEPS)
+        not_held = [(s.seq, s.status) for s in states if s.status != "safe_hold"]
+        assert not not_held, f"before the first command, not safe_hold: {not_held}"
+        assert not c.events, [(e.kind, e.detail) for e in c.events]
+    finally:
+        stop(_driver_pool.running.pop(REALTIME_STARTUP).proc)
 
 
 def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
@@ -164,8 +177,6 @@ def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
     counts the overrun."""
     d: Driver = drivers(REALTIME_STALL)
     if "stall" not in d.settings.capabilities:
-        import pytest
-
         pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
     c, n = d.client, d.n
     laws = ModelLaws()
