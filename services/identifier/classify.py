@@ -7,8 +7,9 @@ Parsimony: the simplest model that the data do not reject, each test at level
 2. unknown "no motion above noise": F_1 < motion_f_min, F_1 = variance along l over the
    noise variance along l (noise from second differences, see fit.py).
 3. unknown "not one-dimensional": sigma2/sigma1 > dimension_ratio_floor AND F_2 > dimension_f_max
-   (the second direction carries more variance than the noise explains). The ratio alone
-   cannot decide: vision-grade noise gives sigma2/sigma1 ~ 0.3 on a clean line.
+   (the second direction carries more variance than the noise explains); with few samples the
+   limit is the 1 - significance quantile of F(n - 2, n - 2) when larger (dimension_f_limit).
+   The ratio alone cannot decide: vision-grade noise gives sigma2/sigma1 ~ 0.3 on a clean line.
 4. rotation present iff xi^T Cov(xi)^-1 xi > T^2_3,nu(1 - significance) (Hotelling; chi2_3 for
    white residuals) AND the rotation along the line over the demonstration >=
    min_line_rotation; otherwise prismatic.
@@ -24,9 +25,16 @@ Parsimony: the simplest model that the data do not reject, each test at level
    grasp changing along a door's arc) looks like a pitch r x tilt rate, and its size is
    measured by the moment trend through dh. Without a stated stiffness floor_C = 0 (nothing
    to measure it with). A true helix with no moment trend has dh ~ 0 and keeps its pitch.
+   Sensor prior (`sensor_prior` = (orientation drift d_R [rad/m], axial drift d_A [m/rad]),
+   `prior_margin` m = 3): one demonstration cannot measure its sensor's systematic error, so
+   it is stated. The richer model must explain more than m times what the prior allows: a
+   rotation along the line above m d_R x travel (check 4), a pitch above m d_A (check 5). The
+   tracker prior (config.TRACKER_PRIOR, 2 deg per 0.5 m, 1 cm per 60 deg) gives 12 deg per m
+   of travel and 28.6 mm/rad. Without a prior (a robot's kinematics) both floors are off.
 6. unknown "too noisy": the 95 % axis interval exceeds max_axis_uncertainty (10 deg), or, when
-   rotating, the 95 % pitch interval exceeds max_pitch_uncertainty (+-25 mm/rad): revolute
-   and a helix of large pitch cannot be told apart.
+   rotating, the 95 % pitch interval exceeds max_pitch_uncertainty (+-25 mm/rad), or twice the
+   sensor prior's pitch floor when larger: revolute and a helix of large pitch cannot be told
+   apart.
 
 nu = fit.dof = G - 1, G the blocks of the delete-block jackknife covariance (fit.py): with
 correlated residuals the covariance rests on few independent blocks, and the reference
@@ -38,6 +46,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy import stats
 
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintKind
@@ -67,12 +76,21 @@ def motion_gate(
             f"noise (need {config.motion_f_min:.0f}x)"
         )
     ratio = fit.singular_value_ratio
-    if ratio > config.dimension_ratio_floor and fit.f_ratios[1] > config.dimension_f_max:
+    f_max = dimension_f_limit(len(fit.alpha), config)
+    if ratio > config.dimension_ratio_floor and fit.f_ratios[1] > f_max:
         return Gate(
             f"not one-dimensional: sigma2/sigma1 = {ratio:.2f} and the second direction carries "
-            f"{fit.f_ratios[1]:.1f}x the noise variance (limit {config.dimension_f_max:.0f}x)"
+            f"{fit.f_ratios[1]:.1f}x the noise variance (limit {f_max:.1f}x)"
         )
     return Gate(None)
+
+
+def dimension_f_limit(n: int, config: IdentifierConfig) -> float:
+    """Check 3's limit on F_2: dimension_f_max, or for few samples the 1 - significance
+    quantile of F(n - 2, n - 2) (a ratio of two variance estimates of ~n - 2 dof each) when
+    that is larger (19 samples: 4.8; 100 or more: dimension_f_max)."""
+    dof = max(n - 2, 1)
+    return max(config.dimension_f_max, float(stats.f.ppf(1.0 - config.significance, dof, dof)))
 
 
 class RotationTest(NamedTuple):
@@ -82,8 +100,27 @@ class RotationTest(NamedTuple):
     present: bool
 
 
-def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
-    """Check 4: H0 xi = 0 (prismatic), Hotelling T^2 (3, fit.dof), plus the practical floor."""
+def prior_rotation_floor(extent_translation: float, config: IdentifierConfig) -> float:
+    """[rad] smallest rotation along the line called rotating: max(min_line_rotation, margin x
+    the sensor prior's orientation drift over the travel) (check 4)."""
+    if config.sensor_prior is None:
+        return config.min_line_rotation
+    drift = config.prior_margin * config.sensor_prior[0] * extent_translation
+    return max(config.min_line_rotation, drift)
+
+
+def prior_pitch_floor(config: IdentifierConfig) -> float:
+    """[m/rad] margin x the sensor prior's axial drift per radian (0 without a prior; check 5)."""
+    if config.sensor_prior is None:
+        return 0.0
+    return config.prior_margin * config.sensor_prior[1]
+
+
+def rotation_test(
+    fit: LineFit, config: IdentifierConfig, extent_translation: float = 0.0
+) -> RotationTest:
+    """Check 4: H0 xi = 0 (prismatic), Hotelling T^2 (3, fit.dof), plus the practical floor
+    and, with a sensor prior, its orientation drift over the travel."""
     xi = fit.line[3:]
     cov = fit.cov[3:6, 3:6]
     ev, vec = np.linalg.eigh(cov)  # pseudo-inverse of the 3x3 covariance
@@ -94,7 +131,8 @@ def rotation_test(fit: LineFit, config: IdentifierConfig) -> RotationTest:
         chi2 = float("inf")
     critical = hotelling_critical(config.significance, 3, fit.dof)
     line_rotation = float(np.ptp(fit.alpha) * np.linalg.norm(xi))
-    present = chi2 > critical and line_rotation >= config.min_line_rotation
+    present = chi2 > critical and line_rotation >= prior_rotation_floor(
+        extent_translation, config)
     return RotationTest(chi2, critical, line_rotation, present)
 
 
@@ -123,6 +161,7 @@ def pitch_test(
     """Check 5: helical iff |h| is significantly non-zero and above both floors."""
     critical = pitch_critical(dof, config)
     z = abs(pitch) / sigma if sigma > 0 else float("inf")
+    floor_c = max(floor_c, prior_pitch_floor(config))
     floor = max(config.min_pitch, floor_c)
     helical = z > critical and abs(pitch) >= config.min_pitch and abs(pitch) > floor_c
     kind = ConstraintKind.HELICAL if helical else ConstraintKind.REVOLUTE

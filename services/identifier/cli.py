@@ -1,13 +1,18 @@
-"""`screwrail identify FILE.csv [--json]`: identify the constraint of a recorded demonstration.
+"""`screwrail identify FILE [--json]`: identify the constraint of a recorded demonstration.
 
-Runs the batch fit (identify.py) on every row of the file. The wrench columns are the
-environment's wrench on the tool (f [N], n [N m]) in the TCP frame, about the TCP unless
-`--sensor-origin` says where the F/T sensor's origin is (TCP frame, axes parallel). With
-`--grasp-stiffness KT KR` the poses are corrected for a compliant grasp before the fit
-(compliance.py): without it a door held through soft fingers can come out with a spurious
-pitch. Exit codes: 0 identified (the
-type may be "unknown"), 2 bad input (one line on stderr naming the problem and the line).
-Also runnable as `python -m services.identifier.cli identify FILE.csv [--json]`.
+Reads a CSV with a header (x,y,z required; qx,qy,qz,qw, t and fx,fy,fz,mx,my,mz optional) or
+a whitespace-separated tracker log (`x y z qx qy qz qw [more columns]` or `x y z`; see
+services/identifier/demonstration.py) and runs the batch fit on every row. Files without a
+t column are taken at `--rate` Hz. By default the fit is set up for tracked data: the
+position and orientation noise are estimated from the file and set the metric, single-frame
+flips and jumps are rejected, a rotating joint's point and radius come from the positions,
+and the type rule uses the sensor prior (`--sensor-prior`; `--sensor-prior 0 0` and `--raw`
+for a robot's own kinematics). The wrench columns are the environment's wrench on the tool
+(f [N], n [N m]) in the TCP frame, about the TCP unless `--sensor-origin` says where the F/T
+sensor's origin is (TCP frame, axes parallel). With `--grasp-stiffness KT KR` the poses are
+corrected for a compliant grasp before the fit (compliance.py). Exit codes: 0 identified
+(the type may be "unknown"), 2 bad input (one line on stderr naming the problem and the
+line). Also runnable as `python -m services.identifier.cli identify FILE [--json]`.
 """
 
 from __future__ import annotations
@@ -16,14 +21,19 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import se3
-from services.identifier.config import IdentifierConfig
-from services.identifier.demonstration import DemonstrationError, read_demonstration
+from services.identifier.config import TRACKER_PRIOR, IdentifierConfig, tracked_config
+from services.identifier.demonstration import (
+    DEFAULT_RATE,
+    DemonstrationError,
+    read_demonstration,
+)
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.identifier.identify import IdentificationError, identify
 
@@ -40,8 +50,26 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "file", type=Path,
-        help="CSV with header: t,x,y,z,qx,qy,qz,qw required (base frame, m, quaternion x,y,z,w); "
-        "fx,fy,fz,mx,my,mz optional",
+        help="CSV with header (x,y,z required; qx,qy,qz,qw, t, fx,fy,fz,mx,my,mz optional; "
+        "base frame, m, quaternion x,y,z,w) or whitespace columns 'x y z qx qy qz qw [...]' "
+        "or 'x y z'",
+    )
+    parser.add_argument(
+        "--rate", type=float, default=None, metavar="HZ",
+        help=f"sample rate of a file without a t column (default {DEFAULT_RATE:g} Hz)",
+    )
+    parser.add_argument(
+        "--sensor-prior", nargs=2, type=float, metavar=("DEG_PER_M", "MM_PER_RAD"),
+        default=None,
+        help="systematic error the sensor may have: orientation drift per metre of travel "
+        "[deg/m] and axial drift per radian of turn [mm/rad]; the richer model must exceed "
+        "3x it (default: a tracker, 4 deg/m = 2 deg per 0.5 m and 9.55 mm/rad = 1 cm per "
+        "60 deg; '0 0': none)",
+    )
+    parser.add_argument(
+        "--raw", action="store_true",
+        help="fit as for a robot's kinematics: fixed metric, no outlier rejection, geometry "
+        "from the se(3) line, no sensor prior",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
@@ -58,11 +86,20 @@ def register(subparsers: Any) -> None:
 
 def config_from_args(args: argparse.Namespace) -> IdentifierConfig:
     """The identifier's configuration for the command-line flags."""
-    if args.grasp_stiffness is None:
-        return IdentifierConfig()
-    kt, kr = args.grasp_stiffness
-    ox, oy, oz = args.sensor_origin
-    return IdentifierConfig(grasp_stiffness=(kt, kr), wrench_origin_in_tcp=(ox, oy, oz))
+    base = IdentifierConfig()
+    if args.grasp_stiffness is not None:
+        kt, kr = args.grasp_stiffness
+        ox, oy, oz = args.sensor_origin
+        base = IdentifierConfig(grasp_stiffness=(kt, kr), wrench_origin_in_tcp=(ox, oy, oz))
+    prior: tuple[float, float] | None = TRACKER_PRIOR
+    if args.sensor_prior is not None:
+        deg_per_m, mm_per_rad = args.sensor_prior
+        prior = (float(np.deg2rad(deg_per_m)), mm_per_rad * 1e-3)
+        if prior == (0.0, 0.0):
+            prior = None
+    if args.raw:
+        return replace(base, sensor_prior=prior if args.sensor_prior is not None else None)
+    return tracked_config(base, prior)
 
 
 def _floats(a: np.ndarray | None) -> list[float] | None:
@@ -95,13 +132,25 @@ def estimate_to_json(e: ConstraintEstimate) -> dict[str, Any]:
             "pitch_m_per_rad": u.pitch_m_per_rad if rotating else None,
         },
         "reason": e.evidence.reason,
+        "samples_rejected": e.samples_rejected,
+        "noise": {
+            "position_m": e.noise_position,
+            "orientation_deg": None if e.noise_orientation is None
+            else float(np.rad2deg(e.noise_orientation)),
+        },
     }
 
 
 def summary(e: ConstraintEstimate, path: str) -> str:
     """A readable summary of an estimate."""
     u = e.uncertainty
-    lines = [f"{path}: {e.kind.value} ({e.samples_used} samples)", f"  {e.evidence.reason}"]
+    lines = [f"{path}: {e.kind.value} ({e.samples_used} samples, {e.samples_rejected} "
+             f"rejected)", f"  {e.evidence.reason}"]
+    if e.noise_position is not None:
+        rot = ("" if e.noise_orientation is None
+               else f", orientation {np.rad2deg(e.noise_orientation):.2f} deg")
+        lines.append(f"  noise (per axis)   position {e.noise_position * 1e3:.2f} mm{rot}; "
+                     f"rho {e.rho:.3f} m")
     ax = ", ".join(f"{x:+.4f}" for x in e.base.axis)
     lines.append(f"  axis (base frame)  [{ax}]  +- {u.axis_deg:.3f} deg (95 %)")
     if e.kind in (ConstraintKind.REVOLUTE, ConstraintKind.HELICAL):
@@ -130,10 +179,11 @@ def run(args: argparse.Namespace) -> int:
     """Handler of `screwrail identify`."""
     try:
         config = config_from_args(args)
-        demo = read_demonstration(args.file)
+        demo = read_demonstration(args.file, args.rate)
         if config.grasp_stiffness is not None and demo.wrenches is None:
             raise DemonstrationError("--grasp-stiffness needs the columns fx,fy,fz,mx,my,mz")
-        estimate = identify(demo.poses, demo.wrenches, config, t_last=float(demo.t[-1]))
+        estimate = identify(demo.poses, demo.wrenches, config, t_last=float(demo.t[-1]),
+                            has_orientation=demo.has_orientation)
     except (DemonstrationError, IdentificationError, ValueError) as exc:
         sys.stderr.write(f"screwrail identify: error: {exc}\n")
         return EXIT_BAD_INPUT

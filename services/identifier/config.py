@@ -57,6 +57,15 @@ class IdentifierConfig:
     max_pitch_uncertainty: float = 0.025  # [m/rad] 95 % pitch half-width above this -> too noisy
     confidence: float = 0.95  # level of the reported uncertainty intervals
 
+    # --- tracked data (noise.py, positions.py; all off by default: a robot's kinematics) -----
+    noise_metric: bool = False  # batch fit: rho = estimated sigma_position / sigma_orientation
+    reject_outliers: bool = False  # batch fit: trimmed M-estimator around the line (noise.py)
+    position_geometry: bool = False  # rotating joints: point and radius from a circle fit to
+    #   the positions (the tracker's positions are its most accurate part)
+    sensor_prior: tuple[float, float] | None = None  # systematic error the sensor may have:
+    #   (orientation drift [rad per m of travel], axial drift [m per rad of turn]); None: none
+    prior_margin: float = 3.0  # the richer model must exceed this many times the prior
+
     def __post_init__(self) -> None:
         if not self.rho > 0:
             raise ValueError(f"rho must be positive, got {self.rho}")
@@ -93,5 +102,41 @@ class IdentifierConfig:
                 f"grasp_stiffness_uncertainty must be in [0, 1), got "
                 f"{self.grasp_stiffness_uncertainty}"
             )
+        if self.sensor_prior is not None and not (
+            len(self.sensor_prior) == 2 and min(self.sensor_prior) >= 0
+            and all(np.isfinite(self.sensor_prior))
+        ):
+            raise ValueError(
+                f"sensor_prior must be two non-negative numbers (rad/m, m/rad), got "
+                f"{self.sensor_prior}"
+            )
+        if not (np.isfinite(self.prior_margin) and self.prior_margin >= 1.0):
+            raise ValueError(f"prior_margin must be >= 1, got {self.prior_margin}")
         if self.force_floor <= 0 or self.moment_floor <= 0:
             raise ValueError("force_floor and moment_floor must be positive (they guard 1/|f|)")
+
+
+# The sensor prior of a vision / VR tracker: orientation drift <= 2 deg per 0.5 m of travel,
+# axial drift <= 1 cm per 60 deg of turn (what camera tracking of a marker leaves as
+# systematic error: scale and tilt errors that grow with the distance and the angle).
+TRACKER_PRIOR = (float(np.deg2rad(2.0) / 0.5), float(0.01 / np.deg2rad(60.0)))
+
+
+# Tracker noise is time-correlated (the tracker filters): an AR(1) coefficient phi shrinks
+# the second-difference noise estimate by (6 - 8 phi + 2 phi^2) / 6 (0.42 at phi = 0.5), and
+# systematic error within the prior adds variance off the line; a planar (2-DoF) motion has
+# F_2 in the hundreds.
+TRACKED_DIMENSION_F_MAX = 10.0
+
+
+def tracked_config(
+    base: IdentifierConfig | None = None, sensor_prior: tuple[float, float] | None = TRACKER_PRIOR
+) -> IdentifierConfig:
+    """`base` set up for tracked data: noise-matched metric, outlier rejection, positions for
+    a rotating joint's geometry, the sensor prior and the dimension limit for correlated
+    noise (the `screwrail identify` default)."""
+    from dataclasses import replace
+
+    return replace(base or IdentifierConfig(), noise_metric=True, reject_outliers=True,
+                   position_geometry=True, sensor_prior=sensor_prior,
+                   dimension_f_max=TRACKED_DIMENSION_F_MAX)

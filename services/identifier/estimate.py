@@ -93,6 +93,9 @@ class ConstraintEstimate:
     singular_values: Array  # (6,)
     evidence: TypeEvidence
     t_last: float | None  # [s] time of the newest sample used, when known
+    samples_rejected: int = 0  # outliers left out of the fit (noise.py)
+    noise_position: float | None = None  # [m] per-axis sigma estimated from the data
+    noise_orientation: float | None = None  # [rad] per-axis sigma (None: position-only data)
 
     @property
     def singular_value_ratio(self) -> float:

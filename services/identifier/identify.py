@@ -11,6 +11,8 @@ uncertainty and the type decision (classify.py).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -20,6 +22,8 @@ from services.identifier.classify import (
     motion_gate,
     pitch_critical,
     pitch_test,
+    prior_pitch_floor,
+    prior_rotation_floor,
     rotation_test,
 )
 from services.identifier.compliance import object_poses
@@ -31,6 +35,13 @@ from services.identifier.estimate import (
     TypeEvidence,
 )
 from services.identifier.fit import LineFit, fit_line, line_pitch
+from services.identifier.noise import (
+    OUTLIER_ITERATIONS,
+    estimate_noise,
+    line_distances2,
+    outlier_mask,
+)
+from services.identifier.positions import best_arc
 from services.identifier.screw_params import screw_with_uncertainty
 from services.identifier.unwrap import AnchorPlan, plan_anchors, unwrapped_lambdas
 from services.identifier.weights import wrench_weights
@@ -145,7 +156,7 @@ def estimate_from_fit(
     extent_t = span * float(np.linalg.norm(fit.line[:3]))
     extent_r = span * float(np.linalg.norm(fit.line[3:]))
     gate = motion_gate(fit, extent_t, extent_r, config)
-    rot = rotation_test(fit, config)
+    rot = rotation_test(fit, config, extent_t)
     # Screw of the prismatic hypothesis unless rotating (or, degenerate, no translation at all).
     prismatic_screw = not rot.present and float(np.linalg.norm(fit.line[:3])) > 1e-12
     screw = screw_with_uncertainty(fit, T_ref, prismatic_screw, config.confidence)
@@ -154,9 +165,13 @@ def estimate_from_fit(
         kind, reason = ConstraintKind.UNKNOWN, gate.reason
     elif prismatic_screw:
         kind = ConstraintKind.PRISMATIC
+        rot_floor = prior_rotation_floor(extent_t, config)
         reason = (
-            f"prismatic: rotation not significant (chi2 = {rot.chi2:.1f} <= {rot.critical:.1f} "
-            f"or {np.rad2deg(rot.line_rotation):.2f} deg along the line)"
+            f"prismatic: rotation not significant (chi2 = {rot.chi2:.1f} "
+            f"{'<=' if rot.chi2 <= rot.critical else '>'} {rot.critical:.1f}; "
+            f"{np.rad2deg(rot.line_rotation):.2f} deg along the line "
+            f"{'<' if rot.line_rotation < rot_floor else '>='} floor "
+            f"{np.rad2deg(rot_floor):.2f} deg)"
         )
     else:
         assert screw.pitch is not None and screw.pitch_sigma is not None
@@ -180,10 +195,12 @@ def estimate_from_fit(
     noisy = None
     if unc.axis_deg > config.max_axis_uncertainty:
         noisy = f"axis known to {unc.axis_deg:.1f} deg (limit {config.max_axis_uncertainty:.0f})"
-    elif unc.pitch_m_per_rad is not None and unc.pitch_m_per_rad > config.max_pitch_uncertainty:
+    elif unc.pitch_m_per_rad is not None and unc.pitch_m_per_rad > (
+        pitch_limit := max(config.max_pitch_uncertainty, 2.0 * prior_pitch_floor(config))
+    ):
         noisy = (
             f"pitch known to +-{unc.pitch_m_per_rad * 1e3:.0f} mm/rad "
-            f"(limit {config.max_pitch_uncertainty * 1e3:.0f})"
+            f"(limit {pitch_limit * 1e3:.0f})"
         )
     if kind is not ConstraintKind.UNKNOWN and noisy is not None:
         reason = f"too noisy: {noisy} [{reason}]"
@@ -228,32 +245,114 @@ def estimate_from_fit(
     )
 
 
+def _medoid(poses: Array, count: int) -> int:
+    """Index of the first `count` poses nearest (summed rotation angle and distance / rho) all
+    the others: a start reference that is not itself a flip."""
+    k = min(count, len(poses))
+    R, p = poses[:k, :3, :3], poses[:k, :3, 3]
+    cos = 0.5 * (np.einsum("aij,bij->ab", R, R) - 1.0)
+    ang = np.arccos(np.clip(cos, -1.0, 1.0))
+    dist = np.linalg.norm(p[:, None] - p[None], axis=2)
+    return int(np.argmin(np.sum(ang, axis=1) + np.sum(dist, axis=1) / se3.DEFAULT_RHO))
+
+
+def _with_position_geometry(
+    e: ConstraintEstimate, poses: Array, config: IdentifierConfig
+) -> ConstraintEstimate:
+    """A rotating estimate whose axis point, radius (and pitch) come from the positions
+    (positions.py, `best_arc`: the circle of the positions or the positions regressed on the
+    angles the orientations measure, whichever determines the radius better). T0
+    keeps its orientation and moves to the fitted position at its angle; the line and
+    lambda_bar are rebuilt from that geometry (lambda_bar: the mean angle of the samples)."""
+    if e.kind not in (ConstraintKind.REVOLUTE, ConstraintKind.HELICAL):
+        return e
+    R0 = e.T0[:3, :3]
+    axis = R0 @ e.line[3:]
+    axis = axis / np.linalg.norm(axis)
+    rv = se3.so3_log(np.einsum("nij,kj->nik", poses[:, :3, :3], R0))  # R_i R0^T, base frame
+    angles = rv @ axis
+    helical = e.kind is ConstraintKind.HELICAL
+    arm, source, s_circle, s_lever = best_arc(poses[:, :3, 3], angles, axis, helical,
+                                              e.T0[:3, 3])
+    pitch = arm.pitch if helical else 0.0
+    T0 = e.T0.copy()
+    T0[:3, 3] = arm.origin
+    s_b = R0.T @ axis
+    q_b = R0.T @ (arm.foot - arm.origin)
+    eta = -np.cross(s_b, q_b) + pitch * s_b
+    line = np.concatenate([eta, s_b])
+    k = 1.0 / np.sqrt(line @ (se3.metric(e.rho) * line))
+    line = line * k
+    lambda_bar = float(np.mean(angles)) / k * line
+    body = ScrewParameters(s_b, q_b, pitch, arm.radius)
+    base = ScrewParameters(axis, arm.foot, pitch, arm.radius)
+    reason = e.evidence.reason + (
+        f"; point, radius{' and pitch' if helical else ''} from the {source} (radius "
+        f"sigma: circle of the positions {s_circle * 1e3:.1f} mm, positions on the measured "
+        f"angles {s_lever * 1e3:.1f} mm; rms {arm.rms * 1e3:.1f} mm; the se(3) line gave "
+        f"{float(e.base.radius or 0) * 1e3:.1f} mm)"
+    )
+    evidence = replace(e.evidence, reason=reason)
+    return replace(e, T0=T0, line=line, lambda_bar=lambda_bar, body=body, base=base,
+                   evidence=evidence)
+
+
 def identify(
     poses: ArrayLike,
     wrenches: ArrayLike | None = None,
     config: IdentifierConfig | None = None,
     T0: ArrayLike | None = None,
     t_last: float | None = None,
+    has_orientation: bool = True,
 ) -> ConstraintEstimate:
     """Identify the constraint from all samples of a demonstration (time order).
 
     poses: (n, 4, 4) T_base_tcp; wrenches: (n, 6) (f [N], n [Nm]) or None (uniform weights);
     T0: start pose (default: the first sample). With `config.grasp_stiffness` and wrenches,
-    the fit uses the grasped object's poses T_tcp exp(C w) (compliance.py).
+    the fit uses the grasped object's poses T_tcp exp(C w) (compliance.py). For tracked data
+    (config.tracked_config): rho from the estimated noise, outliers rejected, geometry of a
+    rotating joint from the positions, the sensor prior in the type rule (noise.py).
+    has_orientation=False: position-only samples (their rotations are ignored; positions.py).
     """
     cfg = config or IdentifierConfig()
     P = _check_poses(poses, cfg.min_samples)
     F = None if wrenches is None else np.asarray(wrenches, dtype=np.float64)
     if F is not None and F.shape != (len(P), 6):
         raise IdentificationError(f"wrenches must have shape ({len(P)}, 6), got {F.shape}")
+    noise = estimate_noise(P, has_orientation)
+    if not has_orientation:
+        from services.identifier.position_only import identify_positions
+
+        return identify_positions(P, F, cfg, noise, t_last)
+    if cfg.noise_metric and noise.rho is not None:
+        cfg = replace(cfg, rho=noise.rho)
     T_start = P[0] if T0 is None else np.asarray(T0, dtype=np.float64)
     corrected = F is not None and cfg.grasp_stiffness is not None
     Q = object_poses(P, F, cfg) if corrected and F is not None else P
-    T_ref0 = Q[0] if corrected and T0 is None else T_start  # the object's start pose
+    first = _medoid(Q, 10) if cfg.reject_outliers and T0 is None else 0
+    T_ref0 = Q[first] if (corrected or first) and T0 is None else T_start  # object's start pose
     plan = plan_anchors(
         T_ref0, Q, F, cfg.anchor_angle, cfg.anchor_window, cfg.force_floor, cfg.moment_floor
     )
     idx = np.arange(len(P), dtype=np.int64)
     T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref0)
+    rejected = 0
+    if cfg.reject_outliers:
+        keep = np.ones(len(P), dtype=bool)
+        for _ in range(OUTLIER_ITERATIONS):
+            lam_all = lam if len(idx) == len(P) else unwrapped_lambdas(T_ref, Q, plan, np.arange(
+                len(P), dtype=np.int64))
+            new_keep = ~outlier_mask(line_distances2(lam_all, fit.line, fit.lambda_bar, cfg.rho))
+            if np.array_equal(new_keep, keep) or new_keep.sum() < cfg.min_samples:
+                break
+            keep = new_keep
+            idx = np.flatnonzero(keep).astype(np.int64)
+            T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref)
+        rejected = len(P) - len(idx)
     removed = removed_pitch(T_ref, P, F, plan, idx, fit, cfg) if corrected else None
-    return estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed)
+    e = estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed)
+    e = replace(e, samples_rejected=rejected, noise_position=noise.position,
+                noise_orientation=noise.orientation)
+    if cfg.position_geometry:
+        e = _with_position_geometry(e, Q[idx], cfg)
+    return e

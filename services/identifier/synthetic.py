@@ -273,3 +273,104 @@ def compliant_demonstration(
     poses[:, :3, 3] += rng.normal(0, position_noise, (n, 3))
     poses[:, :3, :3] = poses[:, :3, :3] @ se3.so3_exp(rng.normal(0, orientation_noise, (n, 3)))
     return Demonstration(clean.t, poses, wrench, clean.true_poses, clean.excursion)
+
+
+@dataclass(frozen=True)
+class TrackerNoise:
+    """What a camera or VR tracker leaves on a demonstration (per-axis sigmas).
+
+    White noise is AR(1)-correlated from frame to frame (`phi`); systematic errors stay within
+    half of the tracker prior (config.TRACKER_PRIOR): a depth scale error that grows with the
+    distance from the camera, an orientation drift that grows with the travel, an axial drift
+    that grows with the turn, and a compression of large rotations. Single frames flip their
+    orientation by 16-45 degrees.
+    """
+
+    position: float = 0.015  # [m]
+    orientation: float = np.deg2rad(6.0)  # [rad]
+    phi: float = 0.5  # AR(1) coefficient of the white part, frame to frame
+    depth_scale: float = 0.02  # relative error of the distance from the camera
+    orientation_drift: float = np.deg2rad(1.0) / 0.5  # [rad per m of travel]
+    axial_drift: float = 0.005 / np.deg2rad(60.0)  # [m per rad of turn]
+    compression: float = 0.95  # measured rotation angle from the start / true angle
+    flip_fraction: float = 0.02  # share of single frames whose orientation flips
+    flip_angle: tuple[float, float] = (np.deg2rad(16.0), np.deg2rad(45.0))  # [rad]
+
+
+def open_and_close(n: int, travel: float, hold: float = 0.15, rest: float = 0.05) -> Array:
+    """alpha (n,): rest, minimum-jerk out to `travel`, hold (pause), back to 0, rest."""
+    k_rest, k_hold = int(rest * n), int(hold * n)
+    k_move = (n - 2 * k_rest - k_hold) // 2
+    s = np.linspace(0.0, 1.0, k_move)
+    out = travel * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    parts = [np.zeros(k_rest), out, np.full(k_hold, travel), out[::-1]]
+    alpha = np.concatenate(parts)
+    return np.concatenate([alpha, np.zeros(n - len(alpha))])
+
+
+def tracked_demonstration(
+    truth: GroundTruth,
+    noise: TrackerNoise,
+    rng: np.random.Generator,
+    n: int = 300,
+    rate: float = 30.0,
+    there_and_back: bool = True,
+) -> Demonstration:
+    """A vision-tracked demonstration of `truth` (no wrench: zeros), open-and-close with a
+    pause by default; `excursion` marks the flipped frames."""
+    t = np.arange(n) / rate
+    if there_and_back:
+        alpha = open_and_close(n, truth.travel)
+    else:
+        s = np.linspace(0.0, 1.0, n)
+        alpha = truth.travel * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    V = truth.twist
+    true_poses = se3.exp(alpha[:, None] * V) @ truth.T_start
+    poses = true_poses.copy()
+    p0 = truth.T_start[:3, 3]
+    p = true_poses[:, :3, 3]
+    camera_dir = _unit(rng.normal(size=3))
+    camera = p0 - 1.5 * camera_dir
+    dist = np.linalg.norm(p - camera, axis=1)
+    travel = np.linalg.norm(p - p0, axis=1)
+    dp = _ar1(rng, n, 3, noise.position, noise.phi)
+    dp += noise.depth_scale * (dist - dist[0])[:, None] * camera_dir
+    if truth.point is not None:
+        dp += noise.axial_drift * np.abs(alpha)[:, None] * truth.axis
+    poses[:, :3, 3] = p + dp
+    R_true = true_poses[:, :3, :3]
+    R0 = truth.T_start[:3, :3]
+    rel = se3.so3_log(np.einsum("nij,kj->nik", R_true, R0))  # R_i R0^T
+    R_meas = se3.so3_exp(noise.compression * rel) @ R0
+    drift_axis = _unit(rng.normal(size=3))
+    R_meas = se3.so3_exp(noise.orientation_drift * travel[:, None] * drift_axis) @ R_meas
+    R_meas = R_meas @ se3.so3_exp(_ar1(rng, n, 3, noise.orientation, noise.phi))
+    flipped = rng.random(n) < noise.flip_fraction
+    k = int(flipped.sum())
+    if k:
+        angles = rng.uniform(*noise.flip_angle, k)
+        axes = rng.normal(size=(k, 3))
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        R_meas[flipped] = R_meas[flipped] @ se3.so3_exp(angles[:, None] * axes)
+    poses[:, :3, :3] = R_meas
+    return Demonstration(t, poses, np.zeros((n, 6)), true_poses, flipped)
+
+
+def tracked_truths(rng: np.random.Generator) -> list[GroundTruth]:
+    """A drawer, a door and a helix of random size, axis and start pose (tracked-data cases).
+
+    Drawer: 0.3-0.5 m. Door: radius 0.3-0.8 m, 60-90 deg. Helix: radius 0.08-0.15 m, pitch
+    60-100 mm/rad (2-3x the tracker prior's 28.6 mm/rad floor), 120-170 deg.
+    """
+    T = start_pose(START_POSITION + rng.uniform(-0.1, 0.1, 3)) @ se3.exp(
+        np.concatenate([np.zeros(3), rng.normal(0, 0.3, 3)]))
+    axis = _unit(rng.normal(size=3))
+    return [
+        make_truth("prismatic", axis, travel=float(rng.uniform(0.3, 0.5)), T_start=T),
+        make_truth("revolute", axis, float(rng.uniform(0.3, 0.8)), 0.0,
+                   float(np.deg2rad(rng.uniform(60, 90))), T_start=T,
+                   radial_angle=float(rng.uniform(0, 2 * np.pi))),
+        make_truth("helical", axis, float(rng.uniform(0.08, 0.15)),
+                   float(rng.uniform(0.06, 0.10)), float(np.deg2rad(rng.uniform(120, 170))),
+                   T_start=T, radial_angle=float(rng.uniform(0, 2 * np.pi))),
+    ]

@@ -178,7 +178,9 @@ def test_screwrail_console_script_runs_identify(tmp_path: Path) -> None:
 def test_grasp_stiffness_flag_corrects_a_compliant_door(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A door held through a soft grasp: helical without the flag, revolute with it."""
+    """A door held through a soft grasp (fake pitch ~1 mm/rad): revolute by default (the
+    tracker prior's pitch floor is 28.6 mm/rad), helical as robot kinematics (`--raw`, no
+    prior), and revolute there with the stated stiffness."""
     k = (3.0e4, 300.0)
     truth = make_truth("revolute", [0, 0, -1.0], 0.30, 0.0, np.deg2rad(60.0))
     demo = compliant_demonstration(truth, k, 1.0, np.random.default_rng(0))
@@ -187,8 +189,11 @@ def test_grasp_stiffness_flag_corrects_a_compliant_door(
                                                                  strict=True)]
     path = write(tmp_path, rows)
     code, out, _ = run(["identify", str(path), "--json"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "revolute", out
+    code, out, _ = run(["identify", str(path), "--json", "--raw"], capsys)
     assert code == 0 and json.loads(out)["type"] == "helical"
-    code, out, _ = run(["identify", str(path), "--json", "--grasp-stiffness", "3e4", "300"], capsys)
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--grasp-stiffness", "3e4",
+                        "300"], capsys)
     assert code == 0 and json.loads(out)["type"] == "revolute", out
 
 
