@@ -19,8 +19,9 @@ se(3) line fit: fit, take each sample's distance from the line in the rho-scaled
 scale them robustly (median distance^2 / median(chi2_6)), drop the samples beyond the
 chi2_6(1 - OUTLIER_LEVEL) quantile of that scale that come in runs of at most MAX_RUN
 consecutive samples (a longer run is a systematic excursion, kept), re-fit, until the set no
-longer changes (at most OUTLIER_ITERATIONS). It works on top of the wrench weights (or uniform ones). The
-robust scale adapts to systematic error: only samples far beyond the typical residual go.
+longer changes (at most OUTLIER_ITERATIONS). It works on top of the wrench weights (or
+uniform ones). The robust scale adapts to systematic error: only samples far beyond the
+typical residual go.
 """
 
 from __future__ import annotations
