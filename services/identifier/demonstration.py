@@ -137,12 +137,13 @@ def _finish(
     n = len(positions)
     if n < MIN_ROWS:
         raise DemonstrationError(f"{name}: only {n} data row(s); need at least {MIN_ROWS}")
+    timed = t is not None
     if t is None:
         t = np.arange(n, dtype=np.float64) / _check_rate(rate)
     q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)) if quaternions is None else quaternions
     poses = se3.pose_from_pq(positions, se3.quat_normalize(q))
     return Demonstration(name, t, poses, wrenches, np.array(lines, dtype=np.int64),
-                         has_orientation=quaternions is not None, has_time=rate is None)
+                         has_orientation=quaternions is not None, has_time=timed)
 
 
 def _parse_columns(text: str, name: str, rate: float | None) -> Demonstration:

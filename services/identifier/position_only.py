@@ -13,7 +13,8 @@ tracker errors do not count as evidence), AND the arc exceeds the practical floo
 sensor prior's floor (prior_margin x orientation drift x arc length: a curvature the
 sensor's systematic error could fake). Helical iff |h| / sigma_h > t_{G-1} and |h| > the
 pitch floors (min_pitch, prior_margin x axial drift). sigma_h and the reported
-uncertainty: delete-one-block jackknife over G = 10 contiguous blocks.
+uncertainty: delete-one-block jackknife over G = 10 contiguous blocks. Unknown "too noisy"
+when the 95 % axis interval exceeds max_axis_uncertainty, as for full poses.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from services.identifier.screw_params import t_quantile
 Array = NDArray[np.float64]
 
 JACKKNIFE_BLOCKS = 10
+JACKKNIFE_NFEV = 9  # residual evaluations of a leave-one-block-out refit (from the full fit)
 
 
 def _line(p: Array) -> tuple[Array, Array, Array]:
@@ -59,10 +61,13 @@ def _axis_from(x: Array) -> Array:
     return np.array([np.sin(x[0]) * np.cos(x[1]), np.sin(x[0]) * np.sin(x[1]), np.cos(x[0])])
 
 
-def _circle(p: Array, helical: bool) -> Circle:
-    """Circle (helical: with pitch) whose axis minimises the residual, from the plane normal."""
-    _, _, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
-    n0 = vt[2]
+def _circle(p: Array, helical: bool, start: Array | None = None, nfev: int = 40) -> Circle:
+    """Circle (helical: with pitch) whose axis minimises the residual, from the plane normal
+    (or from the axis `start`)."""
+    if start is None:
+        _, _, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
+        start = vt[2]
+    n0 = np.asarray(start, dtype=np.float64)
     x0 = np.array([np.arccos(np.clip(n0[2], -1.0, 1.0)), np.arctan2(n0[1], n0[0])])
 
     def residual(x: Array) -> Array:
@@ -72,7 +77,8 @@ def _circle(p: Array, helical: bool) -> Circle:
             r[:, 1] += c.pitch * (c.angles - c.angles.mean())
         return r.ravel()
 
-    sol = optimize.least_squares(residual, x0, x_scale=0.1, max_nfev=200)
+    sol = optimize.least_squares(residual, x0, x_scale=0.1, max_nfev=nfev, xtol=1e-6,
+                                 ftol=1e-8)
     c = circle_about_axis(p, _axis_from(sol.x))
     if not helical:
         res = c.residual.copy()
@@ -104,7 +110,7 @@ def identify_positions(
     alpha = (p - m) @ d
     extent_t = float(np.ptp(alpha))
     helix = _circle(p, helical=True)
-    circle = _circle(p, helical=False)
+    circle = _circle(p, helical=False, start=helix.axis)
     rss_c = float(np.sum(circle.residual**2))
     tau = correlation_time(circle.residual)
     dof2 = max((2.0 * n - 6.0) / tau, 1.0)
@@ -138,7 +144,7 @@ def identify_positions(
         for b in blocks:
             keep = np.ones(n, dtype=bool)
             keep[b] = False
-            jk.append(_circle(p[keep], helical=True).pitch)
+            jk.append(_circle(p[keep], True, helix.axis, JACKKNIFE_NFEV).pitch)
         sigma_h = float(np.sqrt(_jackknife(np.array(jk)[:, None])[0, 0]))
         pitch_z = abs(helix.pitch) / sigma_h if sigma_h > 0 else float("inf")
         crit = t_quantile(1.0 - config.significance, JACKKNIFE_BLOCKS - 1)
@@ -159,7 +165,7 @@ def identify_positions(
         for b in blocks:
             keep = np.ones(n, dtype=bool)
             keep[b] = False
-            c = _circle(p[keep], helical=kind is ConstraintKind.HELICAL)
+            c = _circle(p[keep], kind is ConstraintKind.HELICAL, model.axis, JACKKNIFE_NFEV)
             ax = c.axis if float(c.axis @ model.axis) >= 0 else -c.axis
             jk_rows.append(np.concatenate([ax, [c.radius, c.pitch]]))
         cov = _jackknife(np.array(jk_rows))
@@ -209,6 +215,10 @@ def identify_positions(
         extent_r = 0.0
         pitch_fit = None
         med = float(np.mean(np.linalg.norm(res_l, axis=1))) / rho
+    if kind is not ConstraintKind.UNKNOWN and unc.axis_deg > config.max_axis_uncertainty:
+        reason = (f"too noisy: axis known to {unc.axis_deg:.1f} deg (limit "
+                  f"{config.max_axis_uncertainty:.0f}) [{reason}]")
+        kind = ConstraintKind.UNKNOWN
     T0 = np.eye(4)
     T0[:3, 3] = origin
     sv = np.sqrt(np.linalg.eigvalsh(np.cov((p - m).T))[::-1])

@@ -59,15 +59,18 @@ def _circle_2d(xy: Array) -> tuple[Array, float]:
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
     c = -0.5 * sol[:2]
     r = float(np.sqrt(max(c @ c - sol[2], _TINY)))
-    for _ in range(10):
+    for _ in range(6):
         d = xy - c
         dist = np.maximum(np.linalg.norm(d, axis=1), _TINY)
         res = dist - r
         J = np.concatenate([-d / dist[:, None], -np.ones((len(xy), 1))], axis=1)
-        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+        try:
+            step = np.linalg.solve(J.T @ J, -(J.T @ res))
+        except np.linalg.LinAlgError:
+            break
         c = c + step[:2]
         r = r + float(step[2])
-        if np.linalg.norm(step) < 1e-12 * max(r, 1.0):
+        if np.linalg.norm(step) < 1e-9 * max(r, 1.0):
             break
     return c, abs(r)
 
