@@ -16,11 +16,22 @@ import pytest
 from services.identifier import ConstraintKind, OnlineIdentifier, identify
 from services.identifier.synthetic import BENCH_NOISE, GroundTruth, synthesize, table1_truths
 
-# Paper's Table I worst errors, converted to our units (pitch: the smaller, per-rev reading).
-PAPER_AXIS_DEG = 0.50
-PAPER_RADIUS_M = 1.8e-3
-PAPER_PITCH_M_PER_RAD = 6.1e-3 / (2 * np.pi)
-PAPER_SPURIOUS_PITCH_M_PER_RAD = 12.1e-3 / (2 * np.pi)  # revolute rows: |h| <= 1.21 cm
+# The project's aims (docs/identification.md, Bench): the paper's Table I worst errors / 5,
+# pitch in the per-rev reading: axis 0.10 deg, radius 0.36 mm, helical pitch 0.194 mm/rad,
+# revolute spurious pitch 0.385 mm/rad. Documented batch results (10 seeds, worst row
+# median / worst trial): axis 0.062 / 0.091 deg, radius 0.144 / 0.43 mm, pitch 0.040 / 0.114,
+# spurious 0.204 / 0.46 mm/rad. Bound per single trial: aim x BATCH_MARGIN.
+# The online estimate at the last 10 cm / 10 deg trigger misses the motion after it (a
+# door's last quarter; documented worst trial 0.288 deg, 1.35 mm, 0.179, 1.17 mm/rad):
+# bound aim x ONLINE_MARGIN. Measured at these seeds: batch 0.055 deg, 0.33 mm, 0.049 and
+# 0.27 mm/rad; online 0.118 deg, 0.34 mm, 0.123 and 0.68 mm/rad.
+PAPER = 5.0
+AIM_AXIS_DEG = 0.50 / PAPER
+AIM_RADIUS_M = 1.8e-3 / PAPER
+AIM_PITCH_M_PER_RAD = 6.1e-3 / (2 * np.pi) / PAPER
+AIM_SPURIOUS_PITCH_M_PER_RAD = 12.1e-3 / (2 * np.pi) / PAPER
+BATCH_MARGIN = 1.5
+ONLINE_MARGIN = 2.0
 
 ROWS = [(unit, rid, truth) for unit in ("per_rev", "per_rad") for rid, truth in table1_truths(unit)]
 
@@ -29,24 +40,24 @@ def axis_error_deg(axis: np.ndarray, truth: GroundTruth) -> float:
     return float(np.rad2deg(np.arccos(np.clip(axis @ truth.axis, -1.0, 1.0))))
 
 
-def check(estimate, truth: GroundTruth, sigmas: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+def check(estimate, truth: GroundTruth, margin: float, sigmas: float = 5.0) -> None:  # type: ignore[no-untyped-def]
     assert estimate.kind == ConstraintKind(truth.kind), estimate.evidence.reason
     unc = estimate.uncertainty
     ax = axis_error_deg(estimate.base.axis, truth)
-    assert ax < PAPER_AXIS_DEG and ax < sigmas / 2 * unc.axis_deg, (ax, unc.axis_deg)
+    assert ax < margin * AIM_AXIS_DEG and ax < sigmas / 2 * unc.axis_deg, (ax, unc.axis_deg)
     if truth.kind == "prismatic":
         assert estimate.base.point is None and estimate.base.pitch is None
         return
     assert truth.radius is not None and truth.pitch is not None
     dr = abs(estimate.base.radius - truth.radius)
-    assert dr < PAPER_RADIUS_M and dr < sigmas * unc.radius_sigma, (dr, unc.radius_sigma)
+    assert dr < margin * AIM_RADIUS_M and dr < sigmas * unc.radius_sigma, (dr, unc.radius_sigma)
     dh = abs(estimate.evidence.pitch_fit - truth.pitch)
-    bound = PAPER_SPURIOUS_PITCH_M_PER_RAD if truth.kind == "revolute" else PAPER_PITCH_M_PER_RAD
-    assert dh < bound and dh < sigmas * unc.pitch_sigma, (dh, unc.pitch_sigma)
+    bound = AIM_SPURIOUS_PITCH_M_PER_RAD if truth.kind == "revolute" else AIM_PITCH_M_PER_RAD
+    assert dh < margin * bound and dh < sigmas * unc.pitch_sigma, (dh, unc.pitch_sigma)
     # The reported point lies on the true axis.
     rel = estimate.base.point - truth.point
     off_axis = np.linalg.norm(rel - (rel @ truth.axis) * truth.axis)
-    assert off_axis < PAPER_RADIUS_M
+    assert off_axis < margin * AIM_RADIUS_M
     if truth.kind == "revolute":
         assert estimate.base.pitch == 0.0  # snapped: no spurious pitch
         assert abs(estimate.line[:3] @ estimate.line[3:]) < 1e-12
@@ -56,7 +67,7 @@ def check(estimate, truth: GroundTruth, sigmas: float = 5.0) -> None:  # type: i
 def test_batch_identifies_table1_row(unit: str, rid: int, truth: GroundTruth) -> None:
     demo = synthesize(truth, BENCH_NOISE, np.random.default_rng(100 + rid))
     estimate = identify(demo.poses, demo.wrenches)
-    check(estimate, truth)
+    check(estimate, truth, BATCH_MARGIN)
     assert estimate.samples_used == len(demo.poses)
     # The estimate's path passes through the true poses (the one path function, eq. 16).
     path = estimate.constraint_line()
@@ -74,7 +85,7 @@ def test_online_identifies_table1_row(unit: str, rid: int, truth: GroundTruth) -
         ident.push(float(t), T, F)
     assert ident.fits >= 1 and ident.estimate is not None
     assert ident.estimate.samples_used == 100
-    check(ident.estimate, truth)
+    check(ident.estimate, truth, ONLINE_MARGIN)
 
 
 def test_wrench_weighting_beats_uniform_weights() -> None:
