@@ -28,16 +28,74 @@ def test_wrench_moved_to_tcp_by_the_lever_arm() -> None:
     np.testing.assert_allclose(out, [[1.0, 0.0, 0.0, 0.0, -0.13, 0.5]], atol=1e-15)
 
 
-def test_object_pose_undoes_the_grasp_deflection() -> None:
-    rng = np.random.default_rng(0)
-    T = np.stack([start_pose() @ se3.exp(rng.normal(0, 0.3, 6)) for _ in range(20)])
-    w = np.concatenate([rng.normal(0, 20, (20, 3)), rng.normal(0, 2, (20, 3))], axis=1)
-    cfg = IdentifierConfig(grasp_stiffness=K)
-    back = object_poses(grasp_deflected(T, w, K), w, cfg)
-    np.testing.assert_allclose(back, T, atol=1e-12)
-    # and the deflection has the stated size: 20 N on 3e4 N/m = 0.67 mm
-    d = grasp_deflected(T[:1], np.array([[20.0, 0, 0, 0, 0, 0]]), K)
-    np.testing.assert_allclose(np.linalg.norm(d[0, :3, 3] - T[0, :3, 3]), 20.0 / K[0], rtol=1e-9)
+def _mujoco_grasp_deflection(wrench_on_handle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The simulator's grasp (services/simulator/fixtures.py: slides and a ball joint with
+    the DEFAULT mismatch's springs between the door's mount and the handle), the door held by
+    its joint limits at 0 (+-0.1 mrad), a constant wrench (f, n) [world frame] on the handle
+    at the grip centre, run until settled. Returns (T_handle, T_mount), base frame."""
+    import mujoco
+
+    from services.simulator.fixtures import (
+        HANDLE_BODY,
+        FixtureKind,
+        FixtureSpec,
+        GraspCompliance,
+        add_fixture,
+    )
+    from services.simulator.mismatch import DEFAULT
+
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 1e-3
+    fx = FixtureSpec(FixtureKind.REVOLUTE, (0.0, 0.0, 1.0), (0.5, 0.3, 0.3),
+                     ((0.5, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)), coord_range=(-1e-4, 1e-4))
+    add_fixture(spec, fx, GraspCompliance(DEFAULT.attachment_stiffness,
+                                          DEFAULT.attachment_damping))
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    handle = model.body(HANDLE_BODY).id
+    mujoco.mj_forward(model, data)
+    # xfrc_applied acts at the body's centre of mass (the handle's is off the grip): move the
+    # moment so that the wrench about the grip centre is the one given
+    f, n = wrench_on_handle[:3], wrench_on_handle[3:]
+    lever = data.xpos[handle] - data.xipos[handle]
+    data.xfrc_applied[handle] = np.concatenate([f, n + np.cross(lever, f)])
+    for _ in range(3000):  # 3 s: the springs' damped modes settle in well under 0.1 s
+        mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    T_h = np.eye(4)
+    T_h[:3, :3], T_h[:3, 3] = data.xmat[handle].reshape(3, 3), data.xpos[handle]
+    site = model.site("fx_mount").id
+    T_m = np.eye(4)
+    T_m[:3, :3], T_m[:3, 3] = data.site_xmat[site].reshape(3, 3), data.site_xpos[site]
+    return T_h, T_m
+
+
+@pytest.mark.parametrize("wrench", [
+    (20.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (0.0, -15.0, 10.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.0, 0.0, 0.8, 0.0),
+    (10.0, 5.0, -5.0, 0.5, -0.3, 0.4),
+])
+def test_correction_matches_the_simulators_grasp(wrench: tuple[float, ...]) -> None:
+    """MuJoCo's grasp, not our model: the handle (tool) deflects from the mount (object) under
+    the robot's wrench; the measured wrench (environment on tool = minus the robot's, in the
+    TCP frame) and the stated stiffness give back the mount's pose."""
+    w_world = np.asarray(wrench)
+    T_handle, T_mount = _mujoco_grasp_deflection(w_world)
+    R = T_handle[:3, :3]
+    measured = -np.concatenate([R.T @ w_world[:3], R.T @ w_world[3:]])[None]  # TCP frame
+    deflection = se3.log(se3.inverse(T_mount) @ T_handle)
+    assert np.linalg.norm(deflection[:3]) > 0.2e-3 or np.linalg.norm(deflection[3:]) > 1e-3
+    back = object_poses(T_handle[None], measured, IdentifierConfig(grasp_stiffness=K))[0]
+    error = se3.log(se3.inverse(T_mount) @ back)
+    # left after the correction: a few % of the deflection (first order; the ball joint's
+    # spring acts on the quaternion's vector part; the door creeps inside its +-0.1 mrad)
+    assert np.linalg.norm(error[:3]) < 0.03 * np.linalg.norm(deflection[:3]) + 5e-6, error
+    assert np.linalg.norm(error[3:]) < 0.03 * np.linalg.norm(deflection[3:]) + 3e-4, error
+    # and the synthetic grasp model (used to build the demonstrations below) agrees with it
+    synth = grasp_deflected(T_mount[None], measured, K)[0]
+    np.testing.assert_allclose(synth[:3, 3], T_handle[:3, 3], atol=0.03 * np.linalg.norm(
+        deflection[:3]) + 5e-6)
 
 
 def test_grasp_config_uses_the_wrist_description() -> None:
