@@ -12,7 +12,6 @@ from services.identifier.synthetic import (
     compliant_demonstration,
     grasp_deflected,
     make_truth,
-    start_pose,
 )
 
 K = (3.0e4, 300.0)  # [N/m, N m/rad] the simulated grasp's stated stiffness (mismatch.DEFAULT)
