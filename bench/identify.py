@@ -13,6 +13,17 @@ lead per revolution; pitch = lead / 2 pi) and "per_rad". Errors are in mm/rad; t
 bounds are converted with the same reading (per_rev: 6.1 mm/rev = 0.97 mm/rad).
 Revolute rows report the spurious pitch |h_fit| before snapping (the reported pitch is 0).
 Each row: median and max over seeds. The paper's numbers are one trial per row.
+
+Tracked data (config.tracked_config, the `screwrail identify` default):
+- `real`: the articulation door and drawer logs (tests/data/articulation), full poses and cut
+  to positions: type, radius, noise, rejected samples, and the plain circle fit of the
+  positions about the estimated axis with its delete-one-block jackknife sigma.
+- `noisy`: synthetic.tracked_truths / tracked_demonstration (open-and-close with a pause,
+  AR(1) noise, 2 % flips of 16-45 deg, systematic error at half the tracker prior) at three
+  noise levels: type accuracy per class, axis, radius and pitch errors.
+- `cli`: wall time of `python -m services.identifier.cli identify door.txt --json` and of
+  `screwrail identify` against `python -c "import numpy, scipy, pinocchio"`, alternating in
+  the same run (min of --cli-repeats), and the heavy modules each one imports.
 """
 
 from __future__ import annotations
@@ -198,11 +209,148 @@ def timing() -> dict[str, object]:
     }
 
 
+DATA = _HERE.parent / "tests" / "data" / "articulation"
+NOISE_LEVELS = ((0.001, 2.0), (0.005, 4.0), (0.015, 6.0))  # [m], [deg]
+FORBIDDEN = ("mujoco", "zenoh", "screwrail.runtime", "experiments", "rerun")
+
+
+def real() -> dict[str, object]:
+    from services.identifier.config import tracked_config
+    from services.identifier.demonstration import read_demonstration
+    from services.identifier.positions import circle_about_axis
+
+    out: dict[str, object] = {}
+    for name in ("door", "drawer"):
+        demo = read_demonstration(DATA / f"{name}.txt")
+        for label, has_rot in ((name, True), (f"{name}_positions_only", False)):
+            e = identify(demo.poses, None, tracked_config(), has_orientation=has_rot)
+            entry: dict[str, object] = {
+                "type": e.kind.value,
+                "samples": len(demo.poses),
+                "samples_rejected": e.samples_rejected,
+                "noise_position_mm": None if e.noise_position is None
+                else e.noise_position * 1e3,
+                "noise_orientation_deg": None if e.noise_orientation is None
+                else float(np.rad2deg(e.noise_orientation)),
+                "radius_mm": None if e.base.radius is None else e.base.radius * 1e3,
+                "radius_95_mm": None if e.uncertainty.radius_m is None
+                else e.uncertainty.radius_m * 1e3,
+                "axis_95_deg": e.uncertainty.axis_deg,
+            }
+            if e.base.radius is not None:
+                p = demo.poses[:, :3, 3]
+                c = circle_about_axis(p, e.base.axis)
+                parts = np.array_split(np.arange(len(p)), 10)
+                jk = [circle_about_axis(np.delete(p, part, axis=0), e.base.axis).radius
+                      for part in parts]
+                entry["plain_circle_radius_mm"] = c.radius * 1e3
+                entry["plain_circle_sigma_mm"] = float(
+                    np.sqrt(0.9 * np.sum((np.array(jk) - np.mean(jk)) ** 2)) * 1e3)
+                entry["plain_circle_rms_mm"] = c.rms * 1e3
+            out[label] = entry
+    return out
+
+
+def noisy(seeds: int) -> dict[str, object]:
+    from services.identifier.config import tracked_config
+    from services.identifier.synthetic import (
+        TrackerNoise,
+        tracked_demonstration,
+        tracked_truths,
+    )
+
+    out: dict[str, object] = {}
+    for sigma_p, sigma_deg in NOISE_LEVELS:
+        noise = TrackerNoise(position=sigma_p, orientation=float(np.deg2rad(sigma_deg)))
+        per: dict[str, dict[str, list[float]]] = {}
+        counts: dict[str, dict[str, int]] = {}
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            for truth in tracked_truths(rng):
+                demo = tracked_demonstration(truth, noise, rng)
+                e = identify(demo.poses, None, tracked_config())
+                c = counts.setdefault(truth.kind, {})
+                c[e.kind.value] = c.get(e.kind.value, 0) + 1
+                if e.kind.value != truth.kind:
+                    continue
+                m = per.setdefault(truth.kind, {"axis_deg": [], "radius_mm": [], "pitch_mm": []})
+                m["axis_deg"].append(float(np.rad2deg(np.arccos(min(1.0, abs(float(
+                    e.base.axis @ truth.axis)))))))
+                if truth.radius is not None and e.base.radius is not None:
+                    m["radius_mm"].append(abs(e.base.radius - truth.radius) * 1e3)
+                if truth.kind == "helical" and e.base.pitch is not None and truth.pitch:
+                    m["pitch_mm"].append(abs(e.base.pitch - truth.pitch) * 1e3)
+        level: dict[str, object] = {}
+        for kind, c in counts.items():
+            total = sum(c.values())
+            stats: dict[str, object] = {"outcomes": c,
+                                        "false_rate": 1.0 - c.get(kind, 0) / total}
+            for key, vals in per.get(kind, {}).items():
+                if vals:
+                    stats[key] = {"median": float(np.median(vals)),
+                                  "p95": float(np.percentile(vals, 95))}
+            level[kind] = stats
+        out[f"{sigma_p * 1e3:.0f}mm_{sigma_deg:.0f}deg"] = level
+    return out
+
+
+def _wall(cmd: list[str]) -> float:
+    import subprocess
+
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=_HERE.parent)
+    return time.perf_counter() - t0
+
+
+def _imports(cmd: list[str]) -> list[str]:
+    import subprocess
+
+    done = subprocess.run(cmd[:1] + ["-X", "importtime"] + cmd[1:], capture_output=True,
+                          text=True, cwd=_HERE.parent)
+    mods = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines()
+            if line.startswith("import time:")}
+    return sorted(m for m in mods if any(m == f or m.startswith(f + ".") for f in FORBIDDEN))
+
+
+def cli(repeats: int) -> dict[str, object]:
+    py = sys.executable
+    door = str(DATA / "door.txt")
+    module = [py, "-m", "services.identifier.cli", "identify", door, "--json"]
+    script = [str(Path(py).parent / "screwrail"), "identify", door, "--json"]
+    base = [py, "-c", "import numpy, scipy, scipy.stats, pinocchio"]
+    times: dict[str, list[float]] = {"module": [], "console_script": [], "imports": []}
+    for _ in range(repeats):
+        times["imports"].append(_wall(base))
+        times["module"].append(_wall(module))
+        if Path(script[0]).exists():
+            times["console_script"].append(_wall(script))
+    best = {k: min(v) for k, v in times.items() if v}
+    out: dict[str, object] = {f"{k}_s": v for k, v in best.items()}
+    out["ratio_module"] = best["module"] / best["imports"]
+    if "console_script" in best:
+        out["ratio_console_script"] = best["console_script"] / best["imports"]
+    out["heavy_imports_module"] = _imports(module)
+    out["load_average_1min"] = os.getloadavg()[0]
+    return out
+
+
+SECTIONS = ("accuracy", "timing", "real", "noisy", "cli")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=10, help="trials per Table I row")
+    parser.add_argument("--noisy-seeds", type=int, default=40,
+                        help="trials per class and noise level (tracked data)")
+    parser.add_argument("--cli-repeats", type=int, default=5)
+    parser.add_argument("--sections", default=",".join(SECTIONS),
+                        help=f"comma-separated subset of {','.join(SECTIONS)}")
     args = parser.parse_args()
-    out = {
+    sections = set(args.sections.split(","))
+    unknown = sections - set(SECTIONS)
+    if unknown:
+        parser.error(f"unknown sections: {','.join(sorted(unknown))}")
+    out: dict[str, object] = {
         "noise_model": {
             "position_sigma_m": BENCH_NOISE.position,
             "orientation_sigma_deg": float(np.rad2deg(BENCH_NOISE.orientation)),
@@ -215,9 +363,17 @@ def main() -> None:
             "rate_hz": 100,
         },
         "seeds_per_row": args.seeds,
-        "accuracy": accuracy(args.seeds),
-        "timing": timing(),
     }
+    if "accuracy" in sections:
+        out["accuracy"] = accuracy(args.seeds)
+    if "timing" in sections:
+        out["timing"] = timing()
+    if "real" in sections:
+        out["real"] = real()
+    if "noisy" in sections:
+        out["noisy"] = noisy(args.noisy_seeds)
+    if "cli" in sections:
+        out["cli"] = cli(args.cli_repeats)
     sys.stdout.write(json.dumps(out, indent=1) + "\n")
 
 

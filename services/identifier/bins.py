@@ -2,7 +2,7 @@
 
 The paper's re-fit draws N = 100 samples from all data since T0 and discards the rest: with
 600 samples the fit sees a sixth of the data and its error is sqrt(6) times the batch fit's
-(bench/identify.py, session 2: online radius 0.65-0.74 mm against 0.14 mm batch). Here the N
+(bench/identify.py: online radius 0.65-0.74 mm against 0.14 mm batch). Here the N
 points are the means of contiguous bins of 2^k samples, kept incrementally: each sample goes
 into the open bin; a full bin is closed (its pose is the eq.-7-weighted mean of its samples,
 `unwrap.window_anchor`); when 2N bins are closed, neighbours are merged pairwise and the bin

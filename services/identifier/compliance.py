@@ -3,7 +3,7 @@
 A real grasp is not rigid. The handle is held through springs at the grasp point (the TCP):
 translational stiffness k_t [N/m] and rotational k_r [N m/rad], isotropic (the simulator's
 `GraspCompliance`, a gripper's data sheet). The measured wrench w (what the environment exerts
-on the tool, ARCHITECTURE.md) is the springs' reaction, so the tool sits displaced from the
+on the tool, docs/architecture.md) is the springs' reaction, so the tool sits displaced from the
 handle by the body twist (v, omega) at the TCP
 
     delta = -C w_tcp,   C = diag(1/k_t x3, 1/k_r x3),   T_tcp = T_object exp(delta),

@@ -1,11 +1,11 @@
 """Weighted line fit in se(3) (paper eqs. 8, 9, 13) with its sampling covariance.
 
-Coordinates are rho-scaled, lam_w = (eta/rho, xi) (ARCHITECTURE.md "Metric"), so the SVD
+Coordinates are rho-scaled, lam_w = (eta/rho, xi) (docs/architecture.md, "Metric"), so the SVD
 and the MED mix metres and radians at the stated length scale rho. The first right
 singular vector is mapped back, l = (rho v_eta, v_xi), which is unit in the metric
 W = diag(1/rho^2 x3, 1 x3), and oriented along the demonstrated motion: towards the
 sample farthest (along the line) from the first one. For a monotone demonstration this
-is the ARCHITECTURE's l^T W (lam_last - lam_bar) > 0; it stays stable when the operator
+is the l^T W (lam_last - lam_bar) > 0; it stays stable when the operator
 returns towards the start.
 
 Covariance: the infinitesimal delete-block jackknife of the weighted eigenvector problem.
