@@ -64,7 +64,11 @@ def test_json_output_has_the_issue_keys(tmp_path: Path, capsys: pytest.CaptureFi
     assert abs(obj["radius"] - 0.3) < 2e-3
     assert set(obj["T0"]) == {"position", "quaternion_xyzw"} and len(obj["line"]) == 6
     assert set(obj["uncertainty"]) >= {"axis_deg", "radius_m", "pitch_m_per_rad"}
-    assert obj["samples_used"] == 200
+    assert obj["samples_used"] + obj["samples_rejected"] == 200
+    # noise estimated from the file: the synthetic door has 0.5 mm / 0.2 deg per axis (plus
+    # 10 % excursion bursts, which the robust estimate ignores)
+    assert 0.3e-3 < obj["noise"]["position_m"] < 0.8e-3
+    assert 0.12 < obj["noise"]["orientation_deg"] < 0.32
 
 
 def test_text_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
