@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -182,8 +183,12 @@ def run(args: argparse.Namespace) -> int:
         demo = read_demonstration(args.file, args.rate)
         if config.grasp_stiffness is not None and demo.wrenches is None:
             raise DemonstrationError("--grasp-stiffness needs the columns fx,fy,fz,mx,my,mz")
-        estimate = identify(demo.poses, demo.wrenches, config, t_last=float(demo.t[-1]),
-                            has_orientation=demo.has_orientation)
+        # numerical warnings (overflow on absurd coordinates) must not add stderr lines: the
+        # outcome is an estimate or one error line
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            estimate = identify(demo.poses, demo.wrenches, config, t_last=float(demo.t[-1]),
+                                has_orientation=demo.has_orientation)
     except (DemonstrationError, IdentificationError, ValueError) as exc:
         sys.stderr.write(f"screwrail identify: error: {exc}\n")
         return EXIT_BAD_INPUT

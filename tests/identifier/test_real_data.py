@@ -100,3 +100,22 @@ def test_position_only_logs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
                             capsys)
     assert code == 0, err
     assert drawer["type"] == "prismatic", drawer["reason"]
+
+
+@pytest.mark.parametrize("value", [1.1e95, 1e300])
+def test_absurd_coordinate_gives_one_line_at_most(
+    value: float, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A coordinate far out of any workspace: an estimate or exit 2 with one stderr line,
+    never a traceback or a numerical warning."""
+    rows = np.loadtxt(DOOR)
+    rows[49, 0] = value
+    path = tmp_path / "far.txt"
+    path.write_text("\n".join(" ".join(repr(float(v)) for v in r) for r in rows) + "\n")
+    parser = argparse.ArgumentParser(prog="screwrail")
+    cli.register(parser.add_subparsers(dest="command", required=True))
+    code = parser.parse_args(["identify", str(path), "--json"]).handler(
+        parser.parse_args(["identify", str(path), "--json"]))
+    err = capsys.readouterr().err
+    assert code in (0, cli.EXIT_BAD_INPUT)
+    assert err.count("\n") == (0 if code == 0 else 1), err
