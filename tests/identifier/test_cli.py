@@ -196,6 +196,10 @@ def test_grasp_stiffness_flag_corrects_a_compliant_door(
     assert code == 0 and json.loads(out)["type"] == "revolute", out
     code, out, _ = run(["identify", str(path), "--json", "--raw"], capsys)
     assert code == 0 and json.loads(out)["type"] == "helical"
+    # no stiffness, but a stated robot-grade prior (axial drift 0.5 mm/rad: floor 1.5 mm/rad)
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--sensor-prior", "0.5",
+                        "0.5"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "revolute", out
     code, out, _ = run(["identify", str(path), "--json", "--raw", "--grasp-stiffness", "3e4",
                         "300"], capsys)
     assert code == 0 and json.loads(out)["type"] == "revolute", out
