@@ -1,8 +1,9 @@
-"""Reference figures shipped with the package (copies of the project's shared data).
+"""Reference figures shipped with the package.
 
-`paper_table1.json` is Table I of Kim et al. (RA-L 2024), copied from the project's
-`shared/data/` so that an installed package (a Docker image, a wheel) has it too;
-`tests/test_reference.py` fails if the copy drifts from `../shared/data` when present.
+`paper_table1.json` is Table I of Kim et al. (RA-L 2024), the identification results on the
+real Indy7, as printed (lengths in cm). It is package data, so an installed package (a
+Docker image, a wheel) reads it from here; `tests/test_reference.py` checks it against the
+paper's values written out in the test.
 """
 
 from __future__ import annotations
