@@ -32,11 +32,15 @@ SERVICE_MODULES: dict[str, str] = {
 
 
 def register(subparsers: Any) -> None:
-    """Add ``run`` and ``up`` to the `screwrail` CLI.
+    """Add ``run``, ``enable`` and ``up`` to the `screwrail` CLI."""
+    register_run(subparsers)
+    register_enable(subparsers)
+    register_up(subparsers)
 
-    ``run <service> [flags]`` imports only that service's module (a router must not pay for
-    MuJoCo and Pinocchio imports); the service's own flags are parsed by its module.
-    """
+
+def register_run(subparsers: Any) -> None:
+    """Add ``run <service> [flags]``. It imports only that service's module, when it runs (a
+    router must not pay for MuJoCo and Pinocchio imports); the module parses its own flags."""
     run_p = subparsers.add_parser(
         "run", help="run one service (or the Zenoh router)",
         description="services: " + ", ".join(SERVICE_MODULES),
@@ -46,6 +50,9 @@ def register(subparsers: Any) -> None:
                        help="the service's own flags (see run <service> --help)")
     run_p.set_defaults(handler=run_service)
 
+
+def register_enable(subparsers: Any) -> None:
+    """Add ``enable``."""
     en = subparsers.add_parser(
         "enable", help="re-enable the robot after a trip (publishes ControllerMode enabled=true)"
     )
@@ -54,6 +61,9 @@ def register(subparsers: Any) -> None:
     enable.add_arguments(en)
     en.set_defaults(handler=enable.run)
 
+
+def register_up(subparsers: Any) -> None:
+    """Add ``up``."""
     from screwrail.runtime import launcher
 
     up = subparsers.add_parser("up", help="start the whole stack locally, supervised")
