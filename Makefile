@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check lint types venv clean
+.PHONY: demo test test-fast check lint types venv sync-data clean
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
@@ -26,8 +26,17 @@ lint: $(STAMP)
 types: $(STAMP)
 	$(BIN)/mypy
 
+# everything: pure tests, process/real-time/router tests (slow), Docker tests (containers)
 test: $(STAMP) check
 	$(BIN)/python -m pytest -q
+
+# the pure tests only (markers: pyproject.toml; assigned in tests/conftest.py)
+test-fast: $(STAMP) check
+	$(BIN)/python -m pytest -q -m "not slow and not containers"
+
+# the package's copy of the topology (package data) from the root docker-compose.yml
+sync-data:
+	cp docker-compose.yml screwrail/data/docker-compose.yml
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

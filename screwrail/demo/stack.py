@@ -14,7 +14,7 @@ from types import TracebackType
 from typing import Self
 
 from screwrail.bus import ZenohBus
-from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT
+from screwrail.runtime.compose import COMPOSE_FILE
 from screwrail.runtime.compose import services as compose_services
 from screwrail.runtime.launcher import process_specs, stack_variables
 from screwrail.runtime.supervisor import Supervisor, SupervisorReport
@@ -44,7 +44,7 @@ class Stack:
         procs = [replace(p, argv=p.argv + extra.get(p.name, ()))
                  for p in process_specs(specs, self.variables, tuple(without))]
         self.services = tuple(p.name for p in procs)
-        self.supervisor = Supervisor(procs, cwd=str(REPO_ROOT))
+        self.supervisor = Supervisor(procs)  # in the caller's working folder
         self.report: SupervisorReport | None = None
         self._thread = threading.Thread(target=self._run, name="demo-supervisor", daemon=True)
         self.bus: ZenohBus | None = None

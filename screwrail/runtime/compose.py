@@ -1,5 +1,9 @@
 """Read docker-compose.yml as the launcher's service list (one source for both).
 
+The repository's root ``docker-compose.yml`` is the one source of the topology; the package
+carries a byte-identical copy, ``screwrail/data/docker-compose.yml`` (package data, so an
+installed package reads it; `make sync-data` refreshes it and a test fails when they differ).
+
 Supports what our compose file uses: services with ``command`` (list), ``environment``
 (mapping), ``depends_on`` (list), ``restart``, ``profiles``; YAML anchors/merge keys; and the
 compose interpolation forms ``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``, ``$VAR``,
@@ -16,8 +20,11 @@ from typing import Any
 
 import yaml
 
+COMPOSE_FILE = Path(__file__).resolve().parents[1] / "data" / "docker-compose.yml"
+"""The topology the launcher runs: the packaged copy of the root docker-compose.yml."""
 REPO_ROOT = Path(__file__).resolve().parents[2]
-COMPOSE_FILE = REPO_ROOT / "docker-compose.yml"
+"""The folder above the packages: a source checkout's root when run from one (where its
+tests find pyproject.toml and the Dockerfile). Nothing at run time reads from it."""
 
 _VAR = re.compile(
     r"\$(?:(\$)|\{([A-Za-z_][A-Za-z0-9_]*)(?:(:?-)([^}]*))?\}|([A-Za-z_][A-Za-z0-9_]*))"

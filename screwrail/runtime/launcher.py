@@ -8,20 +8,27 @@ pointing every endpoint at loopback on free ports:
     OPERATOR_BRIDGE_HOST = 127.0.0.1   OPERATOR_PORT = <port>   SCREWRAIL_CLOCK / _SCENARIO /
     _SEED / SIM_MAX_STEPS from the flags; TELEMETRY_RECORD + profile "telemetry" with --record.
 
-A ``screwrail ...`` command runs as ``<this python> -m <cli module> ...`` (the same entry
-point the console script calls), so a development checkout needs no installed script.
+A ``screwrail ...`` command runs as ``<this python> -P -m screwrail.cli ...`` (the entry
+point the console script calls), so a development checkout needs no installed script. Every
+process runs in the caller's working folder (relative paths mean the same to all of them)
+and imports the same packages as the caller: ``-P`` keeps that folder off the import path,
+and when the packages come from a source tree rather than site-packages, that tree is put
+on PYTHONPATH (`import_path_env`).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+import site
 import socket
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 
-from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, ServiceSpec, services
+import screwrail
+from screwrail.runtime.compose import COMPOSE_FILE, ServiceSpec, services
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS
@@ -34,14 +41,25 @@ ROUTER = "router"
 
 
 def cli_module() -> str:
-    """The module whose main() the ``screwrail`` console script runs with `run` wired in."""
-    try:
-        from screwrail.cli import COMMAND_MODULES
-    except ImportError:
-        return "screwrail.runtime.cli"
-    return "screwrail.cli" if "screwrail.runtime.cli" in COMMAND_MODULES else (
-        "screwrail.runtime.cli"
-    )
+    """The module whose main() the ``screwrail`` console script runs."""
+    return "screwrail.cli"
+
+
+def import_root() -> Path:
+    """The folder this process imports the screwrail packages from."""
+    return Path(screwrail.__file__).resolve().parents[1]
+
+
+def import_path_env(environ: Mapping[str, str] = os.environ) -> dict[str, str]:
+    """The PYTHONPATH a child needs to import the packages this process imports: nothing when
+    they are installed (site-packages), else `import_root()` ahead of `environ`'s own."""
+    root = str(import_root())
+    sites = {str(Path(p).resolve()) for p in (*site.getsitepackages(),
+                                               site.getusersitepackages())}
+    parts = [p for p in environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root in sites or root in parts:
+        return {}
+    return {"PYTHONPATH": os.pathsep.join([root, *parts])}
 
 
 def free_port() -> int:
@@ -65,7 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh router port on loopback (0 = a free one)")
     parser.add_argument("--operator-port", type=int, default=0,
                         help="operator bridge TCP port on loopback (0 = a free one)")
-    parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE)
+    parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE,
+                        help="the topology to run (default: the packaged docker-compose.yml)")
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
     parser.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100),
@@ -114,13 +133,15 @@ def process_specs(
     """Compose services -> processes (``screwrail`` -> this interpreter + the CLI module).
     A service in `skip` is not started, and no service waits for it (SIM_WAIT_FOR)."""
     module = cli_module()
+    imports = import_path_env()
     out = []
     for s in specs:
         if s.name in skip:
             continue
         cmd = s.command
-        argv = (sys.executable, "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd
-        env = {**s.environment, **{k: v for k, v in extra_env.items() if k == "SIM_MAX_STEPS"}}
+        argv = (sys.executable, "-P", "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd
+        env = {**s.environment, **{k: v for k, v in extra_env.items() if k == "SIM_MAX_STEPS"},
+               **imports}
         if WAIT_FOR_VARIABLE in env:
             env[WAIT_FOR_VARIABLE] = without_services(env[WAIT_FOR_VARIABLE], skip)
         ready = None
@@ -143,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     log.info("screwrail up: %s, clock %s, zenoh %s, operator port %s; services: %s",
              args.scenario, args.clock, variables["ZENOH_CONNECT"], variables["OPERATOR_PORT"],
              ", ".join(p.name for p in procs))
-    sup = Supervisor(procs, exit_with=("simulator",) if args.steps else (), cwd=str(REPO_ROOT))
+    sup = Supervisor(procs, exit_with=("simulator",) if args.steps else ())
     with stop_on_signals(lambda: sup.stop("signal")):
         report = sup.run(duration=args.duration)
     _log_report(report)

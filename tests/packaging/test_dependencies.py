@@ -1,0 +1,102 @@
+"""Every third-party module that the packages, the tests or the benchmarks import is
+declared in pyproject.toml: the packages' imports as dependencies, the tests' and benchmarks'
+as dependencies or the ``dev`` extra."""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+import tomllib
+from collections.abc import Iterator
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGES = ("screwrail", "se3", "schemas", "robots", "services", "experiments")
+TOOLS = ("tests", "bench", "examples")
+
+# modules whose distribution metadata does not list them (installed under a prefix)
+KNOWN_DISTRIBUTIONS = {"pinocchio": "pin"}
+
+
+def _normal(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _requirement_name(spec: str) -> str:
+    match = re.match(r"[A-Za-z0-9][A-Za-z0-9._-]*", spec)
+    assert match, spec
+    return _normal(match.group(0))
+
+
+def _declared() -> tuple[set[str], set[str]]:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    runtime = {_requirement_name(s) for s in project["dependencies"]}
+    dev = {_requirement_name(s) for s in project["optional-dependencies"]["dev"]}
+    return runtime, dev
+
+
+def _files(folders: tuple[str, ...]) -> list[Path]:
+    return sorted(p for f in folders for p in (ROOT / f).rglob("*.py")
+                  if "__pycache__" not in p.parts)
+
+
+def _imports(path: Path) -> Iterator[tuple[str, int]]:
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name.split(".")[0], node.lineno
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            yield node.module.split(".")[0], node.lineno
+
+
+def _local_names() -> set[str]:
+    """First-party packages and the tests' helper modules (imported by file name)."""
+    names = set(PACKAGES) | set(TOOLS)
+    names |= {p.stem for p in _files(PACKAGES + TOOLS)}
+    return names
+
+
+@lru_cache(maxsize=4)
+def _third_party(folders: tuple[str, ...]) -> dict[str, list[str]]:
+    local = _local_names()
+    found: dict[str, list[str]] = {}
+    for path in _files(folders):
+        for module, line in _imports(path):
+            if module in sys.stdlib_module_names or module in local:
+                continue
+            found.setdefault(module, []).append(f"{path.relative_to(ROOT)}:{line}")
+    return found
+
+
+@lru_cache(maxsize=1)
+def _module_distributions() -> dict[str, list[str]]:
+    return metadata.packages_distributions()
+
+
+def _distributions(module: str) -> set[str]:
+    if module in KNOWN_DISTRIBUTIONS:
+        return {_normal(KNOWN_DISTRIBUTIONS[module])}
+    return {_normal(d) for d in _module_distributions().get(module, [])}
+
+
+def test_the_scan_sees_the_known_imports() -> None:
+    """The scan is not empty: it finds the imports every part of the tree is built on."""
+    assert {"numpy", "mujoco", "zenoh", "pinocchio", "pydantic"} <= set(_third_party(PACKAGES))
+    assert {"pytest", "numpy"} <= set(_third_party(TOOLS))
+
+
+def test_package_imports_are_dependencies() -> None:
+    runtime, _ = _declared()
+    missing = {m: where[:3] for m, where in _third_party(PACKAGES).items()
+               if not _distributions(m) & runtime}
+    assert not missing, f"imported by the packages but not in [project] dependencies: {missing}"
+
+
+def test_test_and_bench_imports_are_declared() -> None:
+    runtime, dev = _declared()
+    missing = {m: where[:3] for m, where in _third_party(TOOLS).items()
+               if not _distributions(m) & (runtime | dev)}
+    assert not missing, f"imported by tests/bench/examples but not declared: {missing}"
