@@ -71,15 +71,32 @@ def _third_party(folders: tuple[str, ...]) -> dict[str, list[str]]:
     return found
 
 
-@lru_cache(maxsize=1)
-def _module_distributions() -> dict[str, list[str]]:
-    return metadata.packages_distributions()
+@lru_cache(maxsize=None)
+def _provides(distribution: str) -> frozenset[str]:
+    """The top-level modules an installed distribution provides (empty when not installed)."""
+    try:
+        dist = metadata.distribution(distribution)
+    except metadata.PackageNotFoundError:
+        return frozenset()
+    tops = set((dist.read_text("top_level.txt") or "").split())
+    for file in dist.files or ():
+        first = file.parts[0]
+        if first.endswith((".dist-info", ".data")) or first == "..":
+            continue
+        tops.add(first.removesuffix(".py") if len(file.parts) == 1 else first)
+    tops |= {m for m, d in KNOWN_DISTRIBUTIONS.items() if _normal(d) == distribution}
+    return frozenset(tops)
 
 
-def _distributions(module: str) -> set[str]:
-    if module in KNOWN_DISTRIBUTIONS:
-        return {_normal(KNOWN_DISTRIBUTIONS[module])}
-    return {_normal(d) for d in _module_distributions().get(module, [])}
+def _missing(modules: dict[str, list[str]], declared: set[str]) -> dict[str, list[str]]:
+    provided = set().union(*(_provides(d) for d in declared))
+    return {m: where[:3] for m, where in modules.items() if m not in provided}
+
+
+def test_a_module_of_an_undeclared_distribution_is_missing() -> None:
+    runtime, _ = _declared()
+    assert _missing({"psutil": ["x.py:1"]}, runtime) == {"psutil": ["x.py:1"]}
+    assert _missing({"yaml": ["x.py:1"], "zenoh": ["x.py:2"]}, runtime) == {}
 
 
 def test_the_scan_sees_the_known_imports() -> None:
@@ -90,13 +107,11 @@ def test_the_scan_sees_the_known_imports() -> None:
 
 def test_package_imports_are_dependencies() -> None:
     runtime, _ = _declared()
-    missing = {m: where[:3] for m, where in _third_party(PACKAGES).items()
-               if not _distributions(m) & runtime}
+    missing = _missing(_third_party(PACKAGES), runtime)
     assert not missing, f"imported by the packages but not in [project] dependencies: {missing}"
 
 
 def test_test_and_bench_imports_are_declared() -> None:
     runtime, dev = _declared()
-    missing = {m: where[:3] for m, where in _third_party(TOOLS).items()
-               if not _distributions(m) & (runtime | dev)}
+    missing = _missing(_third_party(TOOLS), runtime | dev)
     assert not missing, f"imported by tests/bench/examples but not declared: {missing}"

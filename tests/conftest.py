@@ -1,0 +1,108 @@
+"""The suite's two marks, assigned by one rule (markers: pyproject.toml).
+
+``slow``: the test starts processes (a service, the stack, a router, a CLI in a subprocess),
+waits on real time, talks through a real Zenoh router, or runs MuJoCo for long. ``containers``:
+it needs a Docker engine. `make test-fast` deselects both; `make test` runs everything.
+
+The rule is applied by place: every test under a path in `SLOW` (a folder, a module, or one
+test of a module that mixes, ``module::test``) is slow, as is every test marked so in its
+module. Everything else must be pure: no process, no socket wait, no long simulation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+
+SLOW: tuple[str, ...] = (
+    # folders, modules or tests (paths relative to tests/)
+    # a router process and one driver process per configuration
+    "contract/",
+    # whole stacks, faults, namespaces, TLS: processes and real time
+    "reliability/",
+    # the demo: three `screwrail up` stacks
+    "demo/",
+    # the paper's experiments: long MuJoCo runs
+    "experiments/",
+    # the runtime over real routers and processes
+    "runtime/test_bridge_shutdown.py",
+    "runtime/test_bus.py",
+    "runtime/test_controller_outbox.py",
+    "runtime/test_e2e_lockstep.py",
+    "runtime/test_event_dedupe.py",
+    "runtime/test_launcher.py",
+    "runtime/test_parity.py",
+    "runtime/test_publish_estimate.py",
+    "runtime/test_realtime.py",
+    "runtime/test_scheduling.py",
+    "simulator/test_realtime_node.py",
+    # closed loops over many MuJoCo steps, long simulated sessions and sweeps
+    "controller/test_closed_loop.py",
+    "controller/test_energy_flow.py::test_blocked_real_robot_bound_respected_no_chatter_no_windup",
+    "controller/test_mode_switch.py::test_switches_are_rate_limited",
+    "controller/test_return_limit.py::test_limited_from_the_held_pose_on_a_straight_path_then_passed_through",
+    "controller/test_return_limit.py::test_lambda_setpoint_approached_along_the_constraint_line",
+    "controller/test_virtual_fixture.py::test_tracked_alpha_follows_the_bracketed_search_over_two_turns",
+    "identifier/test_online.py::test_bin_means_beat_the_paper_draw_online",
+    "identifier/test_online.py::test_noise_alone_does_not_trigger_refits",
+    "identifier/test_unwrap.py::test_valve_beyond_half_a_turn_is_identified",
+    "metrics/test_metrics.py::test_deviation_from_an_identified_line_matches_a_dense_oracle",
+    "reshaper/test_handover_and_hold.py::test_no_setpoint_jump_with_a_moving_operator",
+    "reshaper/test_projection.py::test_random_session_keeps_every_invariant",
+    "reshaper/test_projection.py::test_turning_beyond_half_a_turn_off_the_path",
+    "reshaper/test_projection.py::test_turning_beyond_half_a_turn_along_the_path",
+    "reshaper/test_projection.py::test_reanchor_blend_adds_bounded_speed",
+    "runtime/test_nodes.py::test_nodes_on_the_in_memory_bus_equal_the_in_process_composition",
+    "simulator/test_fixtures.py::test_realised_constants_are_cached_ground_truth",
+    "simulator/test_fixtures.py::test_grasp_stiffness_is_measured",
+    # the operator's TCP stream paced in real time
+    "operator_bridge/test_operator_cli.py",
+    "operator_bridge/test_emulated_client.py::test_haptic_from_bridge_stops_the_operator",
+    "operator_bridge/test_emulated_operator.py::test_careful_identify_presses_and_careless_is_dangerous",
+    "operator_bridge/test_emulated_operator.py::test_tremor_lies_in_the_8_to_12_hz_band",
+    # CLIs and example scripts in subprocesses
+    "identifier/test_cli.py::test_module_entry_point_in_a_subprocess",
+    "identifier/test_cli.py::test_screwrail_console_script_runs_identify",
+    "operator_bridge/test_circle_example.py",
+    "schemas/test_schema_bench.py",
+    # the telemetry node over a real router; the rerun CLI on a recording
+    "telemetry/test_telemetry.py::test_node_over_real_zenoh",
+    "telemetry/test_telemetry.py::test_rerun_cli_verifies_the_recording",
+)
+
+CONTAINERS: tuple[str, ...] = ()
+"""Tests that need a Docker engine (same form as `SLOW`)."""
+
+
+def _matches(nodeid: str, places: tuple[str, ...]) -> bool:
+    for place in places:
+        if "::" in place:
+            if nodeid == place or nodeid.startswith(place + "[") or nodeid.startswith(
+                    place + "::"):
+                return True
+        elif nodeid.startswith(place) and (place.endswith("/") or nodeid[len(place):][:2]
+                                           in ("::", "")):
+            return True
+    return False
+
+
+def _relative_nodeid(item: pytest.Item) -> str:
+    path = Path(str(item.path)).resolve()
+    try:
+        rel = path.relative_to(TESTS).as_posix()
+    except ValueError:
+        return item.nodeid
+    rest = item.nodeid.split("::", 1)[1] if "::" in item.nodeid else ""
+    return f"{rel}::{rest}" if rest else rel
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        nodeid = _relative_nodeid(item)
+        if _matches(nodeid, SLOW):
+            item.add_marker(pytest.mark.slow)
+        if _matches(nodeid, CONTAINERS):
+            item.add_marker(pytest.mark.containers)
