@@ -9,7 +9,7 @@ import re
 import sys
 import tomllib
 from collections.abc import Iterator
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import metadata
 from pathlib import Path
 
@@ -71,7 +71,7 @@ def _third_party(folders: tuple[str, ...]) -> dict[str, list[str]]:
     return found
 
 
-@lru_cache(maxsize=None)
+@cache
 def _provides(distribution: str) -> frozenset[str]:
     """The top-level modules an installed distribution provides (empty when not installed)."""
     try:
