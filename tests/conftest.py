@@ -46,7 +46,11 @@ SLOW: tuple[str, ...] = (
     "controller/test_return_limit.py::test_limited_from_the_held_pose_on_a_straight_path_then_passed_through",
     "controller/test_return_limit.py::test_lambda_setpoint_approached_along_the_constraint_line",
     "controller/test_virtual_fixture.py::test_tracked_alpha_follows_the_bracketed_search_over_two_turns",
+    "identifier/test_calibration.py",
     "identifier/test_online.py::test_bin_means_beat_the_paper_draw_online",
+    "identifier/test_online.py::test_keeps_the_line_with_the_smaller_direction_error",
+    "identifier/test_table1.py::test_online_identifies_table1_row",
+    "identifier/test_table1.py::test_wrench_weighting_beats_uniform_weights",
     "identifier/test_online.py::test_noise_alone_does_not_trigger_refits",
     "identifier/test_unwrap.py::test_valve_beyond_half_a_turn_is_identified",
     "metrics/test_metrics.py::test_deviation_from_an_identified_line_matches_a_dense_oracle",
@@ -61,6 +65,8 @@ SLOW: tuple[str, ...] = (
     # the operator's TCP stream paced in real time
     "operator_bridge/test_operator_cli.py",
     "operator_bridge/test_emulated_client.py::test_haptic_from_bridge_stops_the_operator",
+    "operator_bridge/test_emulated_client.py::test_emulated_operator_drives_the_real_bridge_and_replays",
+    "operator_bridge/test_emulated_client.py::test_in_process_operator_equals_the_tcp_run_bit_for_bit",
     "operator_bridge/test_emulated_operator.py::test_careful_identify_presses_and_careless_is_dangerous",
     "operator_bridge/test_emulated_operator.py::test_tremor_lies_in_the_8_to_12_hz_band",
     # CLIs and example scripts in subprocesses
