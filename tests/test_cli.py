@@ -4,12 +4,13 @@ speak to a user."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
-import re
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -20,11 +21,17 @@ HEAVY = ("mujoco", "zenoh", "pinocchio", "rerun", "matplotlib", "scipy", "experi
          "screwrail.runtime", "services")
 """Modules `screwrail --help` must not load (the runtime, the experiments, the simulator...)."""
 
-# talk about how the project is organised, not about the product
-PROCESS_WORDS = re.compile(
-    r"\bissues?\b|#\d|\bthe lead\b|\bhelpers?\b|\bwired\b|\bwires\b.*\binto\b|\bwiring\b|"
-    r"until then|comes later|TEAM-BRIEF|\.\./shared|ARCHITECTURE\.md|\bnotes/|"
-    r"\bwork period|\bsession \d", re.IGNORECASE)
+
+def _repository_text() -> ModuleType:
+    """tests/test_repository_text.py: the one list of words that speak of how the work was
+    organised instead of the product."""
+    path = Path(__file__).resolve().with_name("test_repository_text.py")
+    spec = importlib.util.spec_from_file_location("repository_text_rules", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(spec.name, module)  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
 def _modules_after(code: str) -> set[str]:
@@ -139,18 +146,13 @@ def _parsers() -> list[tuple[str, argparse.ArgumentParser]]:
 
 
 def test_every_help_says_what_the_command_does_without_process_talk() -> None:
+    rules = _repository_text()
     parsers = _parsers()
     assert len(parsers) > len(cli.COMMANDS) + len(SERVICE_MODULES)
     for name, parser in parsers:
-        text = parser.format_help()
-        bad = [m.group(0) for m in PROCESS_WORDS.finditer(text)]
-        assert not bad, f"`{name} --help` speaks of the project's organisation: {bad}"
+        for line in parser.format_help().splitlines():
+            for rule, pattern in rules.PROCESS_VOCABULARY:
+                assert not pattern.search(line), f"`{name} --help` [{rule}]: {line.strip()}"
     for command in cli.COMMANDS:
         description = dict(parsers)[f"screwrail {command.name}"].description or ""
         assert len(description.split()) >= 5, f"`screwrail {command.name} --help`: {description}"
-
-
-def test_the_process_talk_filter_finds_what_it_looks_for() -> None:
-    assert PROCESS_WORDS.search("the issue-7 demo")
-    assert PROCESS_WORDS.search("The lead wires `register` into screwrail/cli.py")
-    assert not PROCESS_WORDS.search("the wire message; pitch and lead of a helical screw")
