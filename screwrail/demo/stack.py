@@ -34,6 +34,7 @@ class Stack:
                  extra_args: Mapping[str, tuple[str, ...]] | None = None) -> None:
         """`extra_args`: service -> flags appended to its command (e.g. the identifier's
         ``--publish-estimate FILE``). The launcher drops `without` from SIM_WAIT_FOR."""
+        without = (*without, "summary")  # the demo writes its own summary
         self.args = argparse.Namespace(
             scenario=scenario, clock=clock, record=None, duration=None, steps=0, seed=seed,
             mode=mode, port=0, operator_port=0, compose_file=COMPOSE_FILE, without=list(without),

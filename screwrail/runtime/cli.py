@@ -27,6 +27,7 @@ SERVICE_MODULES: dict[str, str] = {
     "operator_bridge": "services.operator_bridge.node",
     "emulated_operator": "screwrail.runtime.emulated_operator",
     "telemetry": "services.telemetry.node",
+    "summary": "services.summary.node",
 }
 """`screwrail run` words -> module with add_arguments(parser) and run(args)."""
 

@@ -81,8 +81,11 @@ def make_operator(scenario: str, seed: int, profile: str | None = None) -> Opera
     task = sc.make_task()
     if task is None:
         return HoldingOperator(sc.start_pose())
-    prof = PROFILES[profile] if profile else sc.operator_profile()
-    return EmulatedOperator(task, prof, seed=seed)
+    if profile:
+        return EmulatedOperator(task, PROFILES[profile], seed=seed)
+    core = sc.make_operator(seed)
+    assert core is not None
+    return core
 
 
 def start_anchor(scenario: str) -> Anchor:
@@ -122,6 +125,11 @@ class LockstepOperatorClient:
         self.stats = LockstepStats()
         self._last_tick = -1
         self._t = 0.0
+
+    @property
+    def last_time(self) -> float:
+        """[s] simulated time of the last clock line answered."""
+        return self._t
 
     def serve(self, stop: threading.Event) -> bool:
         """One connection: read lines until the bridge closes or `stop` is set. True once
@@ -183,6 +191,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "connection; once connected, reconnect forever")
 
 
+END_MARGIN_S = 0.05
+"""[s] the bridge's last clock line within this of the scenario's end counts as the end."""
+
 BACKOFF_S = (0.1, 0.2, 0.5, 1.0, 2.0)
 """[s] waits between connection attempts (the last one repeats): a device retries forever."""
 
@@ -223,7 +234,8 @@ class _Streamer:
 def run(args: argparse.Namespace) -> int:
     """Connect (retrying with backoff), serve until stopped; when the connection ends (the
     bridge restarted or dropped us), reconnect by itself and go on streaming. Gives up only
-    if no connection was ever made within --connect-timeout."""
+    if no connection was ever made within --connect-timeout. Lock-step: exits 0 when the
+    connection ends at the scenario's end (`Scenario.end_s`)."""
     address = (args.bridge_host, args.port)
     stop = threading.Event()
     operator = make_operator(args.scenario, args.seed, args.profile)
@@ -234,18 +246,24 @@ def run(args: argparse.Namespace) -> int:
     deadline = time.monotonic() + args.connect_timeout
     connected_once = False
     attempt = 0
+    end_s = get_scenario(args.scenario).end_s
+    last_t = 0.0
     with stop_on_signals(stop.set):
         while not stop.is_set():
             served = False
             try:
                 if args.clock == "lockstep":
-                    served = LockstepOperatorClient(
-                        operator, address, start_anchor(args.scenario)).serve(stop)
+                    client = LockstepOperatorClient(operator, address, start_anchor(args.scenario))
+                    served = client.serve(stop)
+                    last_t = max(last_t, client.last_time)
                 else:
                     assert streamer is not None
                     served = streamer.serve(stop)
             except (OSError, ConnectionError) as exc:
                 log.debug("emulated operator: no connection to %s:%d: %s", *address, exc)
+            if served and end_s > 0 and last_t >= end_s - END_MARGIN_S:
+                log.info("emulated operator: the scenario ended (t = %.3f s): exiting", last_t)
+                return 0
             if served:
                 if connected_once:
                     log.info("emulated operator reconnected to %s:%d", *address)

@@ -6,7 +6,9 @@ pointing every endpoint at loopback on free ports:
 
     ZENOH_LISTEN / ZENOH_CONNECT = tcp/127.0.0.1:<port>   OPERATOR_HOST = 127.0.0.1
     OPERATOR_BRIDGE_HOST = 127.0.0.1   OPERATOR_PORT = <port>   SCREWRAIL_CLOCK / _SCENARIO /
-    _SEED / SIM_MAX_STEPS from the flags; TELEMETRY_RECORD + profile "telemetry" with --record.
+    _SEED / SIM_MAX_STEPS / SUMMARY_OUT from the flags; TELEMETRY_RECORD + profile
+    "telemetry" with --record. A scenario with an end (the default, door_task) ends the
+    stack by itself; the exit code is then the summary service's verdict.
 
 A ``screwrail ...`` command runs as ``<this python> -m <cli module> ...`` (the same entry
 point the console script calls), so a development checkout needs no installed script.
@@ -24,13 +26,14 @@ from pathlib import Path
 from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, ServiceSpec, services
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
-from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS
+from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS, get_scenario
 from screwrail.runtime.scheduling import RT_PRIORITY_VARIABLE
 from screwrail.runtime.supervisor import ProcessSpec, Supervisor, SupervisorReport
 
 log = logging.getLogger(__name__)
 
 ROUTER = "router"
+SUMMARY = "summary"
 
 
 def cli_module() -> str:
@@ -65,6 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh router port on loopback (0 = a free one)")
     parser.add_argument("--operator-port", type=int, default=0,
                         help="operator bridge TCP port on loopback (0 = a free one)")
+    parser.add_argument("--out", type=Path, default=Path("out"),
+                        help="folder of the summary service's summary.json (env SUMMARY_OUT)")
     parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE)
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
@@ -89,6 +94,8 @@ def stack_variables(args: argparse.Namespace) -> dict[str, str]:
         "SCREWRAIL_SCENARIO": args.scenario,
         "SCREWRAIL_SEED": str(args.seed),
     }
+    if getattr(args, "out", None) is not None:
+        out["SUMMARY_OUT"] = str(args.out.resolve())
     if args.mode:
         out["SCREWRAIL_MODE"] = args.mode
     if args.record is not None:
@@ -147,7 +154,11 @@ def run(args: argparse.Namespace) -> int:
     with stop_on_signals(lambda: sup.stop("signal")):
         report = sup.run(duration=args.duration)
     _log_report(report)
-    return 1 if report.gave_up else 0
+    if report.gave_up:
+        return 1
+    # a scenario with an end: every service ends by itself; the summary's code is the verdict
+    summary = report.exit_codes.get(SUMMARY, [])
+    return summary[-1] if summary and get_scenario(args.scenario).end_s > 0 else 0
 
 
 def _log_report(report: SupervisorReport) -> None:

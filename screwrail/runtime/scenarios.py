@@ -16,11 +16,34 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robots import indy7
-from services.operator_bridge.emulated_operator import PERFECT, PROFILES, OperatorProfile
+from services.operator_bridge.emulated_operator import (
+    PERFECT,
+    PROFILES,
+    EmulatedOperator,
+    OperatorProfile,
+    OperatorSample,
+)
 from services.operator_bridge.tasks import TaskParams, door_task, drawer_task, valve_task
 from services.simulator.scenes import Scene, get_scene
 
 Array = NDArray[np.float64]
+
+
+def _profile(p: str | OperatorProfile) -> OperatorProfile:
+    return p if isinstance(p, OperatorProfile) else PROFILES[p]
+
+
+@dataclass(frozen=True)
+class FollowUp:
+    """The second part of a whole task: `gap` [s] after the first task is finished (its
+    closing identify press over), the operator performs `task` (built from the first task:
+    it starts where that one ended) with `profile`; the controller switches to `mode` when
+    the identified constraint arrives (the estimate of the first part's demonstration)."""
+
+    task: Callable[[TaskParams], TaskParams]
+    profile: str | OperatorProfile
+    mode: str
+    gap: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -32,6 +55,10 @@ class Scenario:
     profile: emulated operator profile: a name in
         services.operator_bridge.emulated_operator.PROFILES, or a profile.
     mode: initial controller configuration.
+    follow_up: a second part after the first task (a whole task: demonstrate, identify,
+        then teleoperate constrained), or None.
+    end_s: [s] simulated time at which the scenario ends (the simulator stops and the stack
+        shuts down); 0 = runs until stopped.
     """
 
     name: str
@@ -40,6 +67,22 @@ class Scenario:
     profile: str | OperatorProfile
     mode: str
     description: str
+    follow_up: FollowUp | None = None
+    end_s: float = 0.0
+
+    def end_steps(self, dt: float = 1e-3) -> int:
+        """Simulator steps of the scenario (0 = no end)."""
+        return int(round(self.end_s / dt)) if self.end_s > 0 else 0
+
+    def make_operator(self, seed: int) -> EmulatedOperator | TaskSequence | None:
+        """The scenario's emulated operator core (None: no task, the operator holds)."""
+        task = self.make_task()
+        if task is None:
+            return None
+        first = EmulatedOperator(task, self.operator_profile(), seed=seed)
+        if self.follow_up is None:
+            return first
+        return TaskSequence(first, self.follow_up, seed + 1)
 
     def get_scene(self) -> Scene:
         return get_scene(self.scene)
@@ -52,8 +95,51 @@ class Scenario:
         return None if self.task is None else self.task(self.start_pose())
 
     def operator_profile(self) -> OperatorProfile:
-        p = self.profile
-        return p if isinstance(p, OperatorProfile) else PROFILES[p]
+        return _profile(self.profile)
+
+
+class TaskSequence:
+    """Operator core of a whole task: the first task's operator, then (`FollowUp.gap` after
+    it finished) the follow-up's operator from the first task's end pose. Same interface as
+    `EmulatedOperator` (step with non-decreasing simulated times, on_haptic)."""
+
+    def __init__(self, first: EmulatedOperator, follow_up: FollowUp, seed: int) -> None:
+        self.first = first
+        self.follow_up = follow_up
+        self.seed = seed
+        self.second: EmulatedOperator | None = None
+        self._switch_at: float | None = None
+
+    @property
+    def active(self) -> EmulatedOperator:
+        return self.first if self.second is None else self.second
+
+    def step(self, t: float) -> OperatorSample:
+        if self.second is None and self.first.finished:
+            if self._switch_at is None:
+                self._switch_at = t + self.follow_up.gap
+            if t >= self._switch_at:
+                task = self.follow_up.task(self.first.task)
+                self.second = EmulatedOperator(task, _profile(self.follow_up.profile),
+                                               seed=self.seed)
+        return self.active.step(t)
+
+    def on_haptic(self, t: float, strength: float = 1.0, reason: str = "") -> None:
+        self.active.on_haptic(t, strength, reason)
+
+    @property
+    def finished(self) -> bool:
+        return self.second is not None and self.second.finished
+
+    @property
+    def haptics_received(self) -> int:
+        return self.first.haptics_received + (self.second.haptics_received
+                                              if self.second is not None else 0)
+
+    @property
+    def haptic_stops(self) -> int:
+        return self.first.haptic_stops + (self.second.haptic_stops
+                                          if self.second is not None else 0)
 
 
 @lru_cache(maxsize=16)
@@ -92,7 +178,6 @@ SCENARIOS: dict[str, Scenario] = {
                  "(r 7.7 cm, lead 3 cm/rev)"),
     )
 }
-DEFAULT_SCENARIO = "door_short"
 
 
 def get_scenario(name: str) -> Scenario:
@@ -133,3 +218,26 @@ SCENARIOS.update({
                  "40 degrees; C4 by default, the demo replays the stream under C3"),
     )
 })
+
+
+# ---- the whole door task (the default): demonstrate, identify, teleoperate constrained ------
+DOOR_CLOSE_TRAVEL = math.radians(30.0)  # [rad] back toward closed, short of the start
+
+
+def _close_door(opened: TaskParams) -> TaskParams:
+    """The door closed back along the same hinge, from where the demonstration left it."""
+    assert opened.point is not None
+    return TaskParams("door_close", -opened.axis, opened.point, 0.0,
+                      opened.pose_at(opened.travel), DOOR_CLOSE_TRAVEL, 2.5)
+
+
+SCENARIOS["door_task"] = Scenario(
+    "door_task", "revolute_r30", _demo_door(3.0), "careful", "IDENT",
+    "attached door r 30 cm, the whole task by the emulated operator alone: a careful "
+    "operator opens it by 40 degrees with identify pressed (IDENT); once the identified "
+    "constraint is in force the controller runs C4 and a careless operator (constrain "
+    "pressed) closes it by 30 degrees; ends at 14 s simulated",
+    follow_up=FollowUp(_close_door, CARELESS_CONSTRAINED, "C4", gap=1.0),
+    end_s=14.0,
+)
+DEFAULT_SCENARIO = "door_task"

@@ -175,6 +175,9 @@ class Supervisor:
                     self._stopped_by = f"duration {duration} s elapsed"
                     break
                 self.poll_once(now)
+                if all(c.finished or c.gave_up for c in self.children):
+                    self._stopped_by = "every service ended"
+                    break
         finally:
             self.stop_all()
         return self.report()

@@ -89,6 +89,9 @@ class ControllerNodeConfig:
     haptic_strength: float = 0.8
     haptic_duration_s: float = 0.3
     outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
+    # a whole-task scenario (Scenario.follow_up): the configuration switched to when the
+    # identified constraint arrives; None = the configuration stays
+    mode_after_estimate: str | None = None
 
 
 def tick_of(stamp: float, dt: float = DT) -> int:
@@ -218,6 +221,11 @@ class ControllerNode(Node):
             self._line = line
             self._estimates_seen.add(tick_of(msg.stamp))
             self.count("constraints")
+            after = self.node_cfg.mode_after_estimate
+            if after is not None and self._run_mode != after and self._mode != "hold":
+                self._mode = self._run_mode = after
+                self.count("mode_switches_on_estimate")
+                log.info("constraint in force: switching to %s", after)
             log.info("constraint estimate seq %d (stamp %.3f) in force from the state after %d",
                      msg.seq, msg.stamp, self._last_k)
             self._try_pending()
@@ -425,8 +433,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    scenario = get_scenario(args.scenario)
+    follow_up = scenario.follow_up
     ncfg = ControllerNodeConfig(
-        mode=args.mode or get_scenario(args.scenario).mode,
+        mode=args.mode or scenario.mode,
+        mode_after_estimate=follow_up.mode if follow_up is not None and not args.mode else None,
         tick_every=args.tick_every,
         setpoint_max_age_s=args.setpoint_max_age,
     )

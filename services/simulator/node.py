@@ -71,6 +71,7 @@ from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_ro
 from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.stack_end import END_COUNTER
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
 from services.simulator.inbox import PolledInbox
 from services.simulator.rtclock import ClockSettings, DeadlineClock, apply_scheduling
@@ -511,6 +512,9 @@ class SimulatorNode(Node):
             self.run_realtime()
         else:
             self.run_lockstep()
+        m = self.sim_cfg.max_steps
+        if m > 0 and self.sim.sim_step >= m:
+            self.count(END_COUNTER)  # the final NodeStats ends the stack (stack_end)
 
     def counters(self) -> dict[str, int]:
         """Node, bus and core counters, with the contract's names (`CONTRACT_COUNTERS`)
@@ -594,8 +598,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-steps",
         type=int,
-        default=int(env("SIM_MAX_STEPS", "0")),
-        help="stop (exit 0) after this many steps; 0 = run until stopped",
+        default=int(env("SIM_MAX_STEPS", "-1") or "-1"),
+        help="stop (exit 0) after this many steps; 0 = run until stopped; -1 (default) = "
+        "at the scenario's end (its end_s; none: run until stopped)",
     )
     parser.add_argument(
         "--no-pace",
@@ -630,7 +635,8 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         fault_after_s=args.fault_after,
         watchdog_steps=args.watchdog_steps,
         truth_every=args.truth_every,
-        max_steps=args.max_steps,
+        max_steps=(args.max_steps if args.max_steps >= 0
+                   else get_scenario(args.scenario).end_steps()),
         pace=args.pace,
         attached=None if args.attached == "scene" else args.attached == "yes",
         wait_for=tuple(s.strip() for s in args.wait_for.split(",") if s.strip()),

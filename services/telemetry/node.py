@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import threading
 import time
@@ -105,6 +106,13 @@ def run(args: argparse.Namespace) -> int:
     if args.record is None and not args.spawn and args.viewer is None:
         log.error("telemetry needs an output: --record FILE.rrd, --spawn or --viewer URL")
         return 2
+    if args.record is not None:
+        folder = args.record.parent if str(args.record.parent) else Path(".")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            log.error("telemetry: cannot write the recording %s: folder %s is %s by uid %d",
+                      args.record, folder,
+                      "missing" if not folder.exists() else "not writable", os.getuid())
+            return 2
     config = TelemetryConfig(decimation=args.decimation)
     core = Telemetry(open_recording(record=args.record, spawn=args.spawn, connect=args.viewer,
                                     config=config), config)
