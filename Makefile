@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check lint types venv clean
+.PHONY: demo test check lint types venv clean images ci-deps
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
@@ -28,6 +28,13 @@ types: $(STAMP)
 
 test: $(STAMP) check
 	$(BIN)/python -m pytest -q
+
+# the container images (docs/deploy.md); ci-deps: the engine and compose plugin (root)
+images:
+	docker/images.sh
+
+ci-deps:
+	docker/ci-deps.sh
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

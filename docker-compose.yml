@@ -1,11 +1,19 @@
 # screwrail stack: one container per service, every service a client of the Zenoh router.
 #
-#   docker compose up                       # paced lock-step, scenario door_short
+#   make images                                        # build the image (offline: docs/deploy.md)
+#   docker compose up --exit-code-from summary         # the whole door task, ends, reports
+#   docker compose --profile telemetry up --exit-code-from summary   # + ./out/stack.rrd
 #   SCREWRAIL_CLOCK=realtime docker compose up
-#   docker compose --profile telemetry up   # + Rerun recording to ./out/stack.rrd
+#
+# The default scenario, door_task, is the whole task driven by the emulated operator alone:
+# demonstrate the door with identify pressed, identify it, then teleoperate it constrained
+# (C4). At its end (14 s simulated) every service exits 0; the summary service prints
+# progress while it runs, then the summary, and writes ./out/summary.json; its exit code is
+# the verdict (revolute, axis within 1 deg, point within 5 mm, no protective stop).
 #
 # `screwrail up` reads THIS file (services, commands, environment, profiles) and runs the same
-# topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
+# topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md);
+# services labelled screwrail.local: skip (container set-up) are not run there.
 # Only the operator bridge's TCP port is published, and only on the host's loopback.
 #
 # Access control / TLS (docs/security.md): every service that connects to the router loads
@@ -20,7 +28,7 @@ x-stack-env: &stack-env
   ZENOH_CONNECT: ${ZENOH_CONNECT:-tcp/router:7447}
   ROBOT_ID: ${ROBOT_ID:-indy7}
   SCREWRAIL_CLOCK: ${SCREWRAIL_CLOCK:-lockstep}
-  SCREWRAIL_SCENARIO: ${SCREWRAIL_SCENARIO:-door_short}
+  SCREWRAIL_SCENARIO: ${SCREWRAIL_SCENARIO:-door_task}
   SCREWRAIL_SEED: ${SCREWRAIL_SEED:-0}
   SCREWRAIL_TICK_EVERY: ${SCREWRAIL_TICK_EVERY:-20}
 
@@ -28,20 +36,34 @@ x-zenoh-config: &zenoh-config
   # the generated files hold absolute paths (the router's dictionary_file): same path inside
   ${ZENOH_CONFIG_DIR:-./zenoh}:${ZENOH_CONFIG_DIR:-/etc/screwrail/zenoh}:ro
 
+x-healthy-router: &healthy-router
+  router:
+    condition: service_healthy
+
 x-service: &service
   image: screwrail:latest
+  init: true  # signals reach the service (not PID 1), so a stop takes no grace period
   restart: on-failure
-  depends_on:
-    - router
+  depends_on: *healthy-router
   volumes:
     - *zenoh-config
 
 services:
   router:
-    build: .
+    build:
+      context: .
+      args:
+        BASE_IMAGE: ${BASE_IMAGE:-python:3.11.11-slim-bookworm}
     image: screwrail:latest
+    init: true
     restart: on-failure
     command: ["screwrail", "run", "router"]
+    healthcheck:
+      test: ["CMD", "python3", "-c",
+             "import socket; socket.create_connection(('127.0.0.1', 7447), 2).close()"]
+      interval: 2s
+      timeout: 3s
+      retries: 60
     environment:
       # inside the compose network the router must listen on the container's interface;
       # `screwrail up` sets loopback. Not published to the host.
@@ -62,7 +84,9 @@ services:
       ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR:-}
       SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
       # the first step waits until these are up, so no service misses the start
-      SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge}
+      SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge,summary}
+      # empty: the scenario's end (door_task: 14 s simulated); 0: run until stopped
+      SIM_MAX_STEPS: ${SIM_MAX_STEPS:-}
     cap_add: [SYS_NICE]
 
   controller:
@@ -104,6 +128,12 @@ services:
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
     ports:
       - "127.0.0.1:7450:7450"
+    healthcheck:
+      test: ["CMD", "python3", "-c",
+             "import socket; socket.create_connection(('127.0.0.1', 7450), 2).close()"]
+      interval: 2s
+      timeout: 3s
+      retries: 90
 
   emulated_operator:
     <<: *service
@@ -114,11 +144,14 @@ services:
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
     volumes: []  # a TCP client of the bridge only: no Zenoh session, no credentials
     depends_on:
-      - operator_bridge
+      operator_bridge:
+        condition: service_healthy
 
   telemetry:
     <<: *service
     profiles: ["telemetry"]
+    # an unwritable recording path is an error at start-up (exit 2), not a restart loop
+    restart: "no"
     command: ["screwrail", "run", "telemetry"]
     environment:
       <<: *stack-env
@@ -126,4 +159,37 @@ services:
       TELEMETRY_RECORD: ${TELEMETRY_RECORD:-/out/stack.rrd}
     volumes:
       - *zenoh-config
-      - ./out:/out
+      - ${SCREWRAIL_OUT:-./out}:/out
+    depends_on:
+      <<: *healthy-router
+      out_init:
+        condition: service_completed_successfully
+
+  summary:
+    <<: *service
+    # its exit code is the verdict (`--exit-code-from summary`): never restarted
+    restart: "no"
+    command: ["screwrail", "run", "summary"]
+    environment:
+      <<: *stack-env
+      ZENOH_CONFIG: ${ZENOH_CONFIG_SUMMARY:-}
+      SUMMARY_OUT: ${SUMMARY_OUT:-/out}
+    volumes:
+      - *zenoh-config
+      - ${SCREWRAIL_OUT:-./out}:/out
+    depends_on:
+      <<: *healthy-router
+      out_init:
+        condition: service_completed_successfully
+
+  # container set-up: ./out writable by the services' user whoever owns it on the host
+  # (mode a+rwx, owner unchanged, so `make clean` works for the host user)
+  out_init:
+    image: screwrail:latest
+    labels:
+      screwrail.local: skip
+    user: "0:0"
+    restart: "no"
+    command: ["sh", "-c", "chmod a+rwx /out"]
+    volumes:
+      - ${SCREWRAIL_OUT:-./out}:/out

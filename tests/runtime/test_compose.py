@@ -16,7 +16,14 @@ import pytest
 import yaml
 
 from screwrail.runtime import cli as runtime_cli
-from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, interpolate, load_compose, services
+from screwrail.runtime.compose import (
+    COMPOSE_FILE,
+    LOCAL_LABEL,
+    REPO_ROOT,
+    interpolate,
+    load_compose,
+    services,
+)
 from screwrail.runtime.launcher import add_arguments, build
 from services.identifier.node import parse_stiffness
 from services.simulator.mismatch import DEFAULT
@@ -62,6 +69,8 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
     runtime_cli.register(parser.add_subparsers(dest="command", required=True))
     doc = load_compose()
     for name, svc in doc["services"].items():
+        if (svc.get("labels") or {}).get(LOCAL_LABEL) == "skip":
+            continue  # container set-up (a shell command), not a screwrail service
         cmd = svc["command"]
         assert cmd[:2] == ["screwrail", "run"], f"{name}: {cmd}"
         assert cmd[2] == name, f"service {name} runs {cmd[2]}: names must match"
@@ -75,7 +84,8 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
 def test_compose_services_equal_the_launchers() -> None:
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    compose_names = set(load_compose()["services"])
+    compose_names = {n for n, s in load_compose()["services"].items()
+                     if (s.get("labels") or {}).get(LOCAL_LABEL) != "skip"}
     with_rec, _ = build(parser.parse_args(["--record", "x.rrd"]))
     without, variables = build(parser.parse_args([]))
     assert {p.name for p in with_rec} == compose_names
@@ -112,15 +122,18 @@ def test_interpolation(text: str, env: dict[str, str], want: str) -> None:
     assert interpolate(text, env) == want
 
 
-def test_dockerfile_installs_the_package_on_python_311_slim() -> None:
+def test_the_image_build_takes_every_package() -> None:
+    """Every package pyproject installs is copied into the image's build stage and let
+    through .dockerignore (building and running the image: tests/containers)."""
     text = (REPO_ROOT / "Dockerfile").read_text()
-    assert text.splitlines()[1].startswith("FROM python:3.11-slim")
-    assert "pip install ." in text
+    ignore = (REPO_ROOT / ".dockerignore").read_text().splitlines()
     pkgs = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     for pattern in pkgs["packages"]["find"]["include"]:
         top = pattern.rstrip("*")
         assert f"COPY {top} ./{top}" in text, f"Dockerfile does not copy {top}/"
-    assert yaml.safe_load(COMPOSE_FILE.read_text())["services"]["router"]["build"] == "."
+        assert f"!{top}" in ignore, f".dockerignore leaves {top}/ out of the build context"
+    assert yaml.safe_load(COMPOSE_FILE.read_text())["services"]["router"]["build"]["context"] \
+        == "."
 
 
 def test_identifier_is_told_the_simulated_grasp_stiffness() -> None:

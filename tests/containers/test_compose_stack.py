@@ -1,0 +1,124 @@
+"""The stack in containers on a real Docker engine: `make images`, then
+`docker compose --profile telemetry up --exit-code-from summary`, the door task to its end.
+
+Needs a Docker engine and the compose plugin (`make ci-deps` as root sets both up). Without
+one the test is skipped, except under CI=true, where a missing engine is a failure. Traffic
+stays on the compose network; the image build is offline (docker/images.sh).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from datetime import datetime
+from pathlib import Path
+
+import pytest
+import rerun.chunk as rrc
+
+from services.telemetry import paths
+
+pytestmark = [pytest.mark.containers, pytest.mark.timeout(900)]
+
+REPO = Path(__file__).resolve().parents[2]
+PROJECT = "screwrail-containers-test"
+IMAGES_TIMEOUT_S = 600.0  # [s] wall: a rebuild of the source layers; the base and wheels kept
+UP_TIMEOUT_S = 700.0  # [s] wall: the stack's own end (14 s simulated) comes before
+SERVICES = ("out_init", "router", "simulator", "controller", "reshaper", "identifier",
+            "operator_bridge", "emulated_operator", "telemetry", "summary")
+# what a stack run logs of the blueprint's 3-D scene (services/telemetry/blueprint.py)
+SCENE_PATHS = (paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
+               paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.SIM_TCP)
+
+
+def _run(cmd: list[str], timeout: float, env: dict[str, str] | None = None
+         ) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def _engine_missing() -> str | None:
+    if shutil.which("docker") is None:
+        return "no docker command"
+    try:
+        if _run(["docker", "info"], 30).returncode != 0:
+            return "no Docker engine answers (as root: make ci-deps)"
+        if _run(["docker", "compose", "version"], 30).returncode != 0:
+            return "no docker compose plugin (as root: make ci-deps)"
+    except subprocess.TimeoutExpired:
+        return "docker info did not answer within 30 s"
+    return None
+
+
+@pytest.fixture(scope="module")
+def engine() -> None:
+    why = _engine_missing()
+    if why is None:
+        return
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true and {why}")
+    pytest.skip(why)
+
+
+def _compose(*args: str) -> list[str]:
+    return ["docker", "compose", "-p", PROJECT, "--profile", "telemetry", *args]
+
+
+def _finished_at(container: str) -> datetime:
+    text = _run(["docker", "inspect", "--format", "{{.State.FinishedAt}}", container],
+                30).stdout.strip()
+    # RFC 3339 with nanoseconds: keep microseconds for fromisoformat
+    head, _, frac = text.rstrip("Z").partition(".")
+    return datetime.fromisoformat(f"{head}.{(frac + '000000')[:6]}+00:00")
+
+
+def test_compose_stack_runs_the_door_task_to_its_end(engine: None, tmp_path: Path) -> None:
+    built = _run(["make", "images"], IMAGES_TIMEOUT_S)
+    assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
+
+    out = tmp_path / "out"
+    out.mkdir()
+    out.chmod(0o755)  # the container user (uid 1000) cannot write it until out_init ran
+    env = {**os.environ, "SCREWRAIL_OUT": str(out)}
+    _run(_compose("down", "-v", "--remove-orphans"), 120, env)
+    try:
+        up = _run(_compose("up", "--exit-code-from", "summary"), UP_TIMEOUT_S, env)
+        log = up.stdout + up.stderr
+        assert up.returncode == 0, log[-6000:]
+        assert "progress: demonstrate + identify" in log, log[-3000:]
+        assert "steps/s" in log
+
+        # the summary: same format as the demo's, with the verdict
+        summary = json.loads((out / "summary.json").read_text())
+        screw = summary["screw"]
+        assert summary["scenario"] == "door_task" and summary["ended"]
+        assert screw["kind"] == "revolute"
+        assert screw["axis_error_deg"] <= 1.0
+        assert screw["axis_location_error_mm"] <= 5.0
+        assert summary["safety"]["protective_stops"] == 0
+        assert summary["verdict"]["passed"], summary["verdict"]
+        assert summary["deviation_from_constraint"]["n"] > 0
+
+        # the recording loads and holds the blueprint's scene
+        reader = rrc.RrdReader(out / "stack.rrd")
+        assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+        entities = {c.entity_path for c in reader.stream().to_chunks()}
+        missing = [p for p in SCENE_PATHS if f"/{p}" not in entities]
+        assert not missing, f"not in out/stack.rrd: {missing} (has {sorted(entities)})"
+
+        # every service exited 0, all within 10 s of the simulator's end
+        ps = _run(_compose("ps", "-a", "--format", "json"), 60, env)
+        assert ps.returncode == 0, ps.stderr
+        rows = [json.loads(line) for line in ps.stdout.splitlines() if line.strip()]
+        state = {r["Service"]: (r["State"], r["ExitCode"], r["Name"]) for r in rows}
+        assert sorted(state) == sorted(SERVICES)
+        bad = {s: v for s, v in state.items() if v[0] != "exited" or v[1] != 0}
+        assert not bad, bad
+        sim_end = _finished_at(state["simulator"][2])
+        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()
+                if s != "out_init"}
+        assert max(late.values()) <= 10.0, late
+    finally:
+        _run(_compose("down", "-v", "--remove-orphans"), 120, env)
