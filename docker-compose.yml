@@ -12,8 +12,7 @@
 # the verdict (revolute, axis within 1 deg, point within 5 mm, no protective stop).
 #
 # `screwrail up` reads THIS file (services, commands, environment, profiles) and runs the same
-# topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md);
-# services labelled screwrail.local: skip (container set-up) are not run there.
+# topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
 # Only the operator bridge's TCP port is published, and only on the host's loopback.
 #
 # Access control / TLS (docs/security.md): every service that connects to the router loads
@@ -40,6 +39,15 @@ x-healthy-router: &healthy-router
   router:
     condition: service_healthy
 
+# a service that writes ./out: its container starts as root only to make /out writable by
+# the service user whoever owns the folder on the host (mode a+rwx, owner unchanged, so
+# `make clean` works for the host user), then runs the command as uid 1000; `screwrail up`
+# runs only the command
+x-out-writer: &out-writer
+  user: "0:0"
+  entrypoint: ["sh", "-c", "chmod a+rwx /out && exec setpriv --reuid=1000 --regid=1000
+    --init-groups \"$$@\"", "out-writer"]
+
 x-service: &service
   image: screwrail:latest
   init: true  # signals reach the service (not PID 1), so a stop takes no grace period
@@ -58,9 +66,8 @@ services:
     init: true
     restart: on-failure
     command: ["screwrail", "run", "router"]
-    healthcheck:
-      test: ["CMD", "python3", "-c",
-             "import socket; socket.create_connection(('127.0.0.1', 7447), 2).close()"]
+    healthcheck:  # listening on 7447 (0x1D17); no connection made
+      test: ["CMD", "grep", "-q", ":1D17 00000000:0000 0A", "/proc/net/tcp"]
       interval: 2s
       timeout: 3s
       retries: 60
@@ -128,9 +135,8 @@ services:
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
     ports:
       - "127.0.0.1:7450:7450"
-    healthcheck:
-      test: ["CMD", "python3", "-c",
-             "import socket; socket.create_connection(('127.0.0.1', 7450), 2).close()"]
+    healthcheck:  # listening on 7450 (0x1D1A); a connection would take the device's place
+      test: ["CMD", "grep", "-q", ":1D1A 00000000:0000 0A", "/proc/net/tcp"]
       interval: 2s
       timeout: 3s
       retries: 90
@@ -148,7 +154,7 @@ services:
         condition: service_healthy
 
   telemetry:
-    <<: *service
+    <<: [*out-writer, *service]
     profiles: ["telemetry"]
     # an unwritable recording path is an error at start-up (exit 2), not a restart loop
     restart: "no"
@@ -160,13 +166,9 @@ services:
     volumes:
       - *zenoh-config
       - ${SCREWRAIL_OUT:-./out}:/out
-    depends_on:
-      <<: *healthy-router
-      out_init:
-        condition: service_completed_successfully
 
   summary:
-    <<: *service
+    <<: [*out-writer, *service]
     # its exit code is the verdict (`--exit-code-from summary`): never restarted
     restart: "no"
     command: ["screwrail", "run", "summary"]
@@ -176,20 +178,4 @@ services:
       SUMMARY_OUT: ${SUMMARY_OUT:-/out}
     volumes:
       - *zenoh-config
-      - ${SCREWRAIL_OUT:-./out}:/out
-    depends_on:
-      <<: *healthy-router
-      out_init:
-        condition: service_completed_successfully
-
-  # container set-up: ./out writable by the services' user whoever owns it on the host
-  # (mode a+rwx, owner unchanged, so `make clean` works for the host user)
-  out_init:
-    image: screwrail:latest
-    labels:
-      screwrail.local: skip
-    user: "0:0"
-    restart: "no"
-    command: ["sh", "-c", "chmod a+rwx /out"]
-    volumes:
       - ${SCREWRAIL_OUT:-./out}:/out

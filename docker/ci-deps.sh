@@ -54,7 +54,8 @@ is on PATH to build it; install docker-compose-plugin instead" >&2; exit 1; }
     go mod init compose-build >/dev/null 2>&1
     go get "github.com/docker/compose/v5/cmd@$COMPOSE_VERSION" >/dev/null 2>&1
     mkdir -p "$PLUGIN_DIR"
-    CGO_ENABLED=0 go build -trimpath -ldflags "-s -w" -o "$PLUGIN_DIR/docker-compose" \
+    CGO_ENABLED=0 go build -trimpath -o "$PLUGIN_DIR/docker-compose" \
+      -ldflags "-s -w -X github.com/docker/compose/v5/internal.Version=$COMPOSE_VERSION" \
       github.com/docker/compose/v5/cmd
   )
 fi

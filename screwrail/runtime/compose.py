@@ -3,8 +3,7 @@
 Supports what our compose file uses: services with ``command`` (list), ``environment``
 (mapping), ``depends_on`` (list), ``restart``, ``profiles``; YAML anchors/merge keys; and the
 compose interpolation forms ``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``, ``$VAR``,
-``$$`` (a literal ``$``). Services labelled ``screwrail.local: skip`` (container set-up,
-e.g. a volume's permissions) are left out, and so are dependencies on them.
+``$$`` (a literal ``$``).
 """
 
 from __future__ import annotations
@@ -19,9 +18,6 @@ import yaml
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 COMPOSE_FILE = REPO_ROOT / "docker-compose.yml"
-
-LOCAL_LABEL = "screwrail.local"
-"""A service labelled ``screwrail.local: skip`` is container set-up: not run locally."""
 
 _VAR = re.compile(
     r"\$(?:(\$)|\{([A-Za-z_][A-Za-z0-9_]*)(?:(:?-)([^}]*))?\}|([A-Za-z_][A-Za-z0-9_]*))"
@@ -90,13 +86,9 @@ def services(
     `variables`, in dependency order (a service after everything it depends on)."""
     doc = load_compose(path)
     specs: dict[str, ServiceSpec] = {}
-    local_skip = {name for name, svc in doc["services"].items()
-                  if (svc.get("labels") or {}).get(LOCAL_LABEL) == "skip"}
     for name, svc in doc["services"].items():
         svc_profiles = tuple(svc.get("profiles", ()))
         if svc_profiles and not set(svc_profiles) & set(profiles):
-            continue
-        if name in local_skip:
             continue
         cmd = svc.get("command")
         if not isinstance(cmd, list) or not cmd:
@@ -111,7 +103,7 @@ def services(
                 str(k): interpolate("" if v is None else str(v), variables)
                 for k, v in env_raw.items()
             },
-            depends_on=tuple(d for d in _depends(svc.get("depends_on")) if d not in local_skip),
+            depends_on=_depends(svc.get("depends_on")),
             restart=str(svc.get("restart", "no")),
             profiles=svc_profiles,
         )

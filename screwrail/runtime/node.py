@@ -173,9 +173,9 @@ def serve(cfg: NodeConfig, make: Callable[[NodeConfig, Bus], Node]) -> int:
     """Open the bus, build the node, run it until SIGINT/SIGTERM, close everything."""
     with cfg.open_bus() as bus:
         node = make(cfg, bus)
-        from screwrail.runtime.stack_end import watch_end
+        from screwrail.runtime.stack_end import END_LINGER_S, watch_end
 
-        watch_end(bus, cfg.robot, node.stop)
+        watch_end(bus, cfg.robot, node.stop, END_LINGER_S)
         log.info("%s: connected to %s (robot %s, clock %s)", cfg.service,
                  ",".join(cfg.connect), cfg.robot, cfg.clock)
         with stop_on_signals(node.stop):

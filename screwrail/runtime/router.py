@@ -15,11 +15,11 @@ from schemas import SchemaError, decode
 from screwrail.bus import DEFAULT_ENDPOINT, open_router, split_endpoints
 from screwrail.runtime.config import env
 from screwrail.runtime.node import stop_on_signals
-from screwrail.runtime.stack_end import end_key, is_end
+from screwrail.runtime.stack_end import END_LINGER_S, end_key, is_end
 
 log = logging.getLogger(__name__)
 
-END_GRACE_S = 3.0  # [s] the router outlives the scenario's end by this
+END_GRACE_S = END_LINGER_S + 3.0  # [s] the router outlives the scenario's end by this
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -71,7 +71,7 @@ from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_ro
 from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
-from screwrail.runtime.stack_end import END_COUNTER
+from screwrail.runtime.stack_end import END_COUNTER, END_LINGER_S
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
 from services.simulator.inbox import PolledInbox
 from services.simulator.rtclock import ClockSettings, DeadlineClock, apply_scheduling
@@ -514,7 +514,9 @@ class SimulatorNode(Node):
             self.run_lockstep()
         m = self.sim_cfg.max_steps
         if m > 0 and self.sim.sim_step >= m:
-            self.count(END_COUNTER)  # the final NodeStats ends the stack (stack_end)
+            self.count(END_COUNTER)  # these NodeStats end the stack (stack_end)
+            self.publish_stats()
+            self.stop_event.wait(END_LINGER_S)  # up, not stepping, until the summary is out
 
     def counters(self) -> dict[str, int]:
         """Node, bus and core counters, with the contract's names (`CONTRACT_COUNTERS`)

@@ -20,13 +20,13 @@ import rerun.chunk as rrc
 
 from services.telemetry import paths
 
-pytestmark = [pytest.mark.containers, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.containers, pytest.mark.timeout(1200)]
 
 REPO = Path(__file__).resolve().parents[2]
 PROJECT = "screwrail-containers-test"
 IMAGES_TIMEOUT_S = 600.0  # [s] wall: a rebuild of the source layers; the base and wheels kept
-UP_TIMEOUT_S = 700.0  # [s] wall: the stack's own end (14 s simulated) comes before
-SERVICES = ("out_init", "router", "simulator", "controller", "reshaper", "identifier",
+UP_TIMEOUT_S = 900.0  # [s] wall: the end (14 s simulated) took 10 min at load 14 on 2 cores
+SERVICES = ("router", "simulator", "controller", "reshaper", "identifier",
             "operator_bridge", "emulated_operator", "telemetry", "summary")
 # what a stack run logs of the blueprint's 3-D scene (services/telemetry/blueprint.py)
 SCENE_PATHS = (paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
@@ -80,7 +80,7 @@ def test_compose_stack_runs_the_door_task_to_its_end(engine: None, tmp_path: Pat
 
     out = tmp_path / "out"
     out.mkdir()
-    out.chmod(0o755)  # the container user (uid 1000) cannot write it until out_init ran
+    out.chmod(0o755)  # root's: the container user (uid 1000) may write only once opened
     env = {**os.environ, "SCREWRAIL_OUT": str(out)}
     _run(_compose("down", "-v", "--remove-orphans"), 120, env)
     try:
@@ -117,8 +117,7 @@ def test_compose_stack_runs_the_door_task_to_its_end(engine: None, tmp_path: Pat
         bad = {s: v for s, v in state.items() if v[0] != "exited" or v[1] != 0}
         assert not bad, bad
         sim_end = _finished_at(state["simulator"][2])
-        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()
-                if s != "out_init"}
+        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()}
         assert max(late.values()) <= 10.0, late
     finally:
         _run(_compose("down", "-v", "--remove-orphans"), 120, env)

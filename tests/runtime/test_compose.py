@@ -16,14 +16,7 @@ import pytest
 import yaml
 
 from screwrail.runtime import cli as runtime_cli
-from screwrail.runtime.compose import (
-    COMPOSE_FILE,
-    LOCAL_LABEL,
-    REPO_ROOT,
-    interpolate,
-    load_compose,
-    services,
-)
+from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, interpolate, load_compose, services
 from screwrail.runtime.launcher import add_arguments, build
 from services.identifier.node import parse_stiffness
 from services.simulator.mismatch import DEFAULT
@@ -69,8 +62,6 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
     runtime_cli.register(parser.add_subparsers(dest="command", required=True))
     doc = load_compose()
     for name, svc in doc["services"].items():
-        if (svc.get("labels") or {}).get(LOCAL_LABEL) == "skip":
-            continue  # container set-up (a shell command), not a screwrail service
         cmd = svc["command"]
         assert cmd[:2] == ["screwrail", "run"], f"{name}: {cmd}"
         assert cmd[2] == name, f"service {name} runs {cmd[2]}: names must match"
@@ -84,8 +75,7 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
 def test_compose_services_equal_the_launchers() -> None:
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    compose_names = {n for n, s in load_compose()["services"].items()
-                     if (s.get("labels") or {}).get(LOCAL_LABEL) != "skip"}
+    compose_names = set(load_compose()["services"])
     with_rec, _ = build(parser.parse_args(["--record", "x.rrd"]))
     without, variables = build(parser.parse_args([]))
     assert {p.name for p in with_rec} == compose_names
