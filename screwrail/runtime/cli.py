@@ -12,6 +12,7 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -70,8 +71,16 @@ def service_parser(name: str) -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_quietly(signum: int, frame: object) -> None:
+    raise SystemExit(0)
+
+
 def run_service(args: argparse.Namespace) -> int:
-    """Handler of ``run``: parse the service's flags and run it."""
+    """Handler of ``run``: parse the service's flags and run it. A SIGTERM outside the
+    service's own handling (while it starts, or while it closes after its stop) exits 0:
+    the stop was asked for, the service is on its way out (`docker stop` during the
+    scenario's end would otherwise report 143)."""
+    signal.signal(signal.SIGTERM, _stop_quietly)
     name = args.service
     apply_requested_scheduling(os.environ)  # before the service starts any thread
     sargs = service_parser(name).parse_args(args.service_args)

@@ -121,6 +121,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """SIGINT/SIGTERM end the wait (never the writing of the summary)."""
+    stop = threading.Event()
+    with stop_on_signals(stop.set):
+        return _run(args, stop)
+
+
+def _run(args: argparse.Namespace, stop: threading.Event) -> int:
     out: Path = args.out
     why = check_writable(out)
     if why is not None:
@@ -137,7 +144,6 @@ def run(args: argparse.Namespace) -> int:
     travel = task.travel if task is not None else 0.0
     cfg = node_config(SERVICE, args)
     ended = threading.Event()
-    stop = threading.Event()
     wall0 = time.monotonic()
     with cfg.open_bus() as bus:
         listener = SummaryListener(bus, cfg.robot, sc.mode)
@@ -145,17 +151,16 @@ def run(args: argparse.Namespace) -> int:
         node = Node(cfg, bus)  # NodeStats: "up" for the simulator's SIM_WAIT_FOR
         node.start_stats()
         log.info("summary: listening (scenario %s, end at %.1f s simulated)", sc.name, sc.end_s)
-        with stop_on_signals(stop.set):
-            next_line = time.monotonic() + args.progress_every
-            while not ended.is_set() and not stop.is_set():
-                if time.monotonic() - wall0 > args.timeout:
-                    break
-                ended.wait(0.2)
-                if time.monotonic() >= next_line:
-                    log.info("%s", listener.progress(after_mode, wall0))
-                    next_line += args.progress_every
-            if ended.is_set():
-                stop.wait(args.settle)
+        next_line = time.monotonic() + args.progress_every
+        while not ended.is_set() and not stop.is_set():
+            if time.monotonic() - wall0 > args.timeout:
+                break
+            ended.wait(0.2)
+            if time.monotonic() >= next_line:
+                log.info("%s", listener.progress(after_mode, wall0))
+                next_line += args.progress_every
+        if ended.is_set():
+            stop.wait(args.settle)
         node.stop()
         log.info("%s", listener.progress(after_mode, wall0).replace(
             "progress: ", "progress: ended; " if ended.is_set() else "progress: stopped; ", 1))
