@@ -18,6 +18,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from screwrail.runtime.scheduling import apply_requested_scheduling
+from screwrail.runtime.shutdown import exit_process
+
+log = logging.getLogger(__name__)
 
 SERVICE_MODULES: dict[str, str] = {
     "router": "screwrail.runtime.router",
@@ -84,7 +87,15 @@ def run_service(args: argparse.Namespace) -> int:
     name = args.service
     apply_requested_scheduling(os.environ)  # before the service starts any thread
     sargs = service_parser(name).parse_args(args.service_args)
-    return int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
+    try:
+        code = int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
+    except SystemExit as exc:  # _stop_quietly, or a service's own SystemExit("why")
+        if isinstance(exc.code, str):
+            log.error("%s: %s", name, exc.code)
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    # no interpreter finalization: it resets the signal handlers, and a SIGTERM during its
+    # (under load, seconds long) teardown of the Zenoh session would turn exit 0 into 143
+    exit_process(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
