@@ -28,7 +28,7 @@ from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS, get_scenario
 from screwrail.runtime.scheduling import RT_PRIORITY_VARIABLE
-from screwrail.runtime.supervisor import ProcessSpec, Supervisor, SupervisorReport
+from screwrail.runtime.supervisor import ENDED, ProcessSpec, Supervisor, SupervisorReport
 
 log = logging.getLogger(__name__)
 
@@ -156,9 +156,10 @@ def run(args: argparse.Namespace) -> int:
     _log_report(report)
     if report.gave_up:
         return 1
-    # a scenario with an end: every service ends by itself; the summary's code is the verdict
+    # a scenario that ended by itself (every service exited): the summary's code is the verdict
     summary = report.exit_codes.get(SUMMARY, [])
-    return summary[-1] if summary and get_scenario(args.scenario).end_s > 0 else 0
+    ended = report.stopped_by == ENDED and get_scenario(args.scenario).end_s > 0
+    return summary[-1] if ended and summary and summary[-1] > 0 else 0
 
 
 def _log_report(report: SupervisorReport) -> None:

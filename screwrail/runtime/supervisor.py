@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 log = logging.getLogger(__name__)
 
+ENDED = "every service ended"
+
 STOP_TIMEOUT_S = 10.0
 RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
 MAX_RESTARTS = 5
@@ -176,7 +178,7 @@ class Supervisor:
                     break
                 self.poll_once(now)
                 if all(c.finished or c.gave_up for c in self.children):
-                    self._stopped_by = "every service ended"
+                    self._stopped_by = ENDED
                     break
         finally:
             self.stop_all()
