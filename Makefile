@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast check lint types venv sync-data clean
+.PHONY: demo test test-fast check lint types venv sync-data clean images ci-deps
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
@@ -37,6 +37,13 @@ test-fast: $(STAMP) check
 # the package's copy of the topology (package data) from the root docker-compose.yml
 sync-data:
 	cp docker-compose.yml screwrail/data/docker-compose.yml
+
+# the container images (docs/deploy.md); ci-deps: the engine and compose plugin (root)
+images:
+	docker/images.sh
+
+ci-deps:
+	docker/ci-deps.sh
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

@@ -12,11 +12,15 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 from screwrail.runtime.scheduling import apply_requested_scheduling
+from screwrail.runtime.shutdown import exit_process
+
+log = logging.getLogger(__name__)
 
 SERVICE_MODULES: dict[str, str] = {
     "router": "screwrail.runtime.router",
@@ -27,6 +31,7 @@ SERVICE_MODULES: dict[str, str] = {
     "operator_bridge": "services.operator_bridge.node",
     "emulated_operator": "screwrail.runtime.emulated_operator",
     "telemetry": "services.telemetry.node",
+    "summary": "services.summary.node",
 }
 """`screwrail run` words -> module with add_arguments(parser) and run(args)."""
 
@@ -79,12 +84,28 @@ def service_parser(name: str) -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_quietly(signum: int, frame: object) -> None:
+    raise SystemExit(0)
+
+
 def run_service(args: argparse.Namespace) -> int:
-    """Handler of ``run``: parse the service's flags and run it."""
+    """Handler of ``run``: parse the service's flags and run it. A SIGTERM outside the
+    service's own handling (while it starts, or while it closes after its stop) exits 0:
+    the stop was asked for, the service is on its way out (`docker stop` during the
+    scenario's end would otherwise report 143)."""
+    signal.signal(signal.SIGTERM, _stop_quietly)
     name = args.service
     apply_requested_scheduling(os.environ)  # before the service starts any thread
     sargs = service_parser(name).parse_args(args.service_args)
-    return int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
+    try:
+        code = int(importlib.import_module(SERVICE_MODULES[name]).run(sargs) or 0)
+    except SystemExit as exc:  # _stop_quietly, or a service's own SystemExit("why")
+        if isinstance(exc.code, str):
+            log.error("%s: %s", name, exc.code)
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    # no interpreter finalization: it resets the signal handlers, and a SIGTERM during its
+    # (under load, seconds long) teardown of the Zenoh session would turn exit 0 into 143
+    exit_process(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 log = logging.getLogger(__name__)
 
+ENDED = "every service ended"
+
 STOP_TIMEOUT_S = 10.0
 RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 5.0, 10.0)
 MAX_RESTARTS = 5
@@ -175,6 +177,9 @@ class Supervisor:
                     self._stopped_by = f"duration {duration} s elapsed"
                     break
                 self.poll_once(now)
+                if all(c.finished or c.gave_up for c in self.children):
+                    self._stopped_by = ENDED
+                    break
         finally:
             self.stop_all()
         return self.report()

@@ -112,15 +112,18 @@ def test_interpolation(text: str, env: dict[str, str], want: str) -> None:
     assert interpolate(text, env) == want
 
 
-def test_dockerfile_installs_the_package_on_python_311_slim() -> None:
+def test_the_image_build_takes_every_package() -> None:
+    """Every package pyproject installs is copied into the image's build stage and let
+    through .dockerignore (building and running the image: tests/containers)."""
     text = (REPO_ROOT / "Dockerfile").read_text()
-    assert text.splitlines()[1].startswith("FROM python:3.11-slim")
-    assert "pip install ." in text
+    ignore = (REPO_ROOT / ".dockerignore").read_text().splitlines()
     pkgs = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     for pattern in pkgs["packages"]["find"]["include"]:
         top = pattern.rstrip("*")
         assert f"COPY {top} ./{top}" in text, f"Dockerfile does not copy {top}/"
-    assert yaml.safe_load(COMPOSE_FILE.read_text())["services"]["router"]["build"] == "."
+        assert f"!{top}" in ignore, f".dockerignore leaves {top}/ out of the build context"
+    assert yaml.safe_load(COMPOSE_FILE.read_text())["services"]["router"]["build"]["context"] \
+        == "."
 
 
 def test_identifier_is_told_the_simulated_grasp_stiffness() -> None:
