@@ -163,6 +163,9 @@ services:
       <<: *stack-env
       ZENOH_CONFIG: ${ZENOH_CONFIG_TELEMETRY:-}
       TELEMETRY_RECORD: ${TELEMETRY_RECORD:-/out/stack.rrd}
+      # a live viewer to stream to as well, e.g. the viewer service's
+      # rerun+http://viewer:9876/proxy (docs/telemetry.md); empty: the recording only
+      TELEMETRY_VIEWER: ${TELEMETRY_VIEWER:-}
     volumes:
       - *zenoh-config
       - ${SCREWRAIL_OUT:-./out}:/out
@@ -179,3 +182,18 @@ services:
     volumes:
       - *zenoh-config
       - ${SCREWRAIL_OUT:-./out}:/out
+
+  viewer:
+    image: screwrail:latest
+    init: true
+    profiles: ["viewer"]
+    restart: "no"
+    # Rerun's web viewer for the live stream (docs/telemetry.md). Its page (9090) and data
+    # port (9876) bind every interface inside the container and are published on the host's
+    # loopback only. Run with the telemetry profile and
+    #   TELEMETRY_VIEWER=rerun+http://viewer:9876/proxy
+    # then open http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy
+    command: ["screwrail", "run", "viewer", "--bind", "0.0.0.0"]
+    ports:
+      - "127.0.0.1:${VIEWER_PORT:-9090}:9090"
+      - "127.0.0.1:${VIEWER_GRPC_PORT:-9876}:9876"

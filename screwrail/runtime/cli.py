@@ -32,6 +32,7 @@ SERVICE_MODULES: dict[str, str] = {
     "emulated_operator": "screwrail.runtime.emulated_operator",
     "telemetry": "services.telemetry.node",
     "summary": "services.summary.node",
+    "viewer": "screwrail.runtime.viewer",
 }
 """`screwrail run` words -> module with add_arguments(parser) and run(args)."""
 

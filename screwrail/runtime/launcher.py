@@ -36,6 +36,14 @@ from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS, get_scenario
 from screwrail.runtime.scheduling import RT_PRIORITY_VARIABLE
 from screwrail.runtime.supervisor import ENDED, ProcessSpec, Supervisor, SupervisorReport
+from screwrail.runtime.viewer import (
+    DEFAULT_GRPC_PORT,
+    DEFAULT_WEB_PORT,
+    VIEWER_KINDS,
+    ViewerAddress,
+    ViewerError,
+    ViewerProcess,
+)
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +98,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder of the summary service's summary.json (env SUMMARY_OUT)")
     parser.add_argument("--compose-file", type=Path, default=COMPOSE_FILE,
                         help="the topology to run (default: the packaged docker-compose.yml)")
+    parser.add_argument("--viewer", choices=VIEWER_KINDS, default="none",
+                        help="watch the stack live: web = Rerun's web viewer (prints the URL to "
+                        "open), native = the desktop viewer (needs a display); starts the "
+                        "telemetry service")
+    parser.add_argument("--viewer-bind", default="127.0.0.1",
+                        help="address the viewer listens on (default: loopback only)")
+    parser.add_argument("--viewer-port", type=int, default=DEFAULT_WEB_PORT,
+                        help="the web viewer's HTTP port (default %(default)s)")
+    parser.add_argument("--viewer-grpc-port", type=int, default=DEFAULT_GRPC_PORT,
+                        help="the viewer's data port, streamed to by telemetry (default "
+                        "%(default)s)")
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
     parser.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100),
@@ -119,6 +138,11 @@ def stack_variables(args: argparse.Namespace) -> dict[str, str]:
         out["SCREWRAIL_MODE"] = args.mode
     if args.record is not None:
         out["TELEMETRY_RECORD"] = str(args.record.resolve())
+    if getattr(args, "viewer", "none") != "none":
+        out["TELEMETRY_VIEWER"] = viewer_address(args).grpc_url
+        if args.record is None:  # the live stream is recorded beside the summary too
+            out["TELEMETRY_RECORD"] = str((getattr(args, "out", None) or Path("out")).resolve()
+                                          / "stack.rrd")
     if args.steps:
         out["SIM_MAX_STEPS"] = str(args.steps)
     if getattr(args, "rt_priority", 0):
@@ -158,9 +182,18 @@ def process_specs(
     return out
 
 
+def viewer_address(args: argparse.Namespace) -> ViewerAddress:
+    """Where `--viewer` listens, and how the telemetry service and a browser reach it."""
+    bind = args.viewer_bind
+    host = "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind
+    return ViewerAddress(bind=bind, host=host, web_port=args.viewer_port,
+                         grpc_port=args.viewer_grpc_port)
+
+
 def build(args: argparse.Namespace) -> tuple[list[ProcessSpec], dict[str, str]]:
     variables = stack_variables(args)
-    profiles = ("telemetry",) if args.record is not None else ()
+    watched = args.record is not None or getattr(args, "viewer", "none") != "none"
+    profiles = ("telemetry",) if watched else ()
     specs = services(variables, profiles, path=args.compose_file)
     return process_specs(specs, variables, tuple(args.without)), variables
 
@@ -171,9 +204,14 @@ def run(args: argparse.Namespace) -> int:
     log.info("screwrail up: %s, clock %s, zenoh %s, operator port %s; services: %s",
              args.scenario, args.clock, variables["ZENOH_CONNECT"], variables["OPERATOR_PORT"],
              ", ".join(p.name for p in procs))
+    viewer = start_viewer(args)
     sup = Supervisor(procs, exit_with=("simulator",) if args.steps else ())
-    with stop_on_signals(lambda: sup.stop("signal")):
-        report = sup.run(duration=args.duration)
+    try:
+        with stop_on_signals(lambda: sup.stop("signal")):
+            report = sup.run(duration=args.duration)
+    finally:
+        if viewer is not None:
+            viewer.stop()
     _log_report(report)
     if report.gave_up:
         return 1
@@ -181,6 +219,20 @@ def run(args: argparse.Namespace) -> int:
     summary = report.exit_codes.get(SUMMARY, [])
     ended = report.stopped_by == ENDED and get_scenario(args.scenario).end_s > 0
     return summary[-1] if ended and summary and summary[-1] > 0 else 0
+
+
+def start_viewer(args: argparse.Namespace) -> ViewerProcess | None:
+    """The `--viewer` process, ready; the URL to open is printed (stdout) for a web viewer."""
+    if args.viewer == "none":
+        return None
+    viewer = ViewerProcess(args.viewer, viewer_address(args))
+    try:
+        viewer.start()
+    except ViewerError as exc:
+        raise SystemExit(f"screwrail up: {exc}") from None
+    if args.viewer == "web":
+        print(f"screwrail up: live view at {viewer.address.web_url}", flush=True)
+    return viewer
 
 
 def _log_report(report: SupervisorReport) -> None:

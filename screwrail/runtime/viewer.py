@@ -10,13 +10,16 @@ which needs a display. ``none`` starts nothing. The telemetry service is given
 
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,3 +134,38 @@ class ViewerProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(timeout)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``screwrail run viewer``: the web viewer as a service of its own (compose's viewer)."""
+    parser.add_argument("--kind", choices=("web", "native"), default="web")
+    parser.add_argument("--bind", default=os.environ.get("VIEWER_BIND", "127.0.0.1"),
+                        help="address to listen on (env VIEWER_BIND; a container: 0.0.0.0)")
+    parser.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT,
+                        help="the page's HTTP port (default %(default)s)")
+    parser.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT,
+                        help="the data port telemetry streams to (default %(default)s)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve the viewer until SIGINT/SIGTERM, or until it exits by itself."""
+    host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
+    viewer = ViewerProcess(args.kind, ViewerAddress(args.bind, host, args.web_port,
+                                                    args.grpc_port))
+    stop = threading.Event()
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        viewer.start()
+        log.info("viewer: streams to %s; page %s", viewer.address.grpc_url,
+                 viewer.address.web_url)
+        while not stop.wait(0.5):
+            if viewer.proc is not None and viewer.proc.poll() is not None:
+                return int(viewer.proc.returncode or 0)
+        return 0
+    except ViewerError as exc:
+        log.error("%s", exc)
+        return 2
+    finally:
+        viewer.stop()
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -93,8 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=env("TELEMETRY_RECORD", "") or None,
                         help="save the recording to this file (env TELEMETRY_RECORD)")
     parser.add_argument("--spawn", action="store_true", help="start a local Rerun viewer")
-    parser.add_argument("--viewer", metavar="URL",
-                        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    parser.add_argument("--viewer", metavar="URL", default=env("TELEMETRY_VIEWER", "") or None,
+                        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy "
+                        "(env TELEMETRY_VIEWER)")
     parser.add_argument("--decimation", type=int, default=TelemetryConfig.decimation,
                         help="log every Nth message of the 1 kHz streams (default %(default)s)")
     parser.add_argument("--duration", type=float, metavar="S",

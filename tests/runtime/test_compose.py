@@ -75,12 +75,18 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
 def test_compose_services_equal_the_launchers() -> None:
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    compose_names = set(load_compose()["services"])
+    # the viewer service is the containers' way to watch; `up --viewer` starts its own
+    compose_names = set(load_compose()["services"]) - {"viewer"}
     with_rec, _ = build(parser.parse_args(["--record", "x.rrd"]))
     without, variables = build(parser.parse_args([]))
+    watched, watched_vars = build(parser.parse_args(["--viewer", "web", "--viewer-port", "9191"]))
+    assert {p.name for p in watched} == compose_names
+    telemetry = next(p for p in watched if p.name == "telemetry")
+    assert telemetry.env["TELEMETRY_VIEWER"] == "rerun+http://127.0.0.1:9876/proxy"
+    assert telemetry.env["TELEMETRY_RECORD"].endswith("stack.rrd")
     assert {p.name for p in with_rec} == compose_names
     assert {p.name for p in without} == compose_names - {"telemetry"}
-    assert compose_names <= set(runtime_cli.SERVICE_MODULES)
+    assert compose_names | {"viewer"} <= set(runtime_cli.SERVICE_MODULES)
     # every endpoint the launcher hands out is loopback
     for p in with_rec:
         for key in ("ZENOH_CONNECT", "ZENOH_LISTEN", "OPERATOR_HOST", "OPERATOR_BRIDGE_HOST"):
