@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up what the container tests need beyond pip: a running Docker engine (Debian's docker.io,
-# started in the background when none answers), the Compose v2 plugin (built from the Go module
-# proxy when missing) and debootstrap (for `make images` without an image registry).
+# Set up what CI's tests need beyond pip: a running Docker engine (Debian's docker.io, started
+# in the background when none answers), the Compose v2 plugin (built from the Go module proxy
+# when missing), debootstrap (for `make images` without an image registry) and Chromium (the
+# browser test of the live view).
 # Needs root only when something is missing; with everything in place it changes nothing.
 set -euo pipefail
 
@@ -63,4 +64,7 @@ say "$(docker compose version)"
 
 # 3. debootstrap, for a local base image when no registry answers
 command -v debootstrap >/dev/null 2>&1 || apt_install debootstrap
+
+# 4. Chromium, for the live-view test in a real browser (tests/telemetry/test_live_view.py)
+[ -x "${SCREWRAIL_CHROMIUM:-/usr/bin/chromium}" ] || apt_install chromium
 say "ready"
