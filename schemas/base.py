@@ -1,7 +1,8 @@
 """Shared building blocks: the message header, vector types and the `Pose` sub-model.
 
-Conventions (ARCHITECTURE.md): SI units; twists (v, ω); wrenches (f, n); quaternions
-(x, y, z, w). Every float on the wire is finite (NaN/Inf are rejected by `allow_inf_nan`).
+Conventions (docs/messages.md): SI units; twists (v, ω); wrenches (f, n); quaternions
+(x, y, z, w). Every float on the wire is finite (NaN/Inf are rejected by `allow_inf_nan`) and
+within its quantity's physical range (`schemas.limits`).
 """
 
 from __future__ import annotations
@@ -13,13 +14,28 @@ from typing import Annotated, Any, NamedTuple, SupportsFloat
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict
 from pydantic_core import PydanticCustomError
 
+from schemas.limits import (
+    COUNT_MAX,
+    AxisPointM,
+    ExpCoordinate,
+    ForceN,
+    JointNm,
+    JointRad,
+    JointRadPerS,
+    LineComponent,
+    MomentNm,
+    PositionM,
+    StampS,
+    TwistComponent,
+)
+
 SCHEMA_VERSION = 1
 """The only wire version this code reads and writes."""
 
 QUATERNION_NORM_TOL = 1e-6
 """A quaternion is rejected when | ‖q‖ − 1 | exceeds this."""
 
-SEQ_MAX = 2**63 - 1
+SEQ_MAX = COUNT_MAX
 """Sequence numbers fit a signed 64-bit integer."""
 
 SERVICE_NAME_PATTERN = r"^[a-z][a-z0-9_]{0,31}$"
@@ -52,6 +68,18 @@ Vec3 = Annotated[tuple[float, ...], Field(min_length=3, max_length=3)]
 
 Vec6 = Annotated[tuple[float, ...], Field(min_length=6, max_length=6)]
 """Six finite floats (a joint vector, a twist (v, ω) or a wrench (f, n))."""
+
+# Vectors of one bounded quantity each (schemas.limits): the range applies per component.
+PositionVec = Annotated[tuple[PositionM, ...], Field(min_length=3, max_length=3)]
+ForceVec = Annotated[tuple[ForceN, ...], Field(min_length=3, max_length=3)]
+MomentVec = Annotated[tuple[MomentNm, ...], Field(min_length=3, max_length=3)]
+ScrewPointVec = Annotated[tuple[AxisPointM, ...], Field(min_length=3, max_length=3)]
+JointPositions = Annotated[tuple[JointRad, ...], Field(min_length=6, max_length=6)]
+JointVelocities = Annotated[tuple[JointRadPerS, ...], Field(min_length=6, max_length=6)]
+JointTorques = Annotated[tuple[JointNm, ...], Field(min_length=6, max_length=6)]
+TwistVec = Annotated[tuple[TwistComponent, ...], Field(min_length=6, max_length=6)]
+ExpCoordinates = Annotated[tuple[ExpCoordinate, ...], Field(min_length=6, max_length=6)]
+LineVec = Annotated[tuple[LineComponent, ...], Field(min_length=6, max_length=6)]
 
 QuatXYZW = Annotated[
     tuple[float, ...],
@@ -114,7 +142,9 @@ class WireModel(BaseModel):
 class Pose(WireModel):
     """A rigid-body pose: position and unit quaternion (x, y, z, w)."""
 
-    position: Vec3 = Field(description="Position [m], in the frame named by the field using it.")
+    position: PositionVec = Field(
+        description="Position [m], in the frame named by the field using it."
+    )
     quaternion_xyzw: QuatXYZW
 
     @classmethod
@@ -149,7 +179,7 @@ class Message(WireModel):
     type: str = Field(description="Message type discriminator; must match the key's type.")
     schema_version: SchemaVersion = SCHEMA_VERSION
     seq: SeqNo = Field(description="Sender's sequence number for this key, counting up from 0.")
-    stamp: float = Field(
+    stamp: StampS = Field(
         description=(
             "Send time [s] on the sender's clock (simulated time in lock-step runs). "
             "Informational: freshness is judged by the receiver, by sequence number or by "

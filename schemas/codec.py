@@ -5,7 +5,11 @@ about 6 µs p50 with full validation (bench/codec.py), well inside the 20 µs ai
 format is needed and the JSON Schemas in `schemas/json/` are the whole contract.
 
 Decoding is strict (no type coercion: ``"1"`` is not a number, ``true`` is not 1). Every
-rejection raises a `schemas.errors.SchemaError` subclass naming the field. After the schema,
+number must lie in its quantity's physical range (`schemas.limits`; a value outside is
+rejected with the limit's reason, e.g. ``position_out_of_range``). Every rejection raises a
+`schemas.errors.SchemaError` subclass naming the field, and nothing else leaves `decode`:
+an unexpected failure of a check is reported with reason ``check_failed``, never as a bare
+exception. After the schema,
 decoding checks the rules across fields that JSON Schema cannot express
 (`Message.wire_problem`: unit `axis`, `line` unit in the ρ metric); encoding does not, so
 in-process code may still build such a message (e.g. to test a consumer's handling).
@@ -28,6 +32,7 @@ from schemas.errors import (
     WrongTypeError,
 )
 from schemas.keys import ResolvedKey, resolve
+from schemas.limits import limit_at
 from schemas.registry import type_name
 
 MAX_PAYLOAD_BYTES = 64 * 1024
@@ -45,6 +50,9 @@ _REASON_BY_PYDANTIC_TYPE = {
 }
 
 _HEADER_FIELDS = ("schema_version", "type")
+
+# pydantic error types of a number outside its Field(ge=..., le=...) interval
+_RANGE_ERRORS = frozenset({"greater_than", "greater_than_equal", "less_than", "less_than_equal"})
 
 
 def encode(msg: Message) -> bytes:
@@ -123,9 +131,14 @@ def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -
     try:
         msg = cls.__pydantic_validator__.validate_json(data, strict=True)
     except ValidationError as exc:
-        raise _translate(exc.errors(include_url=False), key, expected) from None
+        raise _translate(exc.errors(include_url=False), key, expected, cls) from None
     except (ValueError, RecursionError) as exc:  # defensive: parser limits
         raise DecodeError(f"unreadable payload: {exc}", key=key, message_type=expected) from None
+    except Exception as exc:  # defensive: nothing but a SchemaError leaves the codec
+        raise DecodeError(
+            f"unreadable payload: {type(exc).__name__}: {exc}", key=key, message_type=expected,
+            reason="check_failed",
+        ) from None
     missing = [f for f in _HEADER_FIELDS if f not in msg.model_fields_set]
     if missing:
         error = UnknownVersionError if missing[0] == "schema_version" else InvalidFieldError
@@ -136,7 +149,13 @@ def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -
             message_type=expected,
             reason="missing_field",
         )
-    problem = msg.wire_problem()
+    try:
+        problem = msg.wire_problem()
+    except Exception as exc:  # defensive: the limits keep the rules' arithmetic finite
+        raise InvalidFieldError(
+            f"cross-field check failed: {type(exc).__name__}: {exc}", key=key,
+            message_type=expected, reason="check_failed",
+        ) from None
     if problem is not None:
         raise InvalidFieldError(
             problem.detail, field=problem.field, key=key, message_type=expected,
@@ -160,7 +179,9 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _translate(errors: Sequence[Any], key: str, expected: str) -> SchemaError:
+def _translate(
+    errors: Sequence[Any], key: str, expected: str, cls: type[Message]
+) -> SchemaError:
     """Map pydantic errors to one SchemaError: version, then type, then the first field."""
     for err in errors:
         if err["type"] == "json_invalid":
@@ -194,6 +215,15 @@ def _translate(errors: Sequence[Any], key: str, expected: str) -> SchemaError:
             )
     first = errors[0]
     extra = f"; and {len(errors) - 1} more" if len(errors) > 1 else ""
+    limit = limit_at(cls, first["loc"]) if first["type"] in _RANGE_ERRORS else None
+    if limit is not None:
+        return InvalidFieldError(
+            f"{limit.describe(first.get('input'))}{extra}",
+            field=_field_path(first["loc"]),
+            key=key,
+            message_type=expected,
+            reason=limit.reason,
+        )
     shown = "" if first["type"] == "missing" else f" (got {_short(first.get('input'))})"
     return InvalidFieldError(
         f"{first['msg']}{shown}{extra}",

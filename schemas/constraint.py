@@ -1,7 +1,7 @@
 """Constraint messages: the identified constraint line and the reshaped setpoint.
 
 λ = log(T0⁻¹ T) are exponential coordinates (v, ω) [m, rad] in the T0 body frame; T0 is on
-the wire with every line, since l and λ̄ mean nothing without it (ARCHITECTURE.md).
+the wire with every line, since l and λ̄ mean nothing without it.
 """
 
 from __future__ import annotations
@@ -12,7 +12,28 @@ from typing import Literal
 
 from pydantic import Field
 
-from schemas.base import Message, Pose, SeqNo, Vec3, Vec6, WireModel, WireProblem
+from schemas.base import (
+    ExpCoordinates,
+    LineVec,
+    Message,
+    Pose,
+    ScrewPointVec,
+    SeqNo,
+    Vec3,
+    WireModel,
+    WireProblem,
+)
+from schemas.limits import (
+    COUNT_MAX,
+    AngleBoundDeg,
+    FitError,
+    PathParameter,
+    PitchBoundMPerRad,
+    PitchMPerRad,
+    RadiusM,
+    Ratio,
+    RhoM,
+)
 
 ConstraintKind = Literal["prismatic", "revolute", "helical", "unknown"]
 
@@ -36,7 +57,9 @@ def line_problem(name: str, line: Sequence[float], rho: float | None) -> WirePro
     """A WireProblem when `line` is not unit in the metric W of `rho` within UNIT_NORM_TOL."""
     if rho is None:
         return WireProblem(name, "non_unit_line", "line given without rho: its norm is undefined")
-    norm = math.sqrt(sum((c / rho) ** 2 for c in line[:3]) + sum(c * c for c in line[3:]))
+    # Products, not `**`: a float square that overflows is inf (rejected), never an exception.
+    eta = [c / rho for c in line[:3]]
+    norm = math.sqrt(sum(c * c for c in eta) + sum(c * c for c in line[3:]))
     if abs(norm - 1.0) > UNIT_NORM_TOL:
         return WireProblem(
             name, "non_unit_line",
@@ -51,7 +74,7 @@ class Setpoint(Message):
 
     type: Literal["setpoint"] = "setpoint"
     t0: Pose = Field(description="T0: reference pose of the line, robot base frame.")
-    lambda_des: Vec6 = Field(
+    lambda_des: ExpCoordinates = Field(
         description=(
             "Desired exponential coordinates λ_des = log(T0⁻¹ T_des), (v [m], ω [rad]), "
             "T0 body frame (eq. 15 when constrained)."
@@ -63,13 +86,13 @@ class Setpoint(Message):
     constrained: bool = Field(
         description="True when the command was projected onto the constraint line."
     )
-    alpha: float = Field(
+    alpha: PathParameter = Field(
         description=(
             "Path parameter α of the setpoint on the line λ̄⊥ + α l (units of λ along the "
             "unit line l); 0 when constrained is false."
         )
     )
-    line: Vec6 | None = Field(
+    line: LineVec | None = Field(
         default=None,
         description=(
             "The constraint line direction l = (η, ξ) in force, T0 body frame, unit in the metric "
@@ -79,12 +102,11 @@ class Setpoint(Message):
             "the reshaper may have re-anchored."
         ),
     )
-    lambda_bar: Vec6 | None = Field(
+    lambda_bar: ExpCoordinates | None = Field(
         default=None, description="λ̄ of the line in force, T0 body frame; null if unconstrained."
     )
-    rho: float | None = Field(
+    rho: RhoM | None = Field(
         default=None,
-        gt=0.0,
         description="Length scale ρ of the se(3) metric [m]; null if unconstrained.",
     )
     answers_command_seq: SeqNo = Field(description="OperatorCommand.seq this setpoint answers.")
@@ -98,19 +120,16 @@ class Uncertainty(WireModel):
     """Half-widths of 95 % confidence intervals of the screw parameters (not one sigma; how
     they are computed is the identifier's: block-jackknife covariance, Student t)."""
 
-    axis_deg: float = Field(
-        ge=0.0,
+    axis_deg: AngleBoundDeg = Field(
         description="95 % bound on the angle between the estimated and the true axis [deg].",
     )
-    radius_m: float | None = Field(
-        ge=0.0,
+    radius_m: RadiusM | None = Field(
         description=(
             "Half-width of the 95 % interval of the radius [m]; null when there is no radius "
             "(prismatic)."
         ),
     )
-    pitch_m_per_rad: float | None = Field(
-        ge=0.0,
+    pitch_m_per_rad: PitchBoundMPerRad | None = Field(
         description=(
             "Half-width of the 95 % interval of the pitch [m/rad]; null when there is no pitch "
             "(prismatic)."
@@ -123,17 +142,17 @@ class ConstraintEstimate(Message):
 
     type: Literal["constraint_estimate"] = "constraint_estimate"
     t0: Pose = Field(description="T0: start pose of the demonstration, robot base frame.")
-    line: Vec6 = Field(
+    line: LineVec = Field(
         description=(
             "Line direction l = (η, ξ) in the T0 body frame (first right singular vector, "
             "eq. 8), unit in the weighted metric W = diag(1/ρ² ×3, 1 ×3) within 1e-6 (checked "
             "by the codec), oriented along the demonstrated motion."
         )
     )
-    lambda_bar: Vec6 = Field(
+    lambda_bar: ExpCoordinates = Field(
         description="Weighted mean λ̄ (eq. 9), (v [m], ω [rad]), T0 body frame."
     )
-    rho: float = Field(gt=0.0, description="Length scale ρ [m] of the metric W.")
+    rho: RhoM = Field(description="Length scale ρ [m] of the metric W.")
     kind: ConstraintKind = Field(description="Constraint type decided by the identifier.")
     axis: Vec3 = Field(
         description=(
@@ -141,30 +160,27 @@ class ConstraintEstimate(Message):
             "translation direction when prismatic. Robot base frame."
         )
     )
-    point: Vec3 | None = Field(
+    point: ScrewPointVec | None = Field(
         description=(
             "Point q on the screw axis nearest T0's origin [m] (eq. 10), robot base frame; "
             "null when prismatic or unknown."
         )
     )
-    pitch: float | None = Field(
+    pitch: PitchMPerRad | None = Field(
         description=(
             "Screw pitch h = ξᵀη/‖ξ‖² [m/rad] (standard formula, not the paper's eq. 12); "
             "lead per revolution = 2πh. Null when prismatic or unknown."
         )
     )
-    radius: float | None = Field(
-        ge=0.0,
+    radius: RadiusM | None = Field(
         description="Radius r = ‖q − T0 origin‖ [m]; null when prismatic or unknown.",
     )
     uncertainty: Uncertainty
-    med: float = Field(
-        ge=0.0,
+    med: FitError = Field(
         description="Mean error distance (eq. 13) of the samples from the line, weighted metric.",
     )
-    samples_used: int = Field(ge=0, description="Number of samples in the fit (N).")
-    singular_value_ratio: float = Field(
-        ge=0.0,
+    samples_used: int = Field(ge=0, le=COUNT_MAX, description="Number of samples in the fit (N).")
+    singular_value_ratio: Ratio = Field(
         description="σ₂/σ₁ of the weighted data matrix (eq. 8); small = a well-defined line.",
     )
 

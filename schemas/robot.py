@@ -6,7 +6,17 @@ from typing import Literal
 
 from pydantic import Field
 
-from schemas.base import Message, Pose, SeqNo, Vec3, Vec6
+from schemas.base import (
+    ForceVec,
+    JointPositions,
+    JointTorques,
+    JointVelocities,
+    Message,
+    MomentVec,
+    Pose,
+    SeqNo,
+    TwistVec,
+)
 
 RobotStatus = Literal["ok", "safe_hold", "protective_stop", "fault"]
 
@@ -15,9 +25,9 @@ class JointState(Message):
     """Joint state of the 6-DoF arm, published by the simulator or a real robot driver."""
 
     type: Literal["joint_state"] = "joint_state"
-    q: Vec6 = Field(description="Joint positions [rad], joints 1..6.")
-    dq: Vec6 = Field(description="Joint velocities [rad/s].")
-    tau_measured: Vec6 = Field(description="Measured (applied) joint torques [Nm].")
+    q: JointPositions = Field(description="Joint positions [rad], joints 1..6.")
+    dq: JointVelocities = Field(description="Joint velocities [rad/s].")
+    tau_measured: JointTorques = Field(description="Measured (applied) joint torques [Nm].")
     status: RobotStatus = Field(
         description=(
             "Robot status: ok (following torque commands), safe_hold (gravity compensation "
@@ -39,10 +49,10 @@ class Wrench(Message):
     """
 
     type: Literal["wrench"] = "wrench"
-    force: Vec3 = Field(
+    force: ForceVec = Field(
         description="Force f [N] exerted by the environment on the tool, F/T sensor frame."
     )
-    torque: Vec3 = Field(
+    torque: MomentVec = Field(
         description="Moment n [Nm] about the F/T sensor origin, F/T sensor frame."
     )
     state_seq: SeqNo = Field(description="JointState.seq of the sample this wrench belongs to.")
@@ -53,7 +63,7 @@ class TcpState(Message):
 
     type: Literal["tcp_state"] = "tcp_state"
     pose: Pose = Field(description="TCP pose in the robot base frame (T_base_tcp).")
-    twist: Vec6 = Field(
+    twist: TwistVec = Field(
         description=(
             "Body twist (v [m/s], ω [rad/s]) of the TCP, expressed in the TCP frame "
             "(Pinocchio LOCAL)."
@@ -70,7 +80,7 @@ class TorqueCommand(Message):
     """
 
     type: Literal["torque_command"] = "torque_command"
-    tau: Vec6 = Field(description="Joint torques to apply [Nm], gravity included.")
+    tau: JointTorques = Field(description="Joint torques to apply [Nm], gravity included.")
     answers_state_seq: SeqNo = Field(
         description=(
             "JointState.seq this command answers; the robot judges freshness by it "

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field
 
 from schemas.base import CLOSED_MAPPING, Label, Message, Pose, SeqNo
+from schemas.limits import FixtureJoint, PitchMPerRad
 
 
 class SimGroundTruth(Message):
@@ -14,12 +15,12 @@ class SimGroundTruth(Message):
 
     type: Literal["sim_ground_truth"] = "sim_ground_truth"
     tcp_pose: Pose = Field(description="TCP pose from MuJoCo, robot base frame.")
-    fixture_q: dict[Label, float] = Field(
+    fixture_q: dict[Label, FixtureJoint] = Field(
         max_length=16,
         json_schema_extra=CLOSED_MAPPING,
         description="Fixture joint positions by joint name: slide [m], hinge [rad].",
     )
-    realised_pitch: float | None = Field(
+    realised_pitch: PitchMPerRad | None = Field(
         description=(
             "Realised helical pitch [m/rad] measured in the simulation (MuJoCo equalities are "
             "soft); null when the fixture is not helical."

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field
 
 from schemas.base import CLOSED_MAPPING, Label, Message, ServiceName
+from schemas.limits import COUNT_MAX, EventValue
 
 ModeName = Literal["N1", "N2", "N3", "N4", "C1", "C2", "C3", "C4", "IDENT", "hold"]
 
@@ -19,7 +20,7 @@ SafetyEventKind = Literal[
     "re_enabled",
 ]
 
-NonNegInt = Annotated[int, Field(ge=0, le=2**63 - 1)]
+NonNegInt = Annotated[int, Field(ge=0, le=COUNT_MAX)]
 
 
 class ControllerMode(Message):
@@ -46,7 +47,7 @@ class SafetyEvent(Message):
     kind: SafetyEventKind
     source: ServiceName = Field(description="Service that raised the event.")
     detail: str = Field(max_length=1024, description="Human-readable explanation.")
-    values: dict[Label, float] = Field(
+    values: dict[Label, EventValue] = Field(
         max_length=32,
         json_schema_extra=CLOSED_MAPPING,
         description=(

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field
 
 from schemas.base import Message, Pose, SeqNo, WireModel
+from schemas.limits import HapticDurationS, HapticStrength
 
 
 class Buttons(WireModel):
@@ -70,6 +71,6 @@ class HapticFeedback(Message):
     """A vibration request for the operator device (forwarded by the bridge to the client)."""
 
     type: Literal["haptic_feedback"] = "haptic_feedback"
-    strength: float = Field(ge=0.0, le=1.0, description="Vibration strength, 0..1 (1 = maximum).")
-    duration_s: float = Field(ge=0.0, le=10.0, description="Vibration duration [s].")
+    strength: HapticStrength = Field(description="Vibration strength, 0..1 (1 = maximum).")
+    duration_s: HapticDurationS = Field(description="Vibration duration [s].")
     reason: HapticReason = Field(description="Why the operator is being alerted.")

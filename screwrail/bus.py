@@ -7,8 +7,11 @@
 
 Payloads are encoded and decoded by `schemas.codec` (one place for the wire format). A payload
 that does not decode is counted under ``rejected.<SchemaError.reason>``, logged (rate-limited)
-and dropped: the callback only ever sees a valid message of the key's type. An exception
-raised by a callback is counted (``callback_errors``) and logged; it never kills the bus.
+and dropped: the callback only ever sees a valid message of the key's type. Any other
+exception out of the decoder (a defect: the codec raises only SchemaError) is counted under
+``rejected.decoder_error``, logged with its traceback and dropped the same way: nothing a
+peer sends leaves the bus. An exception raised by a callback is counted (``callback_errors``)
+and logged; it never kills the bus.
 
 Callbacks of `ZenohBus` run on Zenoh's threads; `InMemoryBus` delivers synchronously inside
 `publish` (deterministic; what unit tests of node logic use).
@@ -130,6 +133,12 @@ class _BusBase:
                     exc,
                     self.stats.get(f"rejected.{exc.reason}"),
                 )
+            return
+        except Exception:  # belt and braces: a decoder defect drops the payload, counted
+            self.stats.add("rejected.decoder_error")
+            if self.stats.should_log("rejected.decoder_error"):
+                log.exception("decoder failed on a payload on %s (%d so far)", key,
+                              self.stats.get("rejected.decoder_error"))
             return
         try:
             callback(key, msg)

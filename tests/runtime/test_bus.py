@@ -8,7 +8,17 @@ import time
 
 import pytest
 
-from schemas import JointState, Message, TorqueCommand, UnknownKeyError, encode, key_for
+from schemas import (
+    ConstraintEstimate,
+    JointState,
+    Message,
+    Pose,
+    TorqueCommand,
+    Uncertainty,
+    UnknownKeyError,
+    encode,
+    key_for,
+)
 from screwrail.bus import InMemoryBus, ZenohBus, key_matches
 
 ROBOT = "r1"
@@ -76,6 +86,56 @@ def test_rejections_are_counted_by_reason_and_never_delivered() -> None:
     assert rej["wrong_type"] == 2
     assert rej["too_large"] == 1
     assert bus.stats.get("received") == 6
+
+
+def test_out_of_range_payloads_are_counted_by_limit_and_never_delivered() -> None:
+    """A line component of 1.67e231 once overflowed the codec's unit-line rule and left the
+    bus as an OverflowError; every number now has a range and such a payload is counted."""
+    got: list[Message] = []
+    bus = InMemoryBus()
+    key = key_for(ConstraintEstimate, ROBOT)
+    bus.subscribe(key, lambda k, m: got.append(m))
+    bus.subscribe(JS_KEY, lambda k, m: got.append(m))
+    est = ConstraintEstimate(
+        seq=0, stamp=0.0, t0=Pose.from_pq((0.5, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)),
+        line=(0.1, 0.0, 0.0, 0.0, 0.0, 0.0), lambda_bar=(0.0,) * 6, rho=0.1, kind="prismatic",
+        axis=(1.0, 0.0, 0.0), point=None, pitch=None, radius=None,
+        uncertainty=Uncertainty(axis_deg=0.5, radius_m=None, pitch_m_per_rad=None),
+        med=0.001, samples_used=100, singular_value_ratio=0.01,
+    )
+    wire = json.loads(encode(est))
+    wire["line"][0] = 1.67e231
+    bus.publish_raw(key, json.dumps(wire).encode())
+    good = json.loads(encode(joint_state(0)))
+    bus.publish_raw(JS_KEY, json.dumps({**good, "q": [1e9] + good["q"][1:]}).encode())
+    bus.publish(key, est)
+    assert got == [est]
+    rej = bus.stats.rejected()
+    assert rej == {"line_out_of_range": 1, "joint_position_out_of_range": 1}
+
+
+def test_a_decoder_defect_is_counted_and_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fault injection: were the codec to raise anything but a SchemaError, the payload is
+    counted under rejected.decoder_error and dropped; the exception never leaves the bus."""
+    import screwrail.bus as bus_module
+
+    real = bus_module.decode
+
+    def defective(key: str, payload: bytes) -> Message:
+        msg = real(key, payload)
+        if msg.seq == 0:
+            raise OverflowError("math range error")
+        return msg
+
+    monkeypatch.setattr(bus_module, "decode", defective)
+    got: list[int] = []
+    bus = InMemoryBus()
+    bus.subscribe(JS_KEY, lambda k, m: got.append(m.seq))
+    bus.publish(JS_KEY, joint_state(0))
+    bus.publish(JS_KEY, joint_state(1))
+    assert got == [1]
+    assert bus.stats.rejected() == {"decoder_error": 1}
+    assert bus.stats.get("callback_errors") == 0
 
 
 def test_callback_error_is_counted_and_later_messages_still_arrive() -> None:

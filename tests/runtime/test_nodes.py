@@ -184,6 +184,6 @@ def test_controller_refuses_a_setpoint_beyond_reach() -> None:
     bus = InMemoryBus()
     node = ControllerNode(NodeConfig("controller"), bus, ControllerNodeConfig(tick_every=20))
     T = np.eye(4)
-    T[:3, 3] = (1e6, 0.0, 0.0)
+    T[:3, 3] = (50.0, 0.0, 0.0)
     bus.publish(key_for(Setpoint, R), setpoint(0.0, T))
     assert node.counter("rejected.out_of_range") == 1 and node.counter("setpoints") == 0

@@ -62,7 +62,7 @@ def build_samples(seed: int = 7) -> dict[type[s.Message], s.Message]:
             seq=seq, stamp=stamp, t0=_pose(rng), line=_unit_line(rng, 0.1), lambda_bar=v(6),
             rho=0.1, kind="helical", axis=_unit(rng, 3), point=v(3), pitch=0.03 / (2 * np.pi),
             radius=0.077,
-            uncertainty=s.Uncertainty(axis_deg=1.5, radius_m=0.002, pitch_m_per_rad=None),
+            uncertainty=s.Uncertainty(axis_deg=1.5, radius_m=0.002, pitch_m_per_rad=0.0004),
             med=0.01, samples_used=100, singular_value_ratio=0.02,
         ),
         s.ControllerMode(seq=seq, stamp=stamp, mode="C4", enabled=True, requested_by="supervisor"),

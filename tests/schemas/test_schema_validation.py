@@ -241,9 +241,9 @@ def test_encode_refuses_oversized_messages():
         (s.JointState, ("sim_step",), 2**63, "invalid_value"),
         (s.OperatorCommand, ("buttons", "enable"), 1, "invalid_value"),
         (s.OperatorCommand, ("stale",), "false", "invalid_value"),
-        (s.HapticFeedback, ("strength",), 1.5, "invalid_value"),
+        (s.HapticFeedback, ("strength",), 1.5, "haptic_strength_out_of_range"),
         (s.ConstraintEstimate, ("kind",), "spherical", "invalid_value"),
-        (s.ConstraintEstimate, ("rho",), 0.0, "invalid_value"),
+        (s.ConstraintEstimate, ("rho",), 0.0, "rho_out_of_range"),
         (s.ControllerMode, ("mode",), "N5", "invalid_value"),
         (s.SafetyEvent, ("kind",), "oops", "invalid_value"),
         (s.NodeStats, ("counters", "late_commands"), -3, "invalid_value"),
@@ -288,7 +288,7 @@ def test_unknown_keys_rejected(samples):
 
 def test_largest_valid_messages_fit_the_limit():
     names = [f"{i:03d}" + "n" * 61 for i in range(256)]
-    stats = s.NodeStats(seq=s.base.SEQ_MAX, stamp=-1.2345678901234567e300, service="c" * 32,
+    stats = s.NodeStats(seq=s.base.SEQ_MAX, stamp=1.2345678901234567e-300, service="c" * 32,
                         counters={n: s.base.SEQ_MAX for n in names})
     event = s.SafetyEvent(seq=0, stamp=0.0, kind="fault", source="controller",
                           detail="\U0001f916" * 1024,

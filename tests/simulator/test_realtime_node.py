@@ -198,7 +198,7 @@ def test_polled_commands_drive_the_loop_and_bad_ones_are_counted(
             wait_for(lambda: node.counter("commands_received") > 50, "polled commands taken")
             bus.publish_raw(f"screwrail/{ROBOT}/cmd/torque", b"\x00 not json")
             bus.publish(f"screwrail/{ROBOT}/cmd/torque", TorqueCommand(
-                seq=10**6, stamp=0.0, tau=(1e9,) * 6, answers_state_seq=0))
+                seq=10**6, stamp=0.0, tau=(1e6,) * 6, answers_state_seq=0))
             wait_for(lambda: node.counters()["rejected_commands"] >= 2, "rejections counted")
             wait_for(lambda: bool(stats) and "rt.wake_late.le_00050us" in stats[-1].counters,
                      "NodeStats with the clock's histograms")
