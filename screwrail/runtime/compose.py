@@ -61,19 +61,25 @@ class ServiceSpec:
 def load_compose(path: Path = COMPOSE_FILE) -> dict[str, Any]:
     """The parsed compose document (anchors and merge keys resolved)."""
     try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
         raise ComposeError(f"cannot read {path}: {exc}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict):
         raise ComposeError(f"{path}: no services mapping")
+    for name, svc in doc["services"].items():
+        if not isinstance(name, str) or not isinstance(svc, dict):
+            raise ComposeError(f"{path}: service {name!r} must be a name with a mapping")
     return doc
 
 
-def _depends(value: Any) -> tuple[str, ...]:
+def _names(name: str, what: str, value: Any) -> tuple[str, ...]:
+    """A list of names (or a mapping's keys, for depends_on) as strings."""
     if value is None:
         return ()
     if isinstance(value, dict):
-        return tuple(value)
+        value = list(value)
+    if not isinstance(value, list) or not all(isinstance(v, str | int) for v in value):
+        raise ComposeError(f"service {name}: {what} must be a list of names")
     return tuple(str(v) for v in value)
 
 
@@ -87,7 +93,7 @@ def services(
     doc = load_compose(path)
     specs: dict[str, ServiceSpec] = {}
     for name, svc in doc["services"].items():
-        svc_profiles = tuple(svc.get("profiles", ()))
+        svc_profiles = _names(name, "profiles", svc.get("profiles"))
         if svc_profiles and not set(svc_profiles) & set(profiles):
             continue
         cmd = svc.get("command")
@@ -103,7 +109,7 @@ def services(
                 str(k): interpolate("" if v is None else str(v), variables)
                 for k, v in env_raw.items()
             },
-            depends_on=_depends(svc.get("depends_on")),
+            depends_on=_names(name, "depends_on", svc.get("depends_on")),
             restart=str(svc.get("restart", "no")),
             profiles=svc_profiles,
         )

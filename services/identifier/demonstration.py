@@ -4,7 +4,9 @@ Header required. Columns t,x,y,z,qx,qy,qz,qw are required (time [s] strictly inc
 TCP position [m] and orientation quaternion (x, y, z, w) in the robot base frame); the
 quaternion is accepted within QUATERNION_TOLERANCE of unit length and renormalised (logged
 data rounds). fx,fy,fz,mx,my,mz are optional, all six or none (none -> uniform weights).
-Other columns are ignored. Any problem raises DemonstrationError naming it and the line
+Other columns are ignored. Every value must lie in its quantity's range (`COLUMN_LIMITS`:
+the wire's, schemas.limits): positions within 100 m, forces within 1e5 N, moments within
+1e4 N m, |t| within 1e10 s. Any problem raises DemonstrationError naming it and the line
 (the header is line 1).
 """
 
@@ -19,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import se3
+from schemas.limits import FORCE, MOMENT, POSITION, STAMP, Limit
 
 Array = NDArray[np.float64]
 
@@ -26,6 +29,12 @@ POSE_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 WRENCH_COLUMNS = ("fx", "fy", "fz", "mx", "my", "mz")
 QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | accepted in a file
 MIN_ROWS = 10
+_TIME = Limit("time", "s", -STAMP.high, STAMP.high, "a demonstration's time column")
+COLUMN_LIMITS: dict[str, Limit] = {
+    "t": _TIME, "x": POSITION, "y": POSITION, "z": POSITION,
+    "fx": FORCE, "fy": FORCE, "fz": FORCE, "mx": MOMENT, "my": MOMENT, "mz": MOMENT,
+}
+"""The range of each column (quaternion components are bounded by the norm check)."""
 
 
 class DemonstrationError(ValueError):
@@ -61,6 +70,12 @@ def _number(value: str, column: str, line: int) -> float:
         raise DemonstrationError(f"line {line}: column '{column}' is NaN")
     if not np.isfinite(x):
         raise DemonstrationError(f"line {line}: column '{column}' is not finite ({value.strip()})")
+    limit = COLUMN_LIMITS.get(column)
+    if limit is not None and not limit.low <= x <= limit.high:
+        raise DemonstrationError(
+            f"line {line}: column '{column}' out of range: {x:g} outside "
+            f"[{limit.low:g}, {limit.high:g}] {limit.unit}"
+        )
     return x
 
 

@@ -101,11 +101,12 @@ def hotelling_critical(significance: float, dim: int, dof: int) -> float:
 def angle_quantile(cov2: Array, confidence: float) -> float:
     """Quantile of |x| for x ~ N(0, cov2) in 2-D (Welch-Satterthwaite chi^2 match) [same unit]."""
     ev = np.clip(np.linalg.eigvalsh(cov2), 0.0, None)
-    total = float(ev.sum())
-    if total <= 0.0:
+    top = float(ev.max())
+    if top <= 0.0:
         return 0.0
-    sq = float(np.sum(ev**2))
-    c, nu = sq / total, total**2 / sq
+    e = ev / top  # scaled to max 1: the sums below neither underflow to 0 nor overflow
+    total, sq = float(e.sum()), float(np.sum(e**2))
+    c, nu = top * sq / total, total**2 / sq
     table_nu, table_q = _norm_quantile_table(confidence)
     return float(np.sqrt(c * np.interp(nu, table_nu, table_q)))
 
