@@ -340,6 +340,34 @@ def replay(name: str, files: Iterable[Path] | None = None) -> list[tuple[Path, E
 # ---- the fuzzing child ----------------------------------------------------------------
 
 
+_NUMBER_TOKENS = ("1e308", "-1e308", "1e200", "1e154", "5e-324", "-0.0", "1e-170", "1e100", "2e9",
+                  "9223372036854775807", "9223372036854775808", "NaN", "Infinity")
+
+
+def dictionary(name: str) -> list[bytes]:
+    """libFuzzer dictionary entries of a target: its field names and numbers at the edges of
+    the ranges (libFuzzer splices them into inputs)."""
+    words: set[str] = set(_NUMBER_TOKENS)
+    if name in ("codec", "operator_stream", "frame"):
+        import schemas as s
+        from schemas.limits import LIMITS
+
+        for cls in s.MESSAGE_TYPES:
+            words.update(json.dumps(f) for f in cls.model_json_schema().get("properties", {}))
+        words.update(f"{x:g}" for lim in LIMITS for x in (lim.low, lim.high))
+        words.update(json.dumps(k) for k in ("type", "version", "seq", "t", "pos", "quat",
+                                             "buttons", "enable", "clutch", "identify",
+                                             "constrain", "frame"))
+    if name == "demonstration":
+        from services.identifier.demonstration import POSE_COLUMNS, WRENCH_COLUMNS
+
+        words.update(POSE_COLUMNS + WRENCH_COLUMNS)
+    if name == "compose":
+        words.update(("services:", "command:", "environment:", "depends_on:", "profiles:",
+                      "restart:", "<<: *", "&a", "*a", "${", ":-", "$$", "!!binary", "[", "{"))
+    return [w.encode() for w in sorted(words)]
+
+
 def _worker(name: str, seconds: float, work: Path, stats_path: Path, escapes_dir: Path) -> None:
     import logging
 
@@ -376,8 +404,10 @@ def _worker(name: str, seconds: float, work: Path, stats_path: Path, escapes_dir
                 os._exit(0)
 
     write_stats()
+    dict_path = stats_path.with_name("dictionary.txt")
+    dict_path.write_text("".join(f"{json.dumps(w.decode())}\n" for w in dictionary(name)))
     atheris.Setup(
-        [sys.argv[0], str(work), f"-max_len={MAX_LEN[name]}", "-timeout=60",
+        [sys.argv[0], str(work), f"-dict={dict_path}", f"-max_len={MAX_LEN[name]}", "-timeout=60",
          f"-max_total_time={int(seconds) + 5}", "-print_final_stats=0", "-verbosity=0"],
         one,
     )
