@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,7 +118,7 @@ def parse_demonstration(text: str, name: str = "<csv>") -> Demonstration:
                     f"line {line}: expected {len(header)} fields, got {len(row)}"
                 )
             values = [_number(row[k], c, line) for k, c in zip(where, columns, strict=True)]
-            q_norm = float(np.linalg.norm(values[4:8]))
+            q_norm = math.hypot(*values[4:8])  # no overflow warning on huge components
             if abs(q_norm - 1.0) > QUATERNION_TOLERANCE:
                 raise DemonstrationError(
                     f"line {line}: quaternion norm {q_norm:.6f} is not within "
