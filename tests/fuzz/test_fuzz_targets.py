@@ -63,6 +63,7 @@ def test_regression_line_component_is_a_schema_error() -> None:
     assert info.value.reason == "line_out_of_range"
 
 
+@pytest.mark.slow  # the CLI in a subprocess
 def test_regression_identify_rejects_a_coordinate_out_of_range() -> None:
     """Once a ZeroDivisionError and exit 1; now exit 2 with the line and column named."""
     path = fuzz.CORPUS_ROOT / "demonstration" / "escape-coordinate-1.1e95"
@@ -89,6 +90,7 @@ def test_regression_angle_quantile_of_a_tiny_covariance_is_finite() -> None:
     assert angle_quantile(np.diag([1.0, 0.0]), 0.95) == pytest.approx(1.96, abs=0.01)
 
 
+@pytest.mark.slow  # atheris in a subprocess, for seconds
 @pytest.mark.skipif(not HAVE_ATHERIS, reason="atheris is not installed (pip install atheris)")
 @pytest.mark.parametrize("name", fuzz.TARGET_NAMES)
 def test_atheris_finds_no_escape_in_a_short_run(name: str, tmp_path: Path) -> None:

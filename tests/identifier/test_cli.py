@@ -64,7 +64,11 @@ def test_json_output_has_the_issue_keys(tmp_path: Path, capsys: pytest.CaptureFi
     assert abs(obj["radius"] - 0.3) < 2e-3
     assert set(obj["T0"]) == {"position", "quaternion_xyzw"} and len(obj["line"]) == 6
     assert set(obj["uncertainty"]) >= {"axis_deg", "radius_m", "pitch_m_per_rad"}
-    assert obj["samples_used"] == 200
+    assert obj["samples_used"] + obj["samples_rejected"] == 200
+    # noise estimated from the file: the synthetic door has 0.5 mm / 0.2 deg per axis (plus
+    # 10 % excursion bursts, which the robust estimate ignores)
+    assert 0.3e-3 < obj["noise"]["position_m"] < 0.8e-3
+    assert 0.12 < obj["noise"]["orientation_deg"] < 0.32
 
 
 def test_text_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -178,7 +182,9 @@ def test_screwrail_console_script_runs_identify(tmp_path: Path) -> None:
 def test_grasp_stiffness_flag_corrects_a_compliant_door(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A door held through a soft grasp: helical without the flag, revolute with it."""
+    """A door held through a soft grasp (fake pitch ~1 mm/rad): revolute by default (the
+    tracker prior's pitch floor is 28.6 mm/rad), helical as robot kinematics (`--raw`, no
+    prior), and revolute there with the stated stiffness."""
     k = (3.0e4, 300.0)
     truth = make_truth("revolute", [0, 0, -1.0], 0.30, 0.0, np.deg2rad(60.0))
     demo = compliant_demonstration(truth, k, 1.0, np.random.default_rng(0))
@@ -187,8 +193,15 @@ def test_grasp_stiffness_flag_corrects_a_compliant_door(
                                                                  strict=True)]
     path = write(tmp_path, rows)
     code, out, _ = run(["identify", str(path), "--json"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "revolute", out
+    code, out, _ = run(["identify", str(path), "--json", "--raw"], capsys)
     assert code == 0 and json.loads(out)["type"] == "helical"
-    code, out, _ = run(["identify", str(path), "--json", "--grasp-stiffness", "3e4", "300"], capsys)
+    # no stiffness, but a stated robot-grade prior (axial drift 0.5 mm/rad: floor 1.5 mm/rad)
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--sensor-prior", "0.5",
+                        "0.5"], capsys)
+    assert code == 0 and json.loads(out)["type"] == "revolute", out
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--grasp-stiffness", "3e4",
+                        "300"], capsys)
     assert code == 0 and json.loads(out)["type"] == "revolute", out
 
 
