@@ -560,6 +560,10 @@ def seeds() -> dict[str, dict[str, bytes]]:
         "seed-revolute-wrench": _demonstration_csv("revolute", 40, True),
         "seed-prismatic": _demonstration_csv("prismatic", 30, False),
         "seed-helical-wrench": _demonstration_csv("helical", 40, True),
+        # the header-less layout: whitespace-separated x y z qx qy qz qw
+        "seed-whitespace": b"\n".join(
+            b" ".join(line.split(b",")[1:8])
+            for line in _demonstration_csv("revolute", 30, False).splitlines()[1:]) + b"\n",
     }
     stream = {
         "seed-stream": b"\n".join(frames) + b"\n",
