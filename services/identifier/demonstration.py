@@ -15,13 +15,17 @@ Without a t column the samples are taken as evenly spaced at `rate` [Hz] (the CL
 default DEFAULT_RATE); a file with a t column and a stated rate is refused (ambiguous). The
 quaternion is accepted within QUATERNION_TOLERANCE of unit length and renormalised (logged
 data rounds). Position-only rows get the identity orientation and `has_orientation` False.
-Any problem raises DemonstrationError naming it and the line (the first line is line 1).
+Every value must lie in its quantity's range (`COLUMN_LIMITS`, the wire's ranges from
+schemas.limits): positions within 100 m, forces within 1e5 N, moments within 1e4 N m, |t|
+within 1e10 s. Any problem raises DemonstrationError naming it and the line (the first line
+is line 1).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import se3
+from schemas.limits import FORCE, MOMENT, POSITION, STAMP, Limit
 
 Array = NDArray[np.float64]
 
@@ -40,6 +45,12 @@ WRENCH_COLUMNS = ("fx", "fy", "fz", "mx", "my", "mz")
 QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | accepted in a file
 MIN_ROWS = 10
 DEFAULT_RATE = 30.0  # [Hz] sample rate assumed for files without time stamps (camera rate)
+_TIME = Limit("time", "s", -STAMP.high, STAMP.high, "a demonstration's time column")
+COLUMN_LIMITS: dict[str, Limit] = {
+    "t": _TIME, "x": POSITION, "y": POSITION, "z": POSITION,
+    "fx": FORCE, "fy": FORCE, "fz": FORCE, "mx": MOMENT, "my": MOMENT, "mz": MOMENT,
+}
+"""The range of each column (quaternion components are bounded by the norm check)."""
 
 
 class DemonstrationError(ValueError):
@@ -77,6 +88,12 @@ def _number(value: str, column: str, line: int) -> float:
         raise DemonstrationError(f"line {line}: column '{column}' is NaN")
     if not np.isfinite(x):
         raise DemonstrationError(f"line {line}: column '{column}' is not finite ({value.strip()})")
+    limit = COLUMN_LIMITS.get(column)
+    if limit is not None and not limit.low <= x <= limit.high:
+        raise DemonstrationError(
+            f"line {line}: column '{column}' out of range: {x:g} outside "
+            f"[{limit.low:g}, {limit.high:g}] {limit.unit}"
+        )
     return x
 
 
@@ -117,7 +134,7 @@ def _all_numbers(line: str) -> bool:
 
 
 def _check_quaternion(values: list[float], line: int) -> None:
-    q_norm = float(np.linalg.norm(values))
+    q_norm = math.hypot(*values)  # no overflow warning on huge components
     if abs(q_norm - 1.0) > QUATERNION_TOLERANCE:
         raise DemonstrationError(
             f"line {line}: quaternion norm {q_norm:.6f} is not within "
