@@ -125,8 +125,9 @@ def test_the_live_view_draws_the_moving_arm(
     shots = folder / "shots"
     shots.mkdir()
     with sync_playwright() as pw:
+        # launch() starts the browser on a new, empty profile of its own (--user-data-dir)
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                     args=[*CHROMIUM_ARGS, f"--user-data-dir={folder / 'ud'}"])
+                                     args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1600, "height": 1000})
         page.goto(url, wait_until="commit", timeout=60_000)
         deadline = time.monotonic() + FIRST_FRAME_TIMEOUT_S
