@@ -13,6 +13,7 @@ as ``bus.<name>``) are logged to telemetry/<counter> and published as NodeStats 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import sys
@@ -109,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.record is not None:
         folder = args.record.parent if str(args.record.parent) else Path(".")
+        # a folder that does not exist yet is made (as the summary makes its own); one that
+        # cannot be made is reported just below, as missing or not writable
+        with contextlib.suppress(OSError):
+            folder.mkdir(parents=True, exist_ok=True)
         if not os.access(folder, os.W_OK | os.X_OK):
             log.error("telemetry: cannot write the recording %s: folder %s is %s by uid %d",
                       args.record, folder,

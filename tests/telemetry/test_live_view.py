@@ -132,13 +132,18 @@ def test_the_live_view_draws_the_moving_arm(
         page.goto(url, wait_until="commit", timeout=60_000)
         deadline = time.monotonic() + FIRST_FRAME_TIMEOUT_S
         first: np.ndarray | None = None
+        seen: list[int] = []
         while time.monotonic() < deadline:
-            img = _image(page.screenshot(timeout=120_000))
-            if _colours(img) > DRAWN_COLOURS:
+            png = page.screenshot(timeout=120_000)
+            img = _image(png)
+            seen.append(_colours(img))
+            if seen[-1] > DRAWN_COLOURS:
                 first = img
                 break
+            (shots / "waiting.png").write_bytes(png)
             time.sleep(2.0)
-        assert first is not None, "the viewer drew no recording within the bound"
+        assert first is not None, (f"the viewer drew no recording within the bound (colours "
+                                   f"per screenshot {seen}; last in {shots})")
         (shots / "first.png").write_bytes(page.screenshot(timeout=120_000))
         changed, compared = 0, 0
         prev = first[SCENE]
