@@ -84,7 +84,7 @@ def build_summary(demo: Any, wall_s: float) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     """The demo; returns the exit code."""
     from screwrail.demo.operator import write_frames
-    from screwrail.demo.run import Demo, DemoConfig
+    from screwrail.demo.run import ESTIMATE_FILE, Demo, DemoConfig
     from screwrail.demo.stack import StackError
 
     if not args.verbose:
@@ -111,6 +111,12 @@ def run(args: argparse.Namespace) -> int:
     from screwrail.demo.summary import text
 
     sys.stdout.write(text(summary) + "\n")
+    rrd = cfg.out / "demo.rrd"
+    viewer = Path(sys.executable).with_name("rerun")
+    sys.stdout.write(f"outputs in {cfg.out}/: summary.json, demo.rrd, careless_stream.jsonl, "
+                     f"{ESTIMATE_FILE}\n"
+                     f"open the recording: {viewer} {rrd}   (in a browser: {viewer} "
+                     f"--serve-web {rrd})\n")
     return 0
 
 

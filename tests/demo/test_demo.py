@@ -88,6 +88,7 @@ def test_c4_has_no_protective_stop(demo: tuple[Path, dict[str, Any], str]) -> No
         assert p["steps"] > 1000 and p["services_given_up"] == []
         assert math.isfinite(p["force_peak_N"])
     assert "C4 vs C3: peak contact force" in stdout
+    assert "open the recording:" in stdout and "demo.rrd" in stdout  # where, and how to view
 
 
 def test_recording_has_every_phase(demo: tuple[Path, dict[str, Any], str]) -> None:
