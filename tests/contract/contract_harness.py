@@ -260,12 +260,19 @@ class DriverClient:
         self._cmd_seq = 0
         self._mode_seq = 0
         self._law_lock = threading.Lock()
+        # the newest state not yet handed to the answering thread (a controller answers the
+        # newest state it has: when its answers fall behind, it skips, it never queues)
+        self._newest: JointState | None = None
+        self._newest_cond = threading.Condition()
+        self._answering = threading.Thread(target=self._answer_newest, daemon=True,
+                                           name=f"answers-{robot}")
         self.k_cmd = key_for(TorqueCommand, robot)
         self.k_mode = key_for(ControllerMode, robot)
         bus.subscribe(key_for(JointState, robot), self._on)
         bus.subscribe(key_for(Wrench, robot), self._on)
         bus.subscribe(key_for(SafetyEvent, robot), self._on)
         bus.subscribe(key_for(NodeStats, robot, service), self._on)
+        self._answering.start()
 
     # ---- receiving (Zenoh threads) ---------------------------------------------------
     def _on(self, key: str, msg: Message) -> None:
@@ -282,7 +289,24 @@ class DriverClient:
                 self.stats.append(msg)
             self.cond.notify_all()
         if isinstance(msg, JointState):
-            self._maybe_answer(msg)
+            with self._newest_cond:
+                if self._newest is None or msg.seq > self._newest.seq:
+                    self._newest = msg
+                self._newest_cond.notify()
+
+    def _answer_newest(self) -> None:
+        """Answering thread: the law runs on the newest state received. The Zenoh callback
+        only records, so a law slower than the driver's period (a loaded machine, the real-time
+        clock) skips states instead of answering an ever older backlog."""
+        while True:
+            with self._newest_cond:
+                while self._newest is None:
+                    self._newest_cond.wait(0.5)
+                st, self._newest = self._newest, None
+            try:
+                self._maybe_answer(st)
+            except RuntimeError:  # the bus was closed: the client is done
+                return
 
     def _maybe_answer(self, st: JointState) -> None:
         with self._law_lock:
