@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import pytest
+from pydantic import BaseModel
 from reliability_harness import (
     GARBAGE_REASONS,
     ROBOT,
@@ -99,21 +100,29 @@ def test_garbage_on_every_topic_is_rejected_counted_and_moves_nothing(held: Held
 
 
 def _huge(cls: type[s.Message], k: int) -> s.Message:
-    """A schema-valid message of `cls` with absurd but finite values (1e30 m, N, Nm, rad)."""
-    big = 1e30
-    far = s.Pose(position=(big, big, big), quaternion_xyzw=(0.0, 0.0, 0.0, 1.0))
+    """A schema-valid message of `cls` with absurd values at the ends of the wire's physical
+    ranges (schemas/limits.py: 100 m, 1e5 N, 1e4 N m, 1e6 N m, 1e3 rad): the codec lets them
+    in, so only the nodes' robot envelopes stand between them and the arm."""
+    from schemas import limits as lim
+
+    far = s.Pose(position=(lim.POSITION.high,) * 3, quaternion_xyzw=(0.0, 0.0, 0.0, 1.0))
+    exp = (lim.EXP_COORDINATE.high,) * 6
     msg = valid_samples()[cls]
     upd: dict[str, object] = {
-        s.TorqueCommand: {"tau": (big,) * 6, "answers_state_seq": k, "seq": 2**62},
-        s.Setpoint: {"pose_des": far, "t0": far, "lambda_des": (big,) * 6, "seq": 2**62},
+        s.TorqueCommand: {"tau": (lim.JOINT_TORQUE.high,) * 6, "answers_state_seq": k,
+                          "seq": 2**62},
+        s.Setpoint: {"pose_des": far, "t0": far, "lambda_des": exp, "seq": 2**62},
         s.OperatorCommand: {"pose": far, "seq": 2**62, "stale": False,
                             "buttons": s.Buttons(enable=True, clutch=False, identify=False,
                                                  constrained=False)},
-        s.ConstraintEstimate: {"t0": far, "lambda_bar": (big,) * 6, "seq": 2**62},
-        s.Wrench: {"force": (big,) * 3, "torque": (big,) * 3, "state_seq": k + 2},
-        s.JointState: {"q": (big,) * 6, "dq": (big,) * 6, "seq": k + 3, "sim_step": k + 3},
+        s.ConstraintEstimate: {"t0": far, "lambda_bar": exp, "seq": 2**62},
+        s.Wrench: {"force": (lim.FORCE.high,) * 3, "torque": (lim.MOMENT.high,) * 3,
+                   "state_seq": k + 2},
+        s.JointState: {"q": (lim.JOINT_POSITION.high,) * 6,
+                       "dq": (lim.JOINT_VELOCITY.high,) * 6, "seq": k + 3, "sim_step": k + 3},
     }[cls]  # type: ignore[assignment]
-    return msg.model_copy(update=upd)  # type: ignore[arg-type]
+    return cls.model_validate({**msg.model_dump(), **{  # validated: schema-valid for real
+        f: (v.model_dump() if isinstance(v, BaseModel) else v) for f, v in upd.items()}})
 
 
 HUGE_KINDS = (s.ConstraintEstimate, s.Wrench, s.JointState, s.TorqueCommand, s.Setpoint,
@@ -121,7 +130,8 @@ HUGE_KINDS = (s.ConstraintEstimate, s.Wrench, s.JointState, s.TorqueCommand, s.S
 
 
 def test_huge_finite_values_move_nothing(held: Held) -> None:
-    """Schema-valid messages with absurd finite values (1e30) on the motion path's keys, one
+    """Schema-valid messages with absurd values (the wire's range ends) on the motion path's
+    keys, one
     kind at a time, while the stack holds the arm (lock-step; the controller applies every
     setpoint at once): nothing moves, no process dies, the loop keeps stepping (the edges'
     magnitude checks, screwrail/runtime/limits.py)."""

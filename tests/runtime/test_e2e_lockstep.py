@@ -47,7 +47,9 @@ def test_lockstep_arm_holds_position_over_zenoh(router: str, procs: Any) -> None
         )
         rc = sim.wait(timeout=120)
         assert rc == 0, procs.log("simulator")
-        assert ctl.poll() is None, procs.log("controller")
+        # the simulator's end (its final stats) ends the controller too, cleanly
+        # (screwrail.runtime.stack_end): it lingers a few seconds, then exits 0
+        assert ctl.wait(timeout=60) == 0, procs.log("controller")
     with rec.lock:
         states = {s.seq: s for s in rec.states}
         answered = {c.answers_state_seq for c in rec.commands}

@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -66,6 +67,19 @@ def _image(png: bytes) -> np.ndarray:
     from PIL import Image
 
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
+def _shot(page: Any) -> bytes | None:
+    """A screenshot, or None when the browser could not take one (a software-rendered page
+    that is busy drawing refuses now and then: "Unable to capture screenshot")."""
+    from playwright.sync_api import Error
+
+    for _ in range(5):
+        try:
+            return bytes(page.screenshot(timeout=120_000))
+        except Error:
+            time.sleep(1.0)
+    return None
 
 
 def _colours(img: np.ndarray) -> int:
@@ -134,7 +148,9 @@ def test_the_live_view_draws_the_moving_arm(
         first: np.ndarray | None = None
         seen: list[int] = []
         while time.monotonic() < deadline:
-            png = page.screenshot(timeout=120_000)
+            png = _shot(page)
+            if png is None:
+                continue
             img = _image(png)
             seen.append(_colours(img))
             if seen[-1] > DRAWN_COLOURS:
@@ -144,17 +160,20 @@ def test_the_live_view_draws_the_moving_arm(
             time.sleep(2.0)
         assert first is not None, (f"the viewer drew no recording within the bound (colours "
                                    f"per screenshot {seen}; last in {shots})")
-        (shots / "first.png").write_bytes(page.screenshot(timeout=120_000))
+        (shots / "first.png").write_bytes(_shot(page) or b"")
         changed, compared = 0, 0
         prev = first[SCENE]
         end = time.monotonic() + MOVING_FOR_S
         while time.monotonic() < end and proc.poll() is None:
             time.sleep(2.0)
-            cur = _image(page.screenshot(timeout=120_000))[SCENE]
+            png = _shot(page)
+            if png is None:
+                continue
+            cur = _image(png)[SCENE]
             compared += 1
             changed += int(np.mean(np.any(cur != prev, axis=2)) > 1e-3)
             prev = cur
-        (shots / "moving.png").write_bytes(page.screenshot(timeout=120_000))
+        (shots / "moving.png").write_bytes(_shot(page) or b"")
         browser.close()
     keep = os.environ.get("SCREWRAIL_SCREENSHOTS")  # e.g. docs/images, for the docs
     if keep:
