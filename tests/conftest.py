@@ -27,6 +27,8 @@ SLOW: tuple[str, ...] = (
     "demo/",
     # the paper's experiments: long MuJoCo runs
     "experiments/",
+    # the recorded whole-task trajectory and experiment numbers, reproduced
+    "golden/",
     # the runtime over real routers and processes
     "runtime/test_bridge_shutdown.py",
     "runtime/test_bus.py",
