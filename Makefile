@@ -36,7 +36,7 @@ test-fast: $(STAMP) check
 
 # the package's copy of the topology (package data) from the root docker-compose.yml
 sync-data:
-	cp docker-compose.yml screwrail/data/docker-compose.yml
+	cp docker-compose.yml docker-compose.realtime.yml screwrail/data/
 
 # the container images (docs/deploy.md); ci-deps: the engine and compose plugin (root)
 images:

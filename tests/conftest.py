@@ -41,6 +41,8 @@ SLOW: tuple[str, ...] = (
     "runtime/test_realtime.py",
     "runtime/test_scheduling.py",
     "simulator/test_realtime_node.py",
+    "simulator/test_wall_clock_plant.py",
+    "controller/test_stage.py::test_a_hosting_driver_gets_the_torque_a_node_would_publish_bit_for_bit",
     # closed loops over many MuJoCo steps, long simulated sessions and sweeps
     "controller/test_closed_loop.py",
     "controller/test_energy_flow.py::test_blocked_real_robot_bound_respected_no_chatter_no_windup",

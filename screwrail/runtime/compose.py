@@ -22,6 +22,10 @@ import yaml
 
 COMPOSE_FILE = Path(__file__).resolve().parents[1] / "data" / "docker-compose.yml"
 """The topology the launcher runs: the packaged copy of the root docker-compose.yml."""
+REALTIME_OVERRIDE = COMPOSE_FILE.with_name("docker-compose.realtime.yml")
+"""The real-time grouping (the controller's stage in the driver's loop): the packaged copy of
+the root docker-compose.realtime.yml, applied over the compose file as ``docker compose -f
+docker-compose.yml -f docker-compose.realtime.yml`` would."""
 REPO_ROOT = Path(__file__).resolve().parents[2]
 """The folder above the packages: a source checkout's root when run from one (where its
 tests find pyproject.toml and the Dockerfile). Nothing at run time reads from it."""
@@ -90,14 +94,39 @@ def _names(name: str, what: str, value: Any) -> tuple[str, ...]:
     return tuple(str(v) for v in value)
 
 
+def merged(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Compose's merge of an override file: a service's mappings (``environment``) merge key
+    by key, every other value (``command``, ``profiles``, ...) is replaced; new services are
+    added."""
+    out = dict(base)
+    out["services"] = dict(base["services"])
+    for name, svc in override["services"].items():
+        old = out["services"].get(name)
+        if old is None:
+            out["services"][name] = svc
+            continue
+        new = dict(old)
+        for key, value in svc.items():
+            if isinstance(value, dict) and isinstance(old.get(key), dict):
+                new[key] = {**old[key], **value}
+            else:
+                new[key] = value
+        out["services"][name] = new
+    return out
+
+
 def services(
     variables: Mapping[str, str],
     profiles: tuple[str, ...] = (),
     path: Path = COMPOSE_FILE,
+    overrides: tuple[Path, ...] = (),
 ) -> list[ServiceSpec]:
-    """The services of the compose file active under `profiles`, interpolated with
-    `variables`, in dependency order (a service after everything it depends on)."""
+    """The services of the compose file (with `overrides` applied in order) active under
+    `profiles`, interpolated with `variables`, in dependency order (a service after
+    everything it depends on)."""
     doc = load_compose(path)
+    for extra in overrides:
+        doc = merged(doc, load_compose(extra))
     specs: dict[str, ServiceSpec] = {}
     for name, svc in doc["services"].items():
         svc_profiles = _names(name, "profiles", svc.get("profiles"))

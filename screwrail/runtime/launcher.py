@@ -30,7 +30,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import screwrail
-from screwrail.runtime.compose import COMPOSE_FILE, ServiceSpec, services
+from screwrail.runtime.compose import COMPOSE_FILE, REALTIME_OVERRIDE, ServiceSpec, services
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS, get_scenario
@@ -109,6 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viewer-grpc-port", type=int, default=DEFAULT_GRPC_PORT,
                         help="the viewer's data port, streamed to by telemetry (default "
                         "%(default)s)")
+    parser.add_argument("--split", action="store_true",
+                        help="realtime: every stage in its own process (the controller over "
+                        "the bus); default: the controller's stage runs in the simulator's "
+                        "loop (docker-compose.realtime.yml)")
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
     parser.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100),
@@ -190,11 +194,20 @@ def viewer_address(args: argparse.Namespace) -> ViewerAddress:
                          grpc_port=args.viewer_grpc_port)
 
 
+def realtime_overrides(args: argparse.Namespace) -> tuple[Path, ...]:
+    """The real-time grouping's override beside the compose file (`--clock realtime`
+    without `--split`)."""
+    if args.clock != "realtime" or getattr(args, "split", False):
+        return ()
+    return (Path(args.compose_file).with_name(REALTIME_OVERRIDE.name),)
+
+
 def build(args: argparse.Namespace) -> tuple[list[ProcessSpec], dict[str, str]]:
     variables = stack_variables(args)
     watched = args.record is not None or getattr(args, "viewer", "none") != "none"
     profiles = ("telemetry",) if watched else ()
-    specs = services(variables, profiles, path=args.compose_file)
+    specs = services(variables, profiles, path=args.compose_file,
+                     overrides=realtime_overrides(args))
     return process_specs(specs, variables, tuple(args.without)), variables
 
 

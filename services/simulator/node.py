@@ -50,9 +50,12 @@ from __future__ import annotations
 import argparse
 import gc
 import logging
+import sys
 import threading
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 from schemas import (
     ControllerMode,
@@ -70,6 +73,7 @@ from screwrail.runtime.convert import floats, pose_msg, vec
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
+from screwrail.runtime.publisher import QueuedPublisher
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
 from screwrail.runtime.stack_end import END_COUNTER, END_LINGER_S
 from services.simulator.core import JointStateSample, SimConfig, Simulator, WrenchSample
@@ -106,6 +110,16 @@ CONTRACT_COUNTERS = (
 """
 REPUBLISH_EVERY_S = 0.1
 RESYNC_AFTER_S = 0.02
+ON_TIME_S = 5e-4
+"""[s] real time: a period's torque is on time when it is applied within this of the deadline."""
+MAX_CATCH_UP = 50
+"""Wall-clock plant: the most skipped periods stepped after one stall, 2.5 times the
+watchdog's 20: the arm has long been in safe hold by then, and stepping every period of a
+long stall would cost more CPU than the periods last on a loaded machine (a spiral). The rest
+are missed cycles too, counted in ``catch_up_dropped``."""
+SWITCH_INTERVAL_S = 2e-4
+"""[s] real time: the interpreter's thread switch interval, so the loop thread waits at most
+this long for the GIL held by the publisher or a Zenoh callback (the default is 5 ms)."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +138,11 @@ class SimNodeConfig:
     rt_clock: ClockSettings = ClockSettings()  # real time: period, spin, SCHED_FIFO priority
     poll_commands: bool = True  # real time: poll torque commands in the loop (no callback)
     outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
+    plant_clock: str = "wall"  # real time: "wall" (as a robot: periods a stall skipped are
+    #   stepped with the held torque) or "ticks" (the simulator only: physics pauses in a stall)
+    host: tuple[str, ...] = ()  # real time: stages run in this loop (services.stages.HOSTABLE)
+    hosted_mode: str | None = None  # the hosted controller's configuration (None: scenario's)
+    setpoint_max_age_s: float = 0.2  # the hosted controller's setpoint staleness budget
 
 
 class SimulatorNode(Node):
@@ -150,10 +169,18 @@ class SimulatorNode(Node):
         self._k_event = self.key(SafetyEvent)
         self._k_cmd = self.key(TorqueCommand)
         self._inbox: PolledInbox | None = None
-        if cfg.clock == "realtime" and sim_cfg.poll_commands:
+        self._hosted = self._make_hosted(cfg, sim_cfg)
+        self._hosted_lock = threading.Lock()  # the hosted stage vs. the stats thread
+        self._pub: QueuedPublisher | None = None  # real time: the publisher thread
+        if self._hosted is not None:
+            pass  # the torque comes from the hosted stage: cmd/torque is not an input
+        elif cfg.clock == "realtime" and sim_cfg.poll_commands:
             self._inbox = PolledInbox(bus, self._k_cmd)
         else:
             self.subscribe(TorqueCommand, self._on_command, check_torque)
+        self._held_tau: np.ndarray | None = None  # real time: the torque applied last
+        self._on_time = 0
+        self._periods = 0
         self._rt_clock = DeadlineClock(sim_cfg.rt_clock)
         self._outbox = EventOutbox(sim_cfg.outbox)
         self._event_lock = threading.Lock()  # events go out in seq order, replays included
@@ -166,6 +193,21 @@ class SimulatorNode(Node):
         self._rt_watchdog = Watchdog(limit_steps=sim_cfg.watchdog_steps)
         self._state = self.sim.joint_state()
         self._wrench = self.sim.last_wrench()
+
+    @staticmethod
+    def _make_hosted(cfg: NodeConfig, sim_cfg: SimNodeConfig) -> object | None:
+        if not sim_cfg.host:
+            return None
+        if cfg.clock != "realtime":
+            raise ValueError("hosting stages is the real-time grouping (--clock realtime)")
+        from services.stages import HOSTABLE
+
+        unknown = set(sim_cfg.host) - set(HOSTABLE)
+        if unknown or sim_cfg.host != ("controller",):
+            raise ValueError(f"cannot host {sorted(sim_cfg.host)}: this driver hosts "
+                             f"['controller'] (known stages: {sorted(HOSTABLE)})")
+        return HOSTABLE["controller"](sim_cfg.scenario, mode=sim_cfg.hosted_mode,
+                                      setpoint_max_age_s=sim_cfg.setpoint_max_age_s)
 
     # ---- inputs (Zenoh threads) ----------------------------------------------------
     def _on_command(self, msg: TorqueCommand) -> None:
@@ -234,10 +276,17 @@ class SimulatorNode(Node):
             self.count("re_enable_requests")
 
     # ---- outputs -------------------------------------------------------------------
+    def _send(self, key: str, msg: Message) -> None:
+        """Publish now (lock-step), or through the publisher thread (real time)."""
+        if self._pub is not None:
+            self._pub.put(key, msg)
+        else:
+            self.bus.publish(key, msg)
+
     def _publish_state(self, state: JointStateSample, wrench: WrenchSample, status: str) -> None:
         with self._cond:
             self._published_k = max(self._published_k, state.seq)
-        self.bus.publish(
+        self._send(
             self._k_wrench,
             Wrench(
                 seq=self.next_seq(self._k_wrench),
@@ -247,7 +296,7 @@ class SimulatorNode(Node):
                 state_seq=wrench.state_seq,
             ),
         )
-        self.bus.publish(
+        self._send(
             self._k_state_seq,
             JointState(
                 seq=state.seq,
@@ -262,7 +311,7 @@ class SimulatorNode(Node):
 
     def _publish_truth(self) -> None:
         gt = self.sim.ground_truth()
-        self.bus.publish(
+        self._send(
             self._k_truth,
             SimGroundTruth(
                 seq=self.next_seq(self._k_truth),
@@ -466,20 +515,69 @@ class SimulatorNode(Node):
         return deadline
 
     # ---- real time -----------------------------------------------------------------
+    def _start_realtime(self) -> None:
+        gc.collect()
+        gc.freeze()  # start-up's objects (MuJoCo, pydantic, numpy) leave the collector's scans
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self._pub = QueuedPublisher(self.bus, name="rt-publisher")
+        self.rt_scheduling = apply_scheduling(self.sim_cfg.rt_clock)
+        log.info("real-time loop: %s, spin %.0f us, plant clock %s, %s", self.rt_scheduling,
+                 self.sim_cfg.rt_clock.spin_s * 1e6, self.sim_cfg.plant_clock,
+                 "hosting " + ",".join(self.sim_cfg.host) if self._hosted is not None
+                 else "commands " + ("polled" if self._inbox is not None else "by callback"))
+
+    def _catch_up(self, wd: Watchdog) -> None:
+        """Wall-clock plant: the periods a stall skipped are stepped with the held torque
+        (a robot moves on while its controller is late), each a missed cycle."""
+        if self.sim_cfg.plant_clock != "wall":
+            return
+        n = self._rt_clock.skipped_periods
+        if n > MAX_CATCH_UP:
+            self.count("catch_up_dropped", n - MAX_CATCH_UP)
+            self.count("missed_cycles", n - MAX_CATCH_UP)
+            self._periods += n - MAX_CATCH_UP
+            n = MAX_CATCH_UP
+        for _ in range(n):
+            self._periods += 1
+            self.count("missed_cycles")
+            self.count("catch_up_steps")
+            hold = wd.hold or self._held_tau is None
+            self._step(None if hold else self._held_tau, hold=hold)
+            rec = wd.tick(self._state.seq, self._state.t)
+            if rec is not None:
+                self.publish_event(rec)
+
+    def _apply_period(self, wd: Watchdog, tau: np.ndarray | None, fresh: bool) -> None:
+        """One period's step: the fresh torque, else the held one (zero-order hold), else
+        safe hold; counts missed cycles and on-time torques, ticks the watchdog."""
+        self._periods += 1
+        if fresh:
+            wd.fresh_command()
+        elif wd.state is not WatchdogState.WAITING:
+            self.count("missing_commands")  # a tick without a fresh command
+            self.count("missed_cycles")
+        self._handle_re_enable(wd)
+        if tau is not None:
+            self._held_tau = tau
+        hold = wd.hold or self._held_tau is None
+        if fresh and not hold:
+            late_ns = self._rt_clock.now_ns() - self._rt_clock.deadline_ns
+            self._on_time += late_ns <= ON_TIME_S * 1e9
+        self._step(None if hold else self._held_tau, hold=hold)
+        rec = wd.tick(self._state.seq, self._state.t)
+        if rec is not None:
+            self.publish_event(rec)
+
     def run_realtime(self) -> None:
         """Own 1 kHz clock, zero-order hold, watchdog on own steps (module docstring)."""
         wd = self._rt_watchdog
         clock = self._rt_clock
-        gc.collect()
-        gc.freeze()  # start-up's objects (MuJoCo, pydantic, numpy) leave the collector's scans
-        self.rt_scheduling = apply_scheduling(self.sim_cfg.rt_clock)
-        log.info("real-time loop: %s, spin %.0f us, commands %s", self.rt_scheduling,
-                 self.sim_cfg.rt_clock.spin_s * 1e6,
-                 "polled" if self._inbox is not None else "by callback")
+        self._start_realtime()
         clock.start()
         while not self._done():
             self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
             clock.wait()  # counts overruns (missed deadlines) and resyncs
+            self._catch_up(wd)
             if self._inbox is not None:
                 self._poll_commands()
             with self._cond:
@@ -489,26 +587,56 @@ class SimulatorNode(Node):
             fresh = False
             if cmd is not None and new:
                 fresh = cmd.answers_state_seq >= k - wd.limit_steps
-                if fresh:
-                    wd.fresh_command()
-                else:
+                if not fresh:
                     self.count("stale_commands")
-            if not fresh and wd.state is not WatchdogState.WAITING:
-                self.count("missing_commands")  # a tick without a fresh command
-            self._handle_re_enable(wd)
-            hold = wd.hold or cmd is None
-            self._step(None if hold else cmd.tau, hold=hold)  # type: ignore[union-attr]
-            rec = wd.tick(self._state.seq, self._state.t)
-            if rec is not None:
-                self.publish_event(rec)
+            self._apply_period(wd, None if cmd is None else vec(cmd.tau), fresh)
         self._publish_final()
+
+    def run_hosted(self) -> None:
+        """Real time with the controller's stage in this loop: each period measures the
+        state, drains the stage's remote inputs, calls the stage and applies its torque in
+        the same period (no process boundary); outputs go to the publisher thread."""
+        wd = self._rt_watchdog
+        clock = self._rt_clock
+        stage = self._hosted
+        assert stage is not None
+        inboxes = [(PolledInbox(self.bus, self.key(cls)), check)
+                   for cls, check in stage.remote_inputs.items()]  # type: ignore[attr-defined]
+        self._start_realtime()
+        clock.start()
+        while not self._done():
+            clock.wait()
+            self._catch_up(wd)
+            now = time.monotonic()
+            with self._hosted_lock:
+                for inbox, check in inboxes:
+                    for msg in inbox.drain():
+                        why = check(msg) if check is not None else None
+                        if why is not None:
+                            self.reject(inbox.key, msg, why)
+                            continue
+                        self._send_all(stage.handle(msg, now))  # type: ignore[attr-defined]
+                st, w = self._state, self._wrench
+                status = self._status(st.status.value)
+                tau, out = stage.control(  # type: ignore[attr-defined]
+                    st.seq, st.t, st.q, st.dq, w.wrench, status, now)
+            self._publish_state(st, w, status)
+            self._send_all(out)
+            self._apply_period(wd, tau, tau is not None)
+        self._publish_final()
+
+    def _send_all(self, out: list[Message]) -> None:
+        for m in out:
+            self._send(self.key(type(m)), m)
 
     def run(self) -> None:
         self.start_stats()
         self.start_link_watch()
         if not self.wait_for_services():
             return
-        if self.cfg.clock == "realtime":
+        if self._hosted is not None:
+            self.run_hosted()
+        elif self.cfg.clock == "realtime":
             self.run_realtime()
         else:
             self.run_lockstep()
@@ -552,13 +680,41 @@ class SimulatorNode(Node):
             }
         )
         if self.cfg.clock == "realtime":
+            out["missed_cycles"] = n("missed_cycles")
+            out["rt.periods"] = self._periods
+            out["rt.on_time"] = self._on_time
+            out["rt.longest_stall_us"] = self._rt_clock.longest_stall_ns // 1000
+            if self._pub is not None:
+                out.update(self._pub.counters("rt.publisher"))
             out["rt.ticks"] = self._rt_clock.ticks
             out["rt.fifo"] = int(self.rt_scheduling.startswith("SCHED_FIFO"))
             out.update(self._rt_clock.counters())
         return out
 
+    def publish_stats(self) -> None:
+        """This node's NodeStats, and those of the stage it hosts under that stage's service
+        name (observers and the stack's end rule see the same services in every grouping)."""
+        super().publish_stats()
+        stage = self._hosted
+        if stage is None:
+            return
+        from services.controller.stage import age_counters
+
+        with self._hosted_lock:
+            counters = stage.all_counters()  # type: ignore[attr-defined]
+            ages = list(stage.setpoint_ages)  # type: ignore[attr-defined]
+        counters.update(age_counters(ages))
+        counters["hosted_by_simulator"] = 1
+        service = stage.service  # type: ignore[attr-defined]
+        key = self.key(NodeStats, service)
+        self.bus.publish(key, NodeStats(seq=self.next_seq(key), stamp=time.monotonic(),
+                                        service=service, counters=counters))
+
     def _publish_final(self) -> None:
         """The state after the last step (observers see where the run ended)."""
+        if self._pub is not None:
+            self._pub.close()  # what the loop queued goes out first
+            self._pub = None
         self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
         self.log_summary()
 
@@ -625,6 +781,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=env("SIM_RT_COMMANDS", "poll"),
                         help="realtime: read torque commands by polling in the loop thread "
                         "(default) or in a Zenoh callback (env SIM_RT_COMMANDS)")
+    parser.add_argument("--plant-clock", choices=("wall", "ticks"),
+                        default=env("SIM_PLANT_CLOCK", "wall"),
+                        help="realtime: 'wall' steps the periods a stall skipped with the held "
+                        "torque, as a robot moves on (default); 'ticks' pauses the physics "
+                        "during a stall (a simulator-only rule) (env SIM_PLANT_CLOCK)")
+    parser.add_argument("--host", default=env("SIM_HOST", ""),
+                        help="realtime: comma-separated stages run inside this loop, e.g. "
+                        "'controller' (the co-located grouping); empty: torque commands come "
+                        "over the bus (env SIM_HOST)")
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+                        help="with --host controller: its configuration (default: the "
+                        "scenario's) (env SCREWRAIL_MODE)")
+    parser.add_argument("--setpoint-max-age", type=float, default=0.2,
+                        help="with --host controller: a setpoint older than this [s] is stale")
     parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR", ""),
                         help="comma-separated services that must be up (NodeStats seen) before "
                         "the first step (env SIM_WAIT_FOR)")
@@ -645,6 +815,10 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         rt_clock=ClockSettings(spin_s=args.rt_spin_us * 1e-6, resync_after_s=RESYNC_AFTER_S,
                                rt_priority=args.rt_priority, nice=args.rt_nice),
         poll_commands=args.rt_commands == "poll",
+        plant_clock=args.plant_clock,
+        host=tuple(x.strip() for x in args.host.split(",") if x.strip()),
+        hosted_mode=args.mode,
+        setpoint_max_age_s=args.setpoint_max_age,
     )
 
 

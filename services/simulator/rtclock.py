@@ -132,6 +132,11 @@ class DeadlineClock:
         self.ticks = 0
         self.misses = 0
         self.resyncs = 0
+        self.skipped_periods = 0
+        """Whole periods the last `wait` skipped by re-basing the schedule (0 without a
+        resync): a wall-clock plant still steps for them. A late tick without a resync
+        skips none: the following ticks catch up without sleeping."""
+        self.longest_stall_ns = 0
         self.wake_late = Histogram()
         self.work = Histogram()
 
@@ -147,11 +152,16 @@ class DeadlineClock:
         self.ticks += 1
         if now > self._deadline:
             self.misses += 1
-            if now - self._deadline > self._resync:
+            late = now - self._deadline
+            self.longest_stall_ns = max(self.longest_stall_ns, late)
+            self.skipped_periods = 0
+            if late > self._resync:
+                self.skipped_periods = late // self._period
                 self.resyncs += 1
                 self._deadline = now
             self._woke = now
             return True
+        self.skipped_periods = 0
         left = self._deadline - now
         if left > self._spin:
             self._sleep((left - self._spin) * 1e-9)
@@ -161,6 +171,15 @@ class DeadlineClock:
         self.wake_late.add(woke - self._deadline)
         self._woke = woke
         return False
+
+    def now_ns(self) -> int:
+        """The clock's time now (the same source as its deadlines)."""
+        return self._now()
+
+    @property
+    def deadline_ns(self) -> int:
+        """The deadline of the current tick (perf_counter_ns)."""
+        return self._deadline
 
     def counters(self, prefix: str = "rt") -> dict[str, int]:
         """Histograms as NodeStats counters (``rt.wake_late.le_00100us``, ``rt.work...``)."""

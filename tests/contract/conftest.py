@@ -76,7 +76,7 @@ def _driver_pool(
         argv = settings.argv(
             connect=router, robot=robot, clock=cfg.clock, watchdog_steps=settings.watchdog_steps,
             fault_after_s=cfg.fault_after_s, attached="yes" if cfg.attached else "no",
-            stats_period_s=cfg.stats_period_s,
+            stats_period_s=cfg.stats_period_s, plant_clock=cfg.plant_clock,
         )
         log_path = log_dir / f"{robot}.log"
         proc = start(argv, log_path)

@@ -5,7 +5,8 @@ Configuration (environment; defaults run our MuJoCo simulator node):
 
     SCREWRAIL_DRIVER_CMD    command template of the driver under test (shlex-split after
                             formatting). Placeholders: {python} {connect} {robot} {clock}
-                            {watchdog_steps} {fault_after_s} {attached} {stats_period_s}.
+                            {watchdog_steps} {fault_after_s} {attached} {stats_period_s}
+                            {plant_clock}.
     SCREWRAIL_DRIVER_CAPS   comma-separated capabilities the driver declares (default: all of
                             CAPABILITIES). A test needing a capability the driver does not
                             declare is skipped, and the skip reason says so.
@@ -63,13 +64,16 @@ lockstep: paced lock-step clock (a simulator; a real robot usually runs real tim
 realtime: own 1 kHz clock with the watchdog.
 attach: the tool can be attached to a fixed fixture on request ({attached} = yes), so that a
     commanded push meets the environment (the wrench-sign and protective-stop tests).
-stall: the driver process may be paused with SIGSTOP/SIGCONT (the stall test).
+stall: the driver process may be paused with SIGSTOP/SIGCONT (the stall tests). A robot's
+    driver is paused only in the wall-clock test (its plant moves on); the ticks-clock test
+    is a simulator-only rule ({plant_clock} = ticks: physics pauses with the process).
 """
 
 DEFAULT_DRIVER_CMD = (
     "{python} -m screwrail.cli run simulator --connect {connect} --robot {robot} "
     "--clock {clock} --watchdog-steps {watchdog_steps} --fault-after {fault_after_s} "
-    "--attached {attached} --stats-period {stats_period_s} --scenario hold"
+    "--attached {attached} --stats-period {stats_period_s} --scenario hold "
+    "--plant-clock {plant_clock}"
 )
 
 CONTRACT_COUNTERS: tuple[str, ...] = (
@@ -142,6 +146,9 @@ class DriverConfig:
     tag: str
     fault_after_s: float = 30.0
     stats_period_s: float = 0.2
+    plant_clock: str = "wall"
+    """Real time: "wall" (the robot's rule: a stall's periods pass for the plant too) or
+    "ticks" (a simulator-only rule: the plant pauses with the process)."""
     shared: bool = False
     """Kept running for the whole session (else stopped when its test module ends)."""
 
@@ -507,8 +514,13 @@ PHYSICAL_FREE = DriverConfig(clock="primary", attached=False, tag="free", shared
                              fault_after_s=3600.0)
 PHYSICAL_ATTACHED = DriverConfig(clock="primary", attached=True, tag="attached")
 PHYSICAL_PSTOP = DriverConfig(clock="primary", attached=True, tag="pstop")
-REALTIME_WATCHDOG = DriverConfig(clock="realtime", attached=False, tag="watchdog")
-REALTIME_STALL = DriverConfig(clock="realtime", attached=False, tag="stall")
+# the watchdog's rules (trip after N, recovery needs commands and a re-enable) on the ticks
+# plant clock: on the wall clock a machine too loaded for this suite's Python client to answer
+# every period trips the re-enabled arm again, as a robot would (the wall-clock stall test)
+REALTIME_WATCHDOG = DriverConfig(clock="realtime", attached=False, tag="watchdog",
+                                 plant_clock="ticks")
+REALTIME_STALL = DriverConfig(clock="realtime", attached=False, tag="stall", plant_clock="ticks")
+REALTIME_WALL_STALL = DriverConfig(clock="realtime", attached=False, tag="wallstall")
 
 
 # ---- torque laws from the shared robot model ------------------------------------------------

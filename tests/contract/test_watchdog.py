@@ -1,7 +1,9 @@
 """Real-time clock: the watchdog counts the driver's own ticks since the last fresh command;
 after N ticks without one -> safe hold + SafetyEvent(watchdog_trip); recovery only after fresh
 commands again AND an explicit re-enable (ControllerMode enabled=true on controller/mode).
-A stall of the driver process itself does not age commands.
+A stall of the driver process: on the wall-clock plant (a robot's rule) its periods pass
+for the plant too, so a stall of more than N periods trips the watchdog and is counted in
+``missed_cycles``; on the ticks plant clock (a simulator-only rule) it does not age commands.
 
 Asserted on sequence numbers, statuses, applied torques and events only. Our own answering
 client runs on a shared machine: a trip it causes while streaming is re-enabled, not hidden
@@ -20,6 +22,7 @@ import pytest
 from contract_harness import (
     HOLD_DAMPING,
     REALTIME_STALL,
+    REALTIME_WALL_STALL,
     REALTIME_WATCHDOG,
     Driver,
     DriverClient,
@@ -172,9 +175,9 @@ def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
 
 
 def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
-    """Pause the driver process (SIGSTOP) for many times N ms while commands stream: on
-    resuming it must not trip at once (its watchdog counts ticks, not wall time) and it
-    counts the overrun."""
+    """Simulator-only rule (ticks plant clock): pause the driver process (SIGSTOP) for many
+    times N ms while commands stream: on resuming it must not trip at once (its watchdog
+    counts ticks, not wall time) and it counts the overrun."""
     d: Driver = drivers(REALTIME_STALL)
     if "stall" not in d.settings.capabilities:
         pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
@@ -205,3 +208,43 @@ def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
         f"{[(s.seq, s.status) for s in after_stall]}; events {early}")
     assert "overruns" in counters, f"no 'overruns' counter: {sorted(counters)}"
     assert counters["overruns"] > before.get("overruns", 0), "the stall was not counted"
+
+
+def test_driver_stall_on_the_wall_clock_plant_trips_and_counts_missed_cycles(
+    drivers: DriverFactory,
+) -> None:
+    """The robot's rule: pause the driver process for many times N periods while commands
+    stream. The plant's time went on: on resuming, the periods it missed are stepped with
+    the held torque, the watchdog trips (N missed in a row), and ``missed_cycles`` grows by
+    at least the periods of the stall beyond N."""
+    d: Driver = drivers(REALTIME_WALL_STALL)
+    if "stall" not in d.settings.capabilities:
+        pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
+    c, n = d.client, d.n
+    laws = ModelLaws()
+    stall_s = max(0.3, 15 * n * 1e-3)
+    for _attempt in range(3):
+        _stream_until_ok(c, laws)
+        before = c.fresh_counters()
+        n_ev = c.n_events()
+        os.killpg(d.proc.pid, signal.SIGSTOP)
+        try:
+            time.sleep(stall_s)
+            stalled_at = c.max_seq()
+        finally:
+            os.killpg(d.proc.pid, signal.SIGCONT)
+        if c.by_seq[stalled_at].status == "ok":
+            break
+        # the suite's own lag tripped the watchdog just before the stall: try again
+    else:
+        raise AssertionError("could not stall the driver while it was following commands")
+    c.wait(lambda: any(e.kind == "watchdog_trip" for e in c.events_since(n_ev)),
+           "a watchdog trip after the stall")
+    c.wait(lambda: c.max_seq() >= stalled_at + int(stall_s * 1000) // 2,
+           "the plant's periods of the stall")
+    c.stop_answering()
+    counters = c.fresh_counters()
+    assert "missed_cycles" in counters, f"no 'missed_cycles' counter: {sorted(counters)}"
+    missed = counters["missed_cycles"] - before.get("missed_cycles", 0)
+    assert missed >= int(stall_s * 1000) // 2 - n, (
+        f"{missed} missed cycles counted for a {stall_s} s stall")

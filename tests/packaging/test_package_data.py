@@ -10,12 +10,13 @@ from pathlib import Path
 from robots import description
 from schemas.export import JSON_DIR
 from screwrail.reference import PAPER_TABLE1_PATH
-from screwrail.runtime.compose import COMPOSE_FILE
+from screwrail.runtime.compose import COMPOSE_FILE, REALTIME_OVERRIDE
 
 ROOT = Path(__file__).resolve().parents[2]
 
 RUNTIME_DATA = (
     COMPOSE_FILE,
+    REALTIME_OVERRIDE,
     PAPER_TABLE1_PATH,
     Path(description.__file__).resolve().parent / "data" / "indy7.json",
     *sorted(JSON_DIR.glob("*.json")),
@@ -29,6 +30,9 @@ def test_the_packaged_topology_is_the_root_compose_file() -> None:
     assert COMPOSE_FILE.read_bytes() == root, (
         "screwrail/data/docker-compose.yml differs from the root docker-compose.yml (the one "
         "source of the topology): run `make sync-data` and commit the copy")
+    assert REALTIME_OVERRIDE.read_bytes() == (ROOT / REALTIME_OVERRIDE.name).read_bytes(), (
+        f"screwrail/data/{REALTIME_OVERRIDE.name} differs from the root one: run "
+        "`make sync-data` and commit the copy")
 
 
 def _package_data_patterns() -> dict[str, list[str]]:

@@ -16,7 +16,15 @@ import pytest
 import yaml
 
 from screwrail.runtime import cli as runtime_cli
-from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, interpolate, load_compose, services
+from screwrail.runtime.compose import (
+    COMPOSE_FILE,
+    REALTIME_OVERRIDE,
+    REPO_ROOT,
+    interpolate,
+    load_compose,
+    merged,
+    services,
+)
 from screwrail.runtime.launcher import add_arguments, build
 from services.identifier.node import parse_stiffness
 from services.simulator.mismatch import DEFAULT
@@ -37,6 +45,25 @@ def test_compose_file_is_valid_per_the_compose_spec() -> None:
     doc = load_compose()
     errors = sorted(validator().iter_errors(doc), key=str)
     assert not errors, "\n".join(f"{list(e.path)}: {e.message}" for e in errors)
+
+
+def test_the_realtime_override_is_valid_and_hosts_the_controller_in_the_simulator() -> None:
+    """docker-compose.realtime.yml, alone and merged: valid; the simulator's command names the
+    controller stage, the controller service is left to a profile, every service runs on the
+    real-time clock."""
+    override = load_compose(REALTIME_OVERRIDE)
+    merged_doc = merged(load_compose(), override)
+    for doc in (override, merged_doc):
+        errors = sorted(validator().iter_errors(doc), key=str)
+        assert not errors, "\n".join(f"{list(e.path)}: {e.message}" for e in errors)
+    specs = {s.name: s for s in services({}, overrides=(REALTIME_OVERRIDE,))}
+    assert "controller" not in specs
+    assert specs["simulator"].command[-2:] == ("--host", "controller")
+    assert "controller" not in specs["simulator"].environment["SIM_WAIT_FOR"].split(",")
+    assert {s.environment.get("SCREWRAIL_CLOCK") for n, s in specs.items()
+            if "SCREWRAIL_SCENARIO" in s.environment} == {"realtime"}
+    split = {s.name for s in services({}, ("split",), overrides=(REALTIME_OVERRIDE,))}
+    assert "controller" in split
 
 
 @pytest.mark.parametrize(

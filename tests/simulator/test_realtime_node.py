@@ -161,14 +161,17 @@ def test_safety_event_raised_while_the_router_is_down_arrives_after_its_restart(
                 return wd.state is WatchdogState.RUNNING
 
             wait_for(running, "commands flowing (watchdog running)")
-            trips = node._rt_watchdog.trips
             seq_before = max((m.seq for m in node._outbox.kept), default=-1)
             router[0].send_signal(signal.SIGKILL)
             router[0].wait(10)
             ctl.answering = False  # (nothing would arrive anyway)
-            wait_for(lambda: node._rt_watchdog.trips > trips, "watchdog trip during the outage")
-            trip = next(m for m in node._outbox.kept
-                        if m.kind == "watchdog_trip" and m.seq > seq_before)
+
+            def trips_after_kill() -> list[SafetyEvent]:
+                return [m for m in list(node._outbox.kept)
+                        if m.kind == "watchdog_trip" and m.seq > seq_before]
+
+            wait_for(lambda: bool(trips_after_kill()), "watchdog trip during the outage")
+            trip = trips_after_kill()[0]
             assert trip.seq not in {e.seq for e in ctl.received("watchdog_trip")}  # lost
             router.append(start_router(endpoint, tmp_path / "router.log"))
             wait_for(lambda: trip.seq in {e.seq for e in ctl.received("watchdog_trip")},

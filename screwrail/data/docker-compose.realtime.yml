@@ -1,0 +1,30 @@
+# The real-time grouping: the controller's 1 kHz stage runs inside the simulator's loop (as a
+# robot driver hosts its controller: ros2_control's controller manager, libfranka's control
+# callback); only setpoints, estimates and modes cross processes, at the operator's 50 Hz.
+#
+#   docker compose -f docker-compose.yml -f docker-compose.realtime.yml up --exit-code-from summary
+#
+# `screwrail up --clock realtime` applies this file (`--split` keeps one process per stage).
+services:
+  simulator:
+    command: ["screwrail", "run", "simulator", "--host", "controller"]
+    environment:
+      SCREWRAIL_CLOCK: realtime
+      SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
+      # the hosted controller is up with the simulator: nobody else to wait for on its behalf
+      SIM_WAIT_FOR: ${SIM_WAIT_FOR:-reshaper,identifier,operator_bridge,summary}
+    # SCHED_FIFO for a non-root container user (SCREWRAIL_RT_PRIORITY); a rootless engine
+    # refuses it, so it is here and not in the default file
+    ulimits:
+      rtprio: 99
+  reshaper: &realtime
+    environment:
+      SCREWRAIL_CLOCK: realtime
+  identifier: *realtime
+  operator_bridge: *realtime
+  emulated_operator: *realtime
+  telemetry: *realtime
+  summary: *realtime
+  controller:
+    # its stage runs in the simulator's process; `--profile split` starts it anyway
+    profiles: ["split"]
