@@ -51,6 +51,8 @@ COMMANDS: tuple[Command, ...] = (
             "operator device tools: a standalone bridge, the emulated operator"),
     Command("telemetry", "services.telemetry.cli",
             "Rerun recordings without the stack (a synthetic door session)"),
+    Command("robot", "screwrail.robot_cli",
+            "robot descriptions: write a robot's URDF"),
 )
 """Every command, in the order `screwrail --help` lists them."""
 
