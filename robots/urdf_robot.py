@@ -169,6 +169,9 @@ class UrdfRobot:
         spec.option.timestep = 0.001
         spec.option.gravity = list(GRAVITY)
         joints = {j.name: j for j in spec.joints}
+        for eq in list(spec.equalities):  # a mimic joint's coupling to a locked joint goes too
+            if eq.name1 in self.sidecar.locked or eq.name2 in self.sidecar.locked:
+                spec.delete(eq)
         for name, value in self.sidecar.locked.items():
             if value != 0.0:
                 raise SidecarError(f"{self.name}: MuJoCo needs locked joint {name!r} at 0")

@@ -52,7 +52,7 @@ COMMANDS: tuple[Command, ...] = (
     Command("telemetry", "services.telemetry.cli",
             "Rerun recordings without the stack (a synthetic door session)"),
     Command("robot", "screwrail.robot_cli",
-            "robot descriptions: write a robot's URDF"),
+            "the registered robot arms: list them, write a robot's URDF"),
 )
 """Every command, in the order `screwrail --help` lists them."""
 
