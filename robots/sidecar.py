@@ -14,6 +14,7 @@ is tuning). :func:`parse_sidecar` refuses a value without a rule. The file's lay
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,10 +109,26 @@ class Sidecar:
         return len(self.joints)
 
 
-def _need(raw: Mapping[str, Any], key: str, where: str) -> Any:
+def _need(raw: Any, key: str, where: str) -> Any:
+    if not isinstance(raw, Mapping):
+        raise SidecarError(f"{where}: expected a mapping with {key!r}, got {raw!r}")
     if key not in raw:
         raise SidecarError(f"{where}: missing {key!r}")
     return raw[key]
+
+
+def _float(raw: Any, where: str) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise SidecarError(f"{where}: expected a number, got {raw!r}")
+    if not math.isfinite(raw):
+        raise SidecarError(f"{where}: expected a finite number, got {raw!r}")
+    return float(raw)
+
+
+def _name(raw: Any, where: str) -> str:
+    if not isinstance(raw, str) or not raw:
+        raise SidecarError(f"{where}: expected a name, got {raw!r}")
+    return raw
 
 
 def _rule(raw: Any, where: str) -> str:
@@ -126,10 +143,7 @@ def _rule(raw: Any, where: str) -> str:
 def _floats(raw: Any, n: int | None, where: str) -> tuple[float, ...]:
     if not isinstance(raw, Sequence) or isinstance(raw, str):
         raise SidecarError(f"{where}: expected a list of numbers, got {raw!r}")
-    try:
-        out = tuple(float(v) for v in raw)
-    except (TypeError, ValueError) as e:
-        raise SidecarError(f"{where}: expected numbers, got {raw!r}") from e
+    out = tuple(_float(v, where) for v in raw)
     if n is not None and len(out) != n:
         raise SidecarError(f"{where}: expected {n} numbers, got {len(out)}")
     return out
@@ -145,8 +159,8 @@ def _frame(name: str, raw: Any, where: str) -> FrameSpec:
     if "link" in raw:
         if "parent" in raw:
             raise SidecarError(f"{where}: give either 'link' or 'parent', not both")
-        return FrameSpec(name, rule, link=str(raw["link"]))
-    return FrameSpec(name, rule, parent=str(_need(raw, "parent", where)),
+        return FrameSpec(name, rule, link=_name(raw["link"], f"{where}.link"))
+    return FrameSpec(name, rule, parent=_name(_need(raw, "parent", where), f"{where}.parent"),
                      xyz=_vec3(raw.get("xyz", (0, 0, 0)), f"{where}.xyz"),
                      rpy=_vec3(raw.get("rpy", (0, 0, 0)), f"{where}.rpy"))
 
@@ -156,10 +170,12 @@ def _body(raw: Any, where: str) -> CylinderBody:
     cyl = _need(raw, "solid_cylinder", where)
     w = f"{where}.solid_cylinder"
     body = CylinderBody(
-        name=str(_need(raw, "name", where)), frame=str(_need(raw, "frame", where)),
-        mass=float(_need(cyl, "mass", w)), radius=float(_need(cyl, "radius", w)),
-        length=float(_need(cyl, "length", w)), start=_vec3(_need(cyl, "start", w), f"{w}.start"),
-        rule=rule)
+        name=_name(_need(raw, "name", where), f"{where}.name"),
+        frame=_name(_need(raw, "frame", where), f"{where}.frame"),
+        mass=_float(_need(cyl, "mass", w), f"{w}.mass"),
+        radius=_float(_need(cyl, "radius", w), f"{w}.radius"),
+        length=_float(_need(cyl, "length", w), f"{w}.length"),
+        start=_vec3(_need(cyl, "start", w), f"{w}.start"), rule=rule)
     if body.mass <= 0 or body.radius <= 0 or body.length <= 0:
         raise SidecarError(f"{w}: mass, radius and length must be positive")
     return body
@@ -175,13 +191,16 @@ def parse_sidecar(text: str, where: str = "<sidecar>") -> Sidecar:
         raise SidecarError(f"{where}: expected a mapping at the top")
     urdf = _need(raw, "urdf", where)
     urdf_rule = _rule(urdf, f"{where}: urdf")
-    source = str(_need(urdf, "source", f"{where}: urdf"))
+    source = _need(urdf, "source", f"{where}: urdf")
     if source not in URDF_SOURCES:
         raise SidecarError(f"{where}: urdf.source must be one of {URDF_SOURCES}, got {source!r}")
-    path = str(urdf.get("path", ""))
-    if source == "example-robot-data" and not path:
-        raise SidecarError(f"{where}: urdf.path is needed for source {source!r}")
-    joints = tuple(str(j) for j in _need(raw, "joints", where))
+    path = urdf.get("path", "")
+    if not isinstance(path, str) or (source == "example-robot-data" and not path):
+        raise SidecarError(f"{where}: urdf.path (a path) is needed for source {source!r}")
+    joints_raw = _need(raw, "joints", where)
+    if not isinstance(joints_raw, list):
+        raise SidecarError(f"{where}: joints must be a list of joint names, got {joints_raw!r}")
+    joints = tuple(_name(j, f"{where}: joints") for j in joints_raw)
     if not joints or len(set(joints)) != len(joints):
         raise SidecarError(f"{where}: joints must be distinct joint names, got {joints}")
     n = len(joints)
@@ -190,15 +209,23 @@ def parse_sidecar(text: str, where: str = "<sidecar>") -> Sidecar:
     locked_rule = ""
     if locked_raw:
         locked_rule = _rule(locked_raw, f"{where}: locked_joints")
-        for k, v in dict(_need(locked_raw, "value", f"{where}: locked_joints")).items():
-            locked[str(k)] = float(v)
+        value = _need(locked_raw, "value", f"{where}: locked_joints")
+        if not isinstance(value, Mapping):
+            raise SidecarError(f"{where}: locked_joints.value must map joints to positions")
+        for k, v in value.items():
+            locked[_name(k, f"{where}: locked_joints")] = _float(v, f"{where}: locked_joints.{k}")
     frames_raw = _need(raw, "frames", where)
-    frames = tuple(_frame(str(k), v, f"{where}: frames.{k}") for k, v in frames_raw.items())
+    if not isinstance(frames_raw, Mapping):
+        raise SidecarError(f"{where}: frames must map frame names to frames")
+    frames = tuple(_frame(_name(k, f"{where}: frames"), v, f"{where}: frames.{k}")
+                   for k, v in frames_raw.items())
     missing = [f for f in FRAMES if f not in {fr.name for fr in frames}]
     if missing:
         raise SidecarError(f"{where}: frames {missing} are missing (every robot needs {FRAMES})")
-    bodies = tuple(_body(b, f"{where}: bodies[{i}]") for i, b in
-                   enumerate(raw.get("bodies") or ()))
+    bodies_raw = raw.get("bodies") or []
+    if not isinstance(bodies_raw, list):
+        raise SidecarError(f"{where}: bodies must be a list")
+    bodies = tuple(_body(b, f"{where}: bodies[{i}]") for i, b in enumerate(bodies_raw))
     values: dict[str, Ruled] = {}
     for key in VALUES:
         entry = _need(raw, key, where)
@@ -210,7 +237,7 @@ def parse_sidecar(text: str, where: str = "<sidecar>") -> Sidecar:
         elif key in ("ft_offset", "fixture_side"):
             values[key] = Ruled(_vec3(v, w), rule)
         else:
-            values[key] = Ruled(float(v), rule)
+            values[key] = Ruled(_float(v, w), rule)
     for key in ("torque_limits", "nric_bandwidth", "nominal_inertia"):
         vals = values[key].value
         if any(x <= 0 for x in (vals if isinstance(vals, tuple) else (vals,))):
@@ -219,7 +246,8 @@ def parse_sidecar(text: str, where: str = "<sidecar>") -> Sidecar:
         if any(x < 0 for x in values[key].value):
             raise SidecarError(f"{where}: {key} must not be negative")
     return Sidecar(
-        name=str(_need(raw, "name", where)), summary=str(raw.get("summary", "")),
+        name=_name(_need(raw, "name", where), f"{where}: name"),
+        summary=str(raw.get("summary", "")),
         urdf_source=source, urdf_path=path, urdf_rule=urdf_rule, joints=joints, locked=locked,
         locked_rule=locked_rule, frames=frames, bodies=bodies, values=values)
 

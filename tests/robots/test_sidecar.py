@@ -137,3 +137,26 @@ def test_load_sidecar_names_the_file(tmp_path) -> None:  # type: ignore[no-untyp
     path.write_text("name: x\n")
     with pytest.raises(SidecarError, match="broken.yaml: missing 'urdf'"):
         load_sidecar(path)
+
+
+def test_any_damaged_sidecar_is_parsed_or_refused_with_a_sidecar_error() -> None:
+    """Seeded damage (a line removed, a value replaced by another type) never raises anything
+    but SidecarError: the file is an edge, and its errors name the key."""
+    rng = np.random.default_rng(11)
+    lines = BASE.splitlines()
+    junk = ("x", "[]", "{}", "[1, 2]", "null", "-1", "'a'", "{a: 1}", "1e999", "[x, y, z]")
+    refused = 0
+    for _ in range(150):
+        damaged = list(lines)
+        k = int(rng.integers(len(damaged)))
+        if rng.random() < 0.3:
+            del damaged[k]
+        elif ":" in damaged[k]:
+            head = damaged[k].split(":", 1)[0]
+            damaged[k] = f"{head}: {junk[int(rng.integers(len(junk)))]}"
+        try:
+            parse_sidecar("\n".join(damaged), "damaged.yaml")
+        except SidecarError as e:
+            assert str(e).startswith("damaged.yaml"), e
+            refused += 1
+    assert refused > 30  # the damage really reaches the checks
