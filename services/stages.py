@@ -51,7 +51,7 @@ def hosted_controller(scenario: str, mode: str | None = None,
     cfg = ControllerStageConfig(
         mode=mode or sc.mode,
         mode_after_estimate=follow.mode if follow is not None and not mode else None,
-        tick_every=0, setpoint_max_age_s=setpoint_max_age_s, dt=dt)
+        tick_every=0, setpoint_max_age_s=setpoint_max_age_s, dt=dt, tcp_every=10)
     return ControllerStage(cfg, lockstep=False)
 
 

@@ -48,6 +48,7 @@ from services.controller.stage import (
     SERVICE,
     ControllerStage,
     ControllerStageConfig,
+    age_counters,
     control_setpoint,
     tick_of,
 )
@@ -164,6 +165,8 @@ class ControllerNode(Node):
     def counters(self) -> dict[str, int]:
         with self._lock:
             stage = self.stage.all_counters()
+            ages = list(self.stage.setpoint_ages)
+        stage.update(age_counters(ages))
         out = super().counters()
         for k, v in stage.items():
             out[k] = out.get(k, 0) + v

@@ -90,6 +90,8 @@ class ControllerStageConfig:
     # identified constraint arrives; None = the configuration stays
     mode_after_estimate: str | None = None
     dt: float = DT  # [s] the driver's period
+    tcp_every: int = 1  # TcpState for states with seq % tcp_every == 0 (a hosting driver: 10,
+    #   the identifier's sampling; the bridge takes the newest)
 
 
 def tick_of(stamp: float, dt: float = DT) -> int:
@@ -343,7 +345,9 @@ class ControllerStage:
             return []  # its wrench is on the way (published just before it)
         out: list[Message] = []
         if self._tcp_published < k:
-            out.append(self._tcp_msg(st))
+            self._update_tcp(st)
+            if k % self.cfg.tcp_every == 0:
+                out.append(self._tcp_msg(st))
         tick = self.cfg.tick_every
         if tick > 0 and self.lockstep and k % tick == 0:
             missing = [j for j in self._awaited if j < k and j not in self._estimates_seen]
@@ -373,11 +377,13 @@ class ControllerStage:
             return True
         return False
 
+    def _update_tcp(self, st: _State) -> None:
+        self._T_tcp, self._V_tcp = self.core.evaluator.tcp_state(st.q, st.dq)
+        self._tcp_published = st.seq
+
     def _tcp_msg(self, st: _State) -> TcpState:
         if self._tcp_published != st.seq:
-            T, V = self.core.evaluator.tcp_state(st.q, st.dq)
-            self._tcp_published = st.seq
-            self._T_tcp, self._V_tcp = T, V
+            self._update_tcp(st)
         return TcpState(seq=self._next_seq("tcp"), stamp=st.stamp, pose=pose_msg(self._T_tcp),
                         twist=floats(self._V_tcp), answers_state_seq=st.seq)
 

@@ -181,6 +181,7 @@ class SimulatorNode(Node):
         self._held_tau: np.ndarray | None = None  # real time: the torque applied last
         self._on_time = 0
         self._periods = 0
+        self._recent_stall_us = 0  # the longest lateness between two NodeStats
         self._rt_clock = DeadlineClock(sim_cfg.rt_clock)
         self._outbox = EventOutbox(sim_cfg.outbox)
         self._event_lock = threading.Lock()  # events go out in seq order, replays included
@@ -684,6 +685,7 @@ class SimulatorNode(Node):
             out["rt.periods"] = self._periods
             out["rt.on_time"] = self._on_time
             out["rt.longest_stall_us"] = self._rt_clock.longest_stall_ns // 1000
+            out["rt.recent_longest_stall_us"] = self._recent_stall_us
             if self._pub is not None:
                 out.update(self._pub.counters("rt.publisher"))
             out["rt.ticks"] = self._rt_clock.ticks
@@ -694,6 +696,7 @@ class SimulatorNode(Node):
     def publish_stats(self) -> None:
         """This node's NodeStats, and those of the stage it hosts under that stage's service
         name (observers and the stack's end rule see the same services in every grouping)."""
+        self._recent_stall_us = self._rt_clock.take_recent_stall_ns() // 1000
         super().publish_stats()
         stage = self._hosted
         if stage is None:

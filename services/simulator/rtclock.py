@@ -137,6 +137,7 @@ class DeadlineClock:
         resync): a wall-clock plant still steps for them. A late tick without a resync
         skips none: the following ticks catch up without sleeping."""
         self.longest_stall_ns = 0
+        self._recent_stall_ns = 0
         self.wake_late = Histogram()
         self.work = Histogram()
 
@@ -154,6 +155,7 @@ class DeadlineClock:
             self.misses += 1
             late = now - self._deadline
             self.longest_stall_ns = max(self.longest_stall_ns, late)
+            self._recent_stall_ns = max(self._recent_stall_ns, late)
             self.skipped_periods = 0
             if late > self._resync:
                 self.skipped_periods = late // self._period
@@ -171,6 +173,11 @@ class DeadlineClock:
         self.wake_late.add(woke - self._deadline)
         self._woke = woke
         return False
+
+    def take_recent_stall_ns(self) -> int:
+        """The longest lateness since the last call (then forgotten): per-window figures."""
+        out, self._recent_stall_ns = self._recent_stall_ns, 0
+        return out
 
     def now_ns(self) -> int:
         """The clock's time now (the same source as its deadlines)."""

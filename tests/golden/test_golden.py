@@ -18,6 +18,7 @@ from golden import (
 )
 
 
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize(("scenario", "seed"), SCENARIOS)
 def test_stack_trajectory_reproduces_the_recorded_one(scenario: str, seed: int) -> None:
     want = json.loads(trajectory_path(scenario, seed).read_text(encoding="utf-8"))
@@ -25,6 +26,7 @@ def test_stack_trajectory_reproduces_the_recorded_one(scenario: str, seed: int) 
     assert got["sha256"] == want["sha256"], first_difference(want, got)
 
 
+@pytest.mark.timeout(1200)  # ~1 min idle on 2 cores; several under load
 def test_experiment_numbers_reproduce_the_recorded_ones(tmp_path: Path) -> None:
     want = {p.name: json.loads(p.read_text(encoding="utf-8"))
             for p in sorted(EXPERIMENT_DIR.glob("*.json"))}
