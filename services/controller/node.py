@@ -32,6 +32,7 @@ from schemas import (
     Wrench,
 )
 from screwrail.bus import Bus
+from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import (
@@ -61,7 +62,7 @@ __all__ = ["DT", "SERVICE", "ControllerNode", "ControllerNodeConfig", "control_s
 class ControllerNodeConfig:
     mode: str = "N1"
     tick_every: int = 0  # lock-step setpoint ticks (simulator steps); 0 = none
-    setpoint_max_age_s: float = 0.2  # real time: older setpoints are stale
+    setpoint_max_age_s: float = budgets.SETPOINT_MAX_AGE_S  # real time: older ones are stale
     haptic_strength: float = 0.8
     haptic_duration_s: float = 0.3
     outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage

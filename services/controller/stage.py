@@ -56,6 +56,7 @@ from schemas import (
     TorqueCommand,
     Wrench,
 )
+from screwrail.runtime import budgets
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.limits import check_constraint, check_setpoint
 from se3 import ConstraintLine
@@ -71,19 +72,19 @@ Array = NDArray[np.float64]
 SERVICE = "controller"
 RE_ENABLE_ONLY = ("operator", "re_enable")
 """ControllerMode requesters whose enabled=true is a re-enable, not a mode change."""
-DT = 1e-3
+DT = budgets.PERIOD_S
 """[s] the period of the reference driver (the simulator's 1 kHz); a hosting driver passes
 its own (`ControllerStageConfig.dt`)."""
 WRENCH_BUFFER = 64
 AGE_WINDOW = 5000  # real time: setpoint ages kept for the p50/p99 (5 s at 1 kHz)
-ESTIMATE_WAIT_S = 10.0  # [s] lock-step: longest wait for an identification's estimate
+ESTIMATE_WAIT_S = budgets.ESTIMATE_WAIT_S
 
 
 @dataclass(frozen=True)
 class ControllerStageConfig:
     mode: str = "N1"
     tick_every: int = 0  # lock-step setpoint ticks (driver steps); 0 = none
-    setpoint_max_age_s: float = 0.2  # real time: older setpoints are stale
+    setpoint_max_age_s: float = budgets.SETPOINT_MAX_AGE_S  # real time: older ones are stale
     haptic_strength: float = 0.8
     haptic_duration_s: float = 0.3
     # a whole-task scenario (Scenario.follow_up): the configuration switched to when the

@@ -51,6 +51,7 @@ from schemas import (
 )
 from schemas.errors import SchemaError
 from screwrail.bus import Bus
+from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.limits import check_tcp, check_wrench
@@ -64,7 +65,7 @@ log = logging.getLogger(__name__)
 
 SERVICE = "identifier"
 WRENCH_BUFFER = 256
-DT = 1e-3
+DT = budgets.PERIOD_S
 PRESET_CONSUMERS = ("reshaper", "controller")
 PRESET_TIMEOUT_S = 30.0  # [s] longest wait for the consumers to count a preset estimate
 PRESET_REPEAT_S = 2.0  # [s] re-publish a preset estimate not counted after this long

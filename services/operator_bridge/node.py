@@ -44,6 +44,7 @@ from schemas import (
 )
 from schemas.supervision import ModeName
 from screwrail.bus import Bus
+from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import pose_matrix, pose_msg
 from screwrail.runtime.limits import check_tcp
@@ -63,7 +64,7 @@ log = logging.getLogger(__name__)
 
 SERVICE = "operator_bridge"
 CLOCK_TYPE = "clock"
-DT = 1e-3
+DT = budgets.PERIOD_S
 NEEDS_RE_ENABLE = ("watchdog_trip", "fault", "protective_stop")
 MODE_NAMES = get_args(ModeName)
 """The controller ignores the mode of an operator's re-enable; it must only be valid."""

@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-DEFAULT_STALE_AFTER = 0.2  # [s] operator command age beyond which the setpoint is held
+from screwrail.runtime import budgets
+
+DEFAULT_STALE_AFTER = budgets.OPERATOR_STALE_S  # [s] older operator commands: hold
 DEFAULT_REANCHOR_ANGLE = math.pi / 2  # [rad] re-anchor T0 when the path rotation passes this
 DEFAULT_HANDOVER_MIN_TIME = 0.3  # [s] shortest hand-over blend
 DEFAULT_HANDOVER_LINEAR_SPEED = 0.05  # [m/s] fastest extra TCP speed a hand-over adds

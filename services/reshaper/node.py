@@ -28,6 +28,7 @@ import numpy as np
 
 from schemas import ConstraintEstimate, OperatorCommand, Setpoint, TcpState
 from screwrail.bus import Bus
+from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg
 from screwrail.runtime.limits import check_constraint, check_operator_command, check_tcp
@@ -40,7 +41,7 @@ log = logging.getLogger(__name__)
 SERVICE = "reshaper"
 TIMER_PERIOD_S = 0.02
 IDENTIFY_WAIT_S = 10.0  # [s] lock-step: longest wait for the estimate of a demonstration
-DT = 1e-3  # [s] simulator step (lock-step stamps are k * DT)
+DT = budgets.PERIOD_S  # [s] lock-step stamps are k * DT
 TCP_KEEP = 64  # lock-step: measured poses kept by state seq
 
 

@@ -68,6 +68,7 @@ from schemas import (
     Wrench,
 )
 from screwrail.bus import Bus
+from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.convert import floats, pose_msg, vec
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
@@ -109,14 +110,11 @@ CONTRACT_COUNTERS = (
   safe-hold clock; paced lock-step steps wait for the peer by design and are not counted).
 """
 REPUBLISH_EVERY_S = 0.1
-RESYNC_AFTER_S = 0.02
-ON_TIME_S = 5e-4
-"""[s] real time: a period's torque is on time when it is applied within this of the deadline."""
-MAX_CATCH_UP = 50
-"""Wall-clock plant: the most skipped periods stepped after one stall, 2.5 times the
-watchdog's 20: the arm has long been in safe hold by then, and stepping every period of a
-long stall would cost more CPU than the periods last on a loaded machine (a spiral). The rest
-are missed cycles too, counted in ``catch_up_dropped``."""
+RESYNC_AFTER_S = budgets.RESYNC_AFTER_S
+ON_TIME_S = budgets.ON_TIME_S
+MAX_CATCH_UP = budgets.MAX_CATCH_UP
+"""Stepping every period of a long stall would cost more CPU than the periods last on a
+loaded machine (a spiral); the rest are missed cycles too, counted in ``catch_up_dropped``."""
 SWITCH_INTERVAL_S = 2e-4
 """[s] real time: the interpreter's thread switch interval, so the loop thread waits at most
 this long for the GIL held by the publisher or a Zenoh callback (the default is 5 ms)."""
@@ -128,8 +126,8 @@ class SimNodeConfig:
 
     scenario: str = DEFAULT_SCENARIO
     seed: int = 0
-    fault_after_s: float = 1.0
-    watchdog_steps: int = 20
+    fault_after_s: float = budgets.PEER_SILENT_S
+    watchdog_steps: int = budgets.WATCHDOG_PERIODS
     truth_every: int = 10
     max_steps: int = 0  # 0 = run until stopped
     pace: bool = True
@@ -142,7 +140,7 @@ class SimNodeConfig:
     #   stepped with the held torque) or "ticks" (the simulator only: physics pauses in a stall)
     host: tuple[str, ...] = ()  # real time: stages run in this loop (services.stages.HOSTABLE)
     hosted_mode: str | None = None  # the hosted controller's configuration (None: scenario's)
-    setpoint_max_age_s: float = 0.2  # the hosted controller's setpoint staleness budget
+    setpoint_max_age_s: float = budgets.SETPOINT_MAX_AGE_S  # the hosted controller's
 
 
 class SimulatorNode(Node):

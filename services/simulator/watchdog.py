@@ -16,9 +16,10 @@ from __future__ import annotations
 
 from enum import StrEnum
 
+from screwrail.runtime import budgets
 from services.simulator.safety import EventKind, SafetyEventRecord
 
-DEFAULT_LIMIT_STEPS = 20  # cf. libfranka stopping after 20 lost packets at 1 kHz
+DEFAULT_LIMIT_STEPS = budgets.WATCHDOG_PERIODS
 
 
 class WatchdogState(StrEnum):
