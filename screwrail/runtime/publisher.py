@@ -19,6 +19,7 @@ from screwrail.bus import Bus
 log = logging.getLogger(__name__)
 
 DEFAULT_CAPACITY = 2048
+IDLE_WAKE_S = 0.05  # [s] the thread also looks at the queue this often (a missed flush)
 
 
 class QueuedPublisher:
@@ -38,20 +39,29 @@ class QueuedPublisher:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def put(self, key: str, msg: Message) -> None:
-        """Queue one message (drops the oldest when full)."""
+    def put(self, key: str, msg: Message, flush: bool = True) -> None:
+        """Queue one message (drops the oldest when full). `flush=False`: do not wake the
+        thread yet (a loop queues its period's messages, then calls `flush` once: one
+        thread switch per period instead of one per message)."""
         with self._cond:
             if len(self._queue) >= self.capacity:
                 self._queue.popleft()
                 self.dropped += 1
             self._queue.append((key, msg))
-            self._cond.notify()
+            if flush:
+                self._cond.notify()
+
+    def flush(self) -> None:
+        """Wake the thread for what is queued."""
+        with self._cond:
+            if self._queue:
+                self._cond.notify()
 
     def _run(self) -> None:
         while True:
             with self._cond:
                 while not self._queue and not self._closed:
-                    self._cond.wait()
+                    self._cond.wait(IDLE_WAKE_S)
                 if not self._queue and self._closed:
                     return
                 batch = list(self._queue)

@@ -141,6 +141,8 @@ class SimNodeConfig:
     host: tuple[str, ...] = ()  # real time: stages run in this loop (services.stages.HOSTABLE)
     hosted_mode: str | None = None  # the hosted controller's configuration (None: scenario's)
     setpoint_max_age_s: float = budgets.SETPOINT_MAX_AGE_S  # the hosted controller's
+    observe_every: int = budgets.IDENTIFIER_SAMPLE_EVERY  # hosting: joint state + wrench
+    #   are published for every Nth state only (observers; the torque edge is in-process)
 
 
 class SimulatorNode(Node):
@@ -278,7 +280,7 @@ class SimulatorNode(Node):
     def _send(self, key: str, msg: Message) -> None:
         """Publish now (lock-step), or through the publisher thread (real time)."""
         if self._pub is not None:
-            self._pub.put(key, msg)
+            self._pub.put(key, msg, flush=False)  # the loop flushes once per period
         else:
             self.bus.publish(key, msg)
 
@@ -575,6 +577,7 @@ class SimulatorNode(Node):
         clock.start()
         while not self._done():
             self._publish_state(self._state, self._wrench, self._status(self._state.status.value))
+            self._pub.flush()  # type: ignore[union-attr]
             clock.wait()  # counts overruns (missed deadlines) and resyncs
             self._catch_up(wd)
             if self._inbox is not None:
@@ -619,9 +622,11 @@ class SimulatorNode(Node):
                 status = self._status(st.status.value)
                 tau, out = stage.control(  # type: ignore[attr-defined]
                     st.seq, st.t, st.q, st.dq, w.wrench, status, now)
-            self._publish_state(st, w, status)
+            if st.seq % self.sim_cfg.observe_every == 0:
+                self._publish_state(st, w, status)
             self._send_all(out)
             self._apply_period(wd, tau, tau is not None)
+            self._pub.flush()  # type: ignore[union-attr]
         self._publish_final()
 
     def _send_all(self, out: list[Message]) -> None:
@@ -796,6 +801,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "scenario's) (env SCREWRAIL_MODE)")
     parser.add_argument("--setpoint-max-age", type=float, default=0.2,
                         help="with --host controller: a setpoint older than this [s] is stale")
+    parser.add_argument("--observe-every", type=int, default=budgets.IDENTIFIER_SAMPLE_EVERY,
+                        help="with --host controller: publish the joint state and wrench of "
+                        "every Nth state (default 10: 100 Hz; the identifier samples these)")
     parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR", ""),
                         help="comma-separated services that must be up (NodeStats seen) before "
                         "the first step (env SIM_WAIT_FOR)")
@@ -820,6 +828,7 @@ def sim_node_config(args: argparse.Namespace) -> SimNodeConfig:
         host=tuple(x.strip() for x in args.host.split(",") if x.strip()),
         hosted_mode=args.mode,
         setpoint_max_age_s=args.setpoint_max_age,
+        observe_every=max(1, args.observe_every),
     )
 
 
