@@ -547,6 +547,10 @@ class SimulatorNode(Node):
             rec = wd.tick(self._state.seq, self._state.t)
             if rec is not None:
                 self.publish_event(rec)
+        if n:
+            # stepping the stall's periods took time too: the plant lets that slip (counted)
+            # rather than count it as the next stall, which would feed the next catch-up
+            self.count("catch_up_slip_us", self._rt_clock.rebase() // 1000)
 
     def _apply_period(self, wd: Watchdog, tau: np.ndarray | None, fresh: bool) -> None:
         """One period's step: the fresh torque, else the held one (zero-order hold), else

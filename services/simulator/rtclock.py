@@ -174,6 +174,15 @@ class DeadlineClock:
         self._woke = woke
         return False
 
+    def rebase(self) -> int:
+        """Re-base the schedule on now (the current tick's deadline becomes now); returns how
+        far behind the deadline it was [ns] (0 if not behind)."""
+        now = self._now()
+        behind = max(0, now - self._deadline)
+        self._deadline = max(self._deadline, now)
+        self._woke = now
+        return behind
+
     def take_recent_stall_ns(self) -> int:
         """The longest lateness since the last call (then forgotten): per-window figures."""
         out, self._recent_stall_ns = self._recent_stall_ns, 0
