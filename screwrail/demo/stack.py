@@ -16,7 +16,7 @@ from typing import Self
 from screwrail.bus import ZenohBus
 from screwrail.runtime.compose import COMPOSE_FILE
 from screwrail.runtime.compose import services as compose_services
-from screwrail.runtime.launcher import process_specs, stack_variables
+from screwrail.runtime.launcher import process_specs, realtime_overrides, stack_variables
 from screwrail.runtime.supervisor import Supervisor, SupervisorReport
 
 log = logging.getLogger(__name__)
@@ -40,7 +40,8 @@ class Stack:
             mode=mode, port=0, operator_port=0, compose_file=COMPOSE_FILE, without=list(without),
         )
         self.variables = stack_variables(self.args)
-        specs = compose_services(self.variables, (), path=self.args.compose_file)
+        specs = compose_services(self.variables, (), path=self.args.compose_file,
+                                 overrides=realtime_overrides(self.args))
         extra = extra_args or {}
         procs = [replace(p, argv=p.argv + extra.get(p.name, ()))
                  for p in process_specs(specs, self.variables, tuple(without))]
