@@ -626,9 +626,11 @@ class SimulatorNode(Node):
                 status = self._status(st.status.value)
                 tau, out = stage.control(  # type: ignore[attr-defined]
                     st.seq, st.t, st.q, st.dq, w.wrench, status, now)
-            if st.seq % self.sim_cfg.observe_every == 0:
+            observed = st.seq % self.sim_cfg.observe_every == 0
+            if observed:
                 self._publish_state(st, w, status)
-            self._send_all(out)
+            # the torque is applied here; observers get it with the observed states
+            self._send_all([m for m in out if observed or not isinstance(m, TorqueCommand)])
             self._apply_period(wd, tau, tau is not None)
             self._pub.flush()  # type: ignore[union-attr]
         self._publish_final()
