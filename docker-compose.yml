@@ -15,13 +15,15 @@
 # topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
 # Only the operator bridge's TCP port is published, and only on the host's loopback.
 #
-# Access control / TLS (docs/security.md): every service that connects to the router loads
-# its own Zenoh config file, ZENOH_CONFIG=${ZENOH_CONFIG_<SERVICE>} (empty: none), from the
-# directory ${ZENOH_CONFIG_DIR} mounted read-only at the same path in every container:
-#   python -m screwrail.runtime.access_control /etc/screwrail/zenoh
-#   ZENOH_CONFIG_DIR=/etc/screwrail/zenoh \
-#   ZENOH_CONFIG_ROUTER=/etc/screwrail/zenoh/router.json5 \
-#   ZENOH_CONFIG_CONTROLLER=/etc/screwrail/zenoh/controller.json5 ... docker compose up
+# Access control is ON by default (docs/security.md): the one-shot zenoh_init service writes
+# one identity per service (user, random password; the router's rules from the key table)
+# into one named volume per identity on first start (kept afterwards; owned by the service
+# user, folders 0700, files 0600), and each service mounts only its own volume, read-only.
+# The router refuses a session without credentials; only the controller may publish
+# cmd/torque. `screwrail up` generates the same files per run into a private temporary
+# folder. To turn it off (one explicit variable; the stack then logs a warning):
+#   SCREWRAIL_ACCESS_CONTROL=off docker compose up
+# Your own files instead (TLS, another robot id): ZENOH_CONFIG_<SERVICE>=<path in the volume>.
 
 x-stack-env: &stack-env
   ZENOH_CONNECT: ${ZENOH_CONNECT:-tcp/router:7447}
@@ -30,10 +32,6 @@ x-stack-env: &stack-env
   SCREWRAIL_SCENARIO: ${SCREWRAIL_SCENARIO:-door_task}
   SCREWRAIL_SEED: ${SCREWRAIL_SEED:-0}
   SCREWRAIL_TICK_EVERY: ${SCREWRAIL_TICK_EVERY:-20}
-
-x-zenoh-config: &zenoh-config
-  # the generated files hold absolute paths (the router's dictionary_file): same path inside
-  ${ZENOH_CONFIG_DIR:-./zenoh}:${ZENOH_CONFIG_DIR:-/etc/screwrail/zenoh}:ro
 
 x-healthy-router: &healthy-router
   router:
@@ -53,10 +51,29 @@ x-service: &service
   init: true  # signals reach the service (not PID 1), so a stop takes no grace period
   restart: on-failure
   depends_on: *healthy-router
-  volumes:
-    - *zenoh-config
 
 services:
+  zenoh_init:
+    image: screwrail:latest
+    init: true
+    restart: "no"
+    # root only to hand the fresh volumes to the service user (uid 1000); the same paths as
+    # in each service's container (the router's file names its dictionary by absolute path)
+    user: "0:0"
+    command: ["screwrail", "acl", "--init", "/etc/screwrail/zenoh", "--owner", "1000:1000"]
+    environment:
+      SCREWRAIL_ACCESS_CONTROL: ${SCREWRAIL_ACCESS_CONTROL:-on}
+    volumes:
+      - zenoh_router:/etc/screwrail/zenoh/router
+      - zenoh_simulator:/etc/screwrail/zenoh/simulator
+      - zenoh_controller:/etc/screwrail/zenoh/controller
+      - zenoh_reshaper:/etc/screwrail/zenoh/reshaper
+      - zenoh_identifier:/etc/screwrail/zenoh/identifier
+      - zenoh_operator_bridge:/etc/screwrail/zenoh/operator_bridge
+      - zenoh_telemetry:/etc/screwrail/zenoh/telemetry
+      - zenoh_summary:/etc/screwrail/zenoh/summary
+      - zenoh_supervisor:/etc/screwrail/zenoh/supervisor
+
   router:
     build:
       context: .
@@ -65,6 +82,9 @@ services:
     image: screwrail:latest
     init: true
     restart: on-failure
+    depends_on:
+      zenoh_init:
+        condition: service_completed_successfully
     command: ["screwrail", "run", "router"]
     healthcheck:  # listening on 7447 (0x1D17); no connection made
       test: ["CMD", "grep", "-q", ":1D17 00000000:0000 0A", "/proc/net/tcp"]
@@ -75,66 +95,76 @@ services:
       # inside the compose network the router must listen on the container's interface;
       # `screwrail up` sets loopback. Not published to the host.
       ZENOH_LISTEN: ${ZENOH_LISTEN:-tcp/0.0.0.0:7447}
-      ZENOH_CONFIG: ${ZENOH_CONFIG_ROUTER:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_ROUTER:-/etc/screwrail/zenoh/router/router.json5}
       # the motion path (router, simulator, controller) at SCHED_FIFO when set
       # (`screwrail up --rt-priority N`; in Docker also needs the SYS_NICE capability below)
       SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
     cap_add: [SYS_NICE]
     volumes:
-      - *zenoh-config
+      - zenoh_router:/etc/screwrail/zenoh/router:ro
 
   simulator:
     <<: *service
     command: ["screwrail", "run", "simulator"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR:-/etc/screwrail/zenoh/simulator/simulator.json5}
       SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
       # the first step waits until these are up, so no service misses the start
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-controller,reshaper,identifier,operator_bridge,summary}
       # empty: the scenario's end (door_task: 14 s simulated); 0: run until stopped
       SIM_MAX_STEPS: ${SIM_MAX_STEPS:-}
     cap_add: [SYS_NICE]
+    volumes:
+      - zenoh_simulator:/etc/screwrail/zenoh/simulator:ro
 
   controller:
     <<: *service
     command: ["screwrail", "run", "controller"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_CONTROLLER:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_CONTROLLER:-/etc/screwrail/zenoh/controller/controller.json5}
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
       SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
     cap_add: [SYS_NICE]
+    volumes:
+      - zenoh_controller:/etc/screwrail/zenoh/controller:ro
 
   reshaper:
     <<: *service
     command: ["screwrail", "run", "reshaper"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_RESHAPER:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_RESHAPER:-/etc/screwrail/zenoh/reshaper/reshaper.json5}
+    volumes:
+      - zenoh_reshaper:/etc/screwrail/zenoh/reshaper:ro
 
   identifier:
     <<: *service
     command: ["screwrail", "run", "identifier"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_IDENTIFIER:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_IDENTIFIER:-/etc/screwrail/zenoh/identifier/identifier.json5}
       # the simulated gripper's stated grasp stiffness [N/m, N m/rad] (mismatch.DEFAULT);
       # set it empty for a rigid grasp, or to your gripper's for a real robot
       IDENTIFIER_GRASP_STIFFNESS: ${IDENTIFIER_GRASP_STIFFNESS-30000 300}
       IDENTIFIER_PUBLISH_ESTIMATE: ${IDENTIFIER_PUBLISH_ESTIMATE:-}
+    volumes:
+      - zenoh_identifier:/etc/screwrail/zenoh/identifier:ro
 
   operator_bridge:
     <<: *service
     command: ["screwrail", "run", "operator_bridge"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_OPERATOR_BRIDGE:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_OPERATOR_BRIDGE:-/etc/screwrail/zenoh/operator_bridge/operator_bridge.json5}
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
       OPERATOR_HOST: ${OPERATOR_HOST:-0.0.0.0}
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
     ports:
       - "127.0.0.1:7450:7450"
+    volumes:
+      - zenoh_operator_bridge:/etc/screwrail/zenoh/operator_bridge:ro
     healthcheck:  # listening on 7450 (0x1D1A); a connection would take the device's place
       test: ["CMD", "grep", "-q", ":1D1A 00000000:0000 0A", "/proc/net/tcp"]
       interval: 2s
@@ -148,7 +178,7 @@ services:
       <<: *stack-env
       OPERATOR_BRIDGE_HOST: ${OPERATOR_BRIDGE_HOST:-operator_bridge}
       OPERATOR_PORT: ${OPERATOR_PORT:-7450}
-    volumes: []  # a TCP client of the bridge only: no Zenoh session, no credentials
+    # a TCP client of the bridge only: no Zenoh session, no credentials
     depends_on:
       operator_bridge:
         condition: service_healthy
@@ -161,13 +191,13 @@ services:
     command: ["screwrail", "run", "telemetry"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_TELEMETRY:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_TELEMETRY:-/etc/screwrail/zenoh/telemetry/telemetry.json5}
       TELEMETRY_RECORD: ${TELEMETRY_RECORD:-/out/stack.rrd}
       # a live viewer to stream to as well, e.g. the viewer service's
       # rerun+http://viewer:9876/proxy (docs/telemetry.md); empty: the recording only
       TELEMETRY_VIEWER: ${TELEMETRY_VIEWER:-}
     volumes:
-      - *zenoh-config
+      - zenoh_telemetry:/etc/screwrail/zenoh/telemetry:ro
       - ${SCREWRAIL_OUT:-./out}:/out
 
   summary:
@@ -177,10 +207,10 @@ services:
     command: ["screwrail", "run", "summary"]
     environment:
       <<: *stack-env
-      ZENOH_CONFIG: ${ZENOH_CONFIG_SUMMARY:-}
+      ZENOH_CONFIG: ${ZENOH_CONFIG_SUMMARY:-/etc/screwrail/zenoh/summary/summary.json5}
       SUMMARY_OUT: ${SUMMARY_OUT:-/out}
     volumes:
-      - *zenoh-config
+      - zenoh_summary:/etc/screwrail/zenoh/summary:ro
       - ${SCREWRAIL_OUT:-./out}:/out
 
   viewer:
@@ -197,3 +227,16 @@ services:
     ports:
       - "127.0.0.1:${VIEWER_PORT:-9090}:9090"
       - "127.0.0.1:${VIEWER_GRPC_PORT:-9876}:9876"
+
+# one volume per identity: each service mounts only its own (zenoh_supervisor holds the
+# credentials of `screwrail enable`, the re-enable; no service mounts it)
+volumes:
+  zenoh_router:
+  zenoh_simulator:
+  zenoh_controller:
+  zenoh_reshaper:
+  zenoh_identifier:
+  zenoh_operator_bridge:
+  zenoh_telemetry:
+  zenoh_summary:
+  zenoh_supervisor:

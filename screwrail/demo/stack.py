@@ -76,7 +76,9 @@ class Stack:
             if time.monotonic() > deadline or not self._thread.is_alive():
                 raise StackError(f"router on {self.endpoint} not up after {timeout:.0f} s")
             time.sleep(0.05)
-        self.bus = ZenohBus.connect(self.endpoint)
+        # the demo re-enables as the supervisor: that identity of the run's credentials
+        self.bus = ZenohBus.connect(self.endpoint,
+                                    config_file=self.variables["ZENOH_CONFIG_SUPERVISOR"])
         return self.bus
 
     def stop(self) -> SupervisorReport | None:

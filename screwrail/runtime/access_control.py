@@ -19,8 +19,19 @@ the router likewise (``screwrail run router --zenoh-config router.json5``). Opti
 (server-authenticated or mutual) is added to the same files (`TlsFiles`). docs/security.md
 says how to deploy them.
 
+Per-service layout (``per_service=True``): ``DIR/router/{router.json5, credentials.txt}`` and
+``DIR/<service>/<service>.json5``, one folder per identity, so that each one can be mounted
+into its own container alone. Access control is ON by default in `docker compose up` and
+`screwrail up`: the compose file's one-shot ``zenoh_init`` service runs
+``screwrail acl --init DIR`` into one named volume per identity (`init_deployment`: kept when
+already complete, owned by the service user, folders 0700, files 0600), and `screwrail up`
+generates the same layout per run into a private temporary folder. The one explicit way to
+turn it off is ``SCREWRAIL_ACCESS_CONTROL=off`` (`access_control_enabled`): the files are then
+written without credentials or rules (``{}``) and the stack logs `OFF_WARNING`.
+
 CLI (also ``python -m screwrail.runtime.access_control``):
-``screwrail acl DIR [--robot R] [--services ...] [--tls-ca CA --tls-cert C --tls-key K]``.
+``screwrail acl DIR [--robot R] [--services ...] [--tls-ca CA --tls-cert C --tls-key K]``;
+``screwrail acl --init DIR [--owner UID:GID]`` (the compose init service).
 """
 
 from __future__ import annotations
@@ -41,6 +52,13 @@ log = logging.getLogger(__name__)
 
 ROUTER_USER = "router"
 ALL_KEYS = f"{PREFIX}/**"
+ACCESS_CONTROL_VARIABLE = "SCREWRAIL_ACCESS_CONTROL"
+"""``on`` (the default, also when unset or empty) or ``off``: the one switch."""
+INIT_SERVICE = "zenoh_init"
+"""The compose file's one-shot service that writes the files (`screwrail up` does it itself)."""
+OFF_WARNING = (
+    f"{ACCESS_CONTROL_VARIABLE}=off: Zenoh access control is OFF; the router accepts "
+    "sessions without credentials, and any process that reaches it can publish cmd/torque")
 
 
 @dataclass(frozen=True)
@@ -152,10 +170,30 @@ def _write_private(path: Path, text: str) -> None:
     os.chmod(path, 0o600)
 
 
+def _folder(d: Path, user: str, per_service: bool) -> Path:
+    if not per_service:
+        return d
+    sub = d / user
+    sub.mkdir(mode=0o700, exist_ok=True)
+    os.chmod(sub, 0o700)
+    return sub
+
+
+def deployment_paths(directory: str | Path, services: Iterable[str] = SERVICES,
+                     per_service: bool = False) -> tuple[Path, Path, dict[str, Path]]:
+    """(router file, dictionary, service -> file) of a deployment in `directory`."""
+    d = Path(directory)
+    rdir = d / ROUTER_USER if per_service else d
+    clients = {s: (d / s if per_service else d) / f"{s}.json5" for s in services}
+    return rdir / "router.json5", rdir / "credentials.txt", clients
+
+
 def write_deployment(directory: str | Path, services: Iterable[str] = SERVICES, robot: str = "*",
                      tls: TlsFiles | None = None,
-                     passwords: Mapping[str, str] | None = None) -> Deployment:
-    """Write router.json5, credentials.txt and <service>.json5 (mode 0600) into `directory`.
+                     passwords: Mapping[str, str] | None = None,
+                     per_service: bool = False) -> Deployment:
+    """Write router.json5, credentials.txt and <service>.json5 (mode 0600) into `directory`
+    (with `per_service`, each identity's files in a folder of its own, mode 0700).
 
     Passwords are random (``secrets.token_urlsafe``) unless given; every file holds secrets:
     copy each service's file only to the machine that runs it.
@@ -171,24 +209,118 @@ def write_deployment(directory: str | Path, services: Iterable[str] = SERVICES, 
     for user, p in pw.items():
         if ":" in user or "\n" in user or "\n" in p:
             raise ValueError(f"user {user!r} or its password contains ':' or a newline")
-    dictionary = d / "credentials.txt"
+    router, dictionary, clients = deployment_paths(d, services, per_service)
+    for user in (ROUTER_USER, *services):
+        _folder(d, user, per_service)
     _write_private(dictionary, "".join(f"{s}:{pw[s]}\n" for s in services))
-    router = d / "router.json5"
     cfg = router_config(str(dictionary.resolve()), pw[ROUTER_USER], services, robot, tls)
     _write_private(router, json.dumps(cfg, indent=2) + "\n")
-    clients = {}
     for s in services:
-        path = d / f"{s}.json5"
-        _write_private(path, json.dumps(client_config(s, pw[s], tls), indent=2) + "\n")
-        clients[s] = path
+        _write_private(clients[s], json.dumps(client_config(s, pw[s], tls), indent=2) + "\n")
     return Deployment(d, router, dictionary, clients, pw)
+
+
+def write_open_deployment(directory: str | Path, services: Iterable[str] = SERVICES,
+                          per_service: bool = False) -> Deployment:
+    """The same files without credentials or rules (``{}``): access control off. The stale
+    password dictionary of an earlier deployment is removed."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    services = tuple(services)
+    router, dictionary, clients = deployment_paths(d, services, per_service)
+    for user in (ROUTER_USER, *services):
+        _folder(d, user, per_service)
+    dictionary.unlink(missing_ok=True)
+    for path in (router, *clients.values()):
+        _write_private(path, "{}\n")
+    return Deployment(d, router, dictionary, clients, {})
+
+
+def access_control_enabled(environ: Mapping[str, str] = os.environ) -> bool:
+    """`ACCESS_CONTROL_VARIABLE`: unset, empty or ``on`` -> True; ``off`` -> False; anything
+    else is an error (a typo must not turn it off, nor be taken for on silently)."""
+    value = environ.get(ACCESS_CONTROL_VARIABLE, "").strip().lower()
+    if value in ("", "on"):
+        return True
+    if value == "off":
+        return False
+    raise ValueError(f"{ACCESS_CONTROL_VARIABLE}={environ[ACCESS_CONTROL_VARIABLE]!r}: "
+                     "expected 'on' or 'off'")
+
+
+def _complete(directory: Path, services: tuple[str, ...]) -> Deployment | None:
+    """The per-service deployment already in `directory` when it is whole and consistent
+    (the router's rules on, every service's password in its dictionary), else None."""
+    router, dictionary, clients = deployment_paths(directory, services, per_service=True)
+    try:
+        cfg = json.loads(router.read_text())
+        if not cfg["access_control"]["enabled"]:
+            return None
+        pw = {ROUTER_USER: str(cfg["transport"]["auth"]["usrpwd"]["password"])}
+        table = dict(line.split(":", 1) for line in dictionary.read_text().splitlines() if line)
+        for s in services:
+            usrpwd = json.loads(clients[s].read_text())["transport"]["auth"]["usrpwd"]
+            if usrpwd["user"] != s or table.get(s) != usrpwd["password"]:
+                return None
+            pw[s] = str(usrpwd["password"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return Deployment(directory, router, dictionary, clients, pw)
+
+
+def _chown_tree(directory: Path, owner: tuple[int, int]) -> None:
+    for sub in sorted(p for p in directory.iterdir() if p.is_dir()):
+        os.chown(sub, *owner)
+        for f in sub.iterdir():
+            os.chown(f, *owner)
+
+
+def init_deployment(directory: str | Path, enabled: bool, services: Iterable[str] = SERVICES,
+                    owner: tuple[int, int] | None = None) -> tuple[Deployment, bool]:
+    """The compose init service: a per-service deployment in `directory` (each identity's
+    folder may be a volume of its own). With `enabled`, a complete one already there is kept
+    (a restart does not change passwords under running services), else one is generated;
+    without, open files are written. Folders and files go to `owner` (uid, gid) when given.
+    Returns (the deployment, whether it was written now)."""
+    d = Path(directory)
+    services = tuple(services)
+    kept = _complete(d, services) if enabled else None
+    if kept is not None:
+        dep, written = kept, False
+    elif enabled:
+        dep, written = write_deployment(d, services, per_service=True), True
+    else:
+        dep, written = write_open_deployment(d, services, per_service=True), True
+    if owner is not None:
+        _chown_tree(d, owner)
+    return dep, written
+
+
+def config_variables(dep: Deployment) -> dict[str, str]:
+    """The compose variables ``ZENOH_CONFIG_<SERVICE>`` (and ``_ROUTER``) naming `dep`'s files."""
+    out = {f"ZENOH_CONFIG_{ROUTER_USER.upper()}": str(dep.router)}
+    out |= {f"ZENOH_CONFIG_{s.upper()}": str(p) for s, p in dep.clients.items()}
+    return out
 
 
 # ---- CLI ------------------------------------------------------------------------------
 
 
+def _owner(text: str) -> tuple[int, int]:
+    uid, sep, gid = text.partition(":")
+    try:
+        return int(uid), int(gid if sep else uid)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--owner {text!r}: expected UID:GID") from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("directory", type=Path, help="where to write the config files")
+    parser.add_argument("--init", action="store_true",
+                        help="the compose init service: one folder per identity, a complete "
+                        f"deployment kept, {ACCESS_CONTROL_VARIABLE}=off honoured")
+    parser.add_argument("--owner", type=_owner, default=None, metavar="UID:GID",
+                        help="with --init: owner of the folders and files written")
     parser.add_argument("--robot", default="*", help="restrict the rules to one robot id")
     parser.add_argument("--services", nargs="+", default=list(SERVICES), choices=SERVICES)
     parser.add_argument("--tls-ca", default=None, help="root CA (PEM): enables TLS settings")
@@ -198,6 +330,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.init:
+        try:
+            enabled = access_control_enabled()
+        except ValueError as exc:
+            log.error("%s", exc)
+            return 2
+        dep, written = init_deployment(args.directory, enabled, args.services, args.owner)
+        if not enabled:
+            log.warning("%s", OFF_WARNING)
+        log.info("%s %s deployment in %s (one folder per identity: %s)",
+                 "wrote" if written else "kept", "an access-controlled" if enabled else "an open",
+                 dep.directory, ", ".join((ROUTER_USER, *dep.clients)))
+        return 0
     tls = None
     if args.tls_ca:
         tls = TlsFiles(args.tls_ca, args.tls_cert, args.tls_key, args.mtls)

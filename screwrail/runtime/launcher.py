@@ -9,6 +9,10 @@ pointing every endpoint at loopback on free ports:
     _SEED / SIM_MAX_STEPS / SUMMARY_OUT from the flags; TELEMETRY_RECORD + profile
     "telemetry" with --record. A scenario with an end (the default, door_task) ends the
     stack by itself; the exit code is then the summary service's verdict.
+    ZENOH_CONFIG_<SERVICE> = that service's file of the run's credentials: access control is
+    on by default, as in `docker compose up`; instead of the compose file's init service the
+    launcher writes the same files itself, per run, into a private temporary folder (mode
+    0700, removed at exit); SCREWRAIL_ACCESS_CONTROL=off writes them open, with a warning.
 
 A ``screwrail ...`` command runs as ``<this python> -P -m screwrail.cli ...`` (the entry
 point the console script calls), so a development checkout needs no installed script. Every
@@ -21,15 +25,26 @@ on PYTHONPATH (`import_path_env`).
 from __future__ import annotations
 
 import argparse
+import atexit
 import logging
 import os
+import shutil
 import site
 import socket
 import sys
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 import screwrail
+from screwrail.runtime.access_control import (
+    INIT_SERVICE,
+    OFF_WARNING,
+    access_control_enabled,
+    config_variables,
+    write_deployment,
+    write_open_deployment,
+)
 from screwrail.runtime.compose import COMPOSE_FILE, ServiceSpec, services
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.node import stop_on_signals
@@ -147,7 +162,29 @@ def stack_variables(args: argparse.Namespace) -> dict[str, str]:
         out["SIM_MAX_STEPS"] = str(args.steps)
     if getattr(args, "rt_priority", 0):
         out[RT_PRIORITY_VARIABLE] = str(args.rt_priority)
-    return out
+    return out | run_credentials()
+
+
+CREDENTIALS_VARIABLE = "SCREWRAIL_ZENOH_DIR"
+"""The variable (not read by the compose file) naming the run's credentials folder."""
+
+
+def run_credentials(environ: Mapping[str, str] = os.environ) -> dict[str, str]:
+    """The run's Zenoh files (the compose init service's, per-service layout) in a fresh
+    private temporary folder, removed when this process exits: ZENOH_CONFIG_<SERVICE> for
+    every identity, and `CREDENTIALS_VARIABLE`. SCREWRAIL_ACCESS_CONTROL=off: open files."""
+    try:
+        enabled = access_control_enabled(environ)
+    except ValueError as exc:
+        raise SystemExit(f"screwrail up: {exc}") from None
+    folder = Path(tempfile.mkdtemp(prefix="screwrail-zenoh-"))  # mode 0700
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    if enabled:
+        dep = write_deployment(folder, per_service=True)
+    else:
+        log.warning("%s", OFF_WARNING)
+        dep = write_open_deployment(folder, per_service=True)
+    return {CREDENTIALS_VARIABLE: str(folder), **config_variables(dep)}
 
 
 WAIT_FOR_VARIABLE = "SIM_WAIT_FOR"
@@ -167,7 +204,7 @@ def process_specs(
     imports = import_path_env()
     out = []
     for s in specs:
-        if s.name in skip:
+        if s.name in skip or s.name == INIT_SERVICE:  # its files: `run_credentials`
             continue
         cmd = s.command
         argv = (sys.executable, "-P", "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd
@@ -204,6 +241,9 @@ def run(args: argparse.Namespace) -> int:
     log.info("screwrail up: %s, clock %s, zenoh %s, operator port %s; services: %s",
              args.scenario, args.clock, variables["ZENOH_CONNECT"], variables["OPERATOR_PORT"],
              ", ".join(p.name for p in procs))
+    log.info("this run's Zenoh credentials: %s (removed at the end; e.g. ZENOH_CONFIG=%s "
+             "screwrail enable)", variables[CREDENTIALS_VARIABLE],
+             variables["ZENOH_CONFIG_SUPERVISOR"])
     viewer = start_viewer(args)
     sup = Supervisor(procs, exit_with=("simulator",) if args.steps else ())
     try:

@@ -4,6 +4,10 @@
 Needs a Docker engine and the compose plugin (`make ci-deps` as root sets both up). Without
 one the test is skipped, except under CI=true, where a missing engine is a failure. Traffic
 stays on the compose network; the image build is offline (docker/images.sh).
+
+With the stack's defaults (access control on), probe containers on the compose network show
+that a session without credentials is refused, so it cannot publish cmd/torque, while one
+with the controller's credentials (its generated volume) publishes cmd/torque.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from datetime import datetime
 from pathlib import Path
 
@@ -26,8 +31,49 @@ REPO = Path(__file__).resolve().parents[2]
 PROJECT = "screwrail-containers-test"
 IMAGES_TIMEOUT_S = 600.0  # [s] wall: a rebuild of the source layers; the base and wheels kept
 UP_TIMEOUT_S = 900.0  # [s] wall: the end (14 s simulated) took 10 min at load 14 on 2 cores
-SERVICES = ("router", "simulator", "controller", "reshaper", "identifier",
+SERVICES = ("zenoh_init", "router", "simulator", "controller", "reshaper", "identifier",
             "operator_bridge", "emulated_operator", "telemetry", "summary")
+PROBE_TIMEOUT_S = 240.0  # [s] wall: a probe container's start, imports and bounded wait
+TORQUE_KEY = "screwrail/indy7/cmd/torque"
+# the probes, run in containers of the image on the compose network: a reader (the telemetry
+# identity) counts the torque commands it receives; a publisher sends 600 at 10 Hz (or is
+# refused when it connects), with the credentials in ZENOH_CONFIG or none
+READER = f"""
+import sys, threading, time
+from screwrail.bus import ZenohBus
+got, lock, done = set(), threading.Lock(), threading.Event()
+def on(key, msg):
+    with lock:
+        got.add(msg.seq)
+    if msg.seq >= 1000:
+        done.set()
+with ZenohBus.connect("tcp/router:7447", config_file=sys.argv[1]) as bus:
+    bus.subscribe("{TORQUE_KEY}", on)
+    print("reader: subscribed", flush=True)
+    ok = done.wait(180)
+with lock:
+    anonymous = sorted(q for q in got if q < 1000)
+print("reader: controller", ok, "anonymous", anonymous, flush=True)
+sys.exit(0 if ok and not anonymous else 1)
+"""
+PUBLISHER = f"""
+import os, sys, time
+from schemas import TorqueCommand
+from screwrail.bus import ZenohSettings, ZenohBus
+base = int(sys.argv[1])
+try:
+    bus = ZenohBus(ZenohSettings(connect=("tcp/router:7447",), connect_timeout_s=10.0,
+                                 config_file=os.environ.get("ZENOH_CONFIG") or None))
+except ConnectionError as exc:
+    print("publisher: refused:", exc, flush=True)
+    sys.exit(3)
+with bus:
+    for k in range(600):
+        bus.publish("{TORQUE_KEY}", TorqueCommand(seq=base + k, stamp=0.0, tau=[0.0] * 6,
+                                                  answers_state_seq=0))
+        time.sleep(0.1)
+print("publisher: published", flush=True)
+"""
 # what a stack run logs of the blueprint's 3-D scene (services/telemetry/blueprint.py)
 SCENE_PATHS = (paths.TCP_ACTUAL, paths.TCP_FRAME, paths.OPERATOR_COMMAND, paths.SETPOINT,
                paths.CONSTRAINT_AXIS, paths.CONSTRAINT_PATH, paths.SIM_TCP)
@@ -117,7 +163,52 @@ def test_compose_stack_runs_the_door_task_to_its_end(engine: None, tmp_path: Pat
         bad = {s: v for s, v in state.items() if v[0] != "exited" or v[1] != 0}
         assert not bad, bad
         sim_end = _finished_at(state["simulator"][2])
-        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()}
+        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()
+                if s != "zenoh_init"}  # the one-shot init ended before the router started
         assert max(late.values()) <= 10.0, late
+
+        _check_access_control(env)
     finally:
         _run(_compose("down", "-v", "--remove-orphans"), 120, env)
+
+
+def _probe(name: str, volume: str | None, *argv: str, detach: bool = False,
+           env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """A container of the image on the compose network, with `volume` (an identity's
+    credentials, read-only) mounted where the compose services mount it."""
+    cmd = ["docker", "run", "--name", name, "--network", f"{PROJECT}_default"]
+    if detach:
+        cmd.append("-d")
+    if volume is not None:
+        cmd += ["-v", f"{PROJECT}_zenoh_{volume}:/etc/screwrail/zenoh/{volume}:ro",
+                "-e", f"ZENOH_CONFIG=/etc/screwrail/zenoh/{volume}/{volume}.json5"]
+    cmd += ["screwrail:latest", "python", *argv]
+    return _run(cmd, PROBE_TIMEOUT_S, env)
+
+
+def _check_access_control(env: dict[str, str]) -> None:
+    """With the stack's defaults (its router, its generated credentials): a container on the
+    compose network without credentials is refused, so it cannot publish cmd/torque; one
+    with the controller's credentials publishes cmd/torque (the positive control)."""
+    router = _run(_compose("up", "-d", "--wait", "router"), PROBE_TIMEOUT_S, env)
+    assert router.returncode == 0, router.stdout[-2000:] + router.stderr[-2000:]
+    names = [f"{PROJECT}-probe-{n}" for n in ("reader", "anonymous", "controller")]
+    try:
+        reader = _probe(names[0], "telemetry", "-c", READER,
+                        "/etc/screwrail/zenoh/telemetry/telemetry.json5", detach=True)
+        assert reader.returncode == 0, reader.stderr
+        deadline = time.monotonic() + PROBE_TIMEOUT_S
+        while "reader: subscribed" not in _run(["docker", "logs", names[0]], 30).stdout:
+            assert time.monotonic() < deadline, _run(["docker", "logs", names[0]], 30).stdout
+            time.sleep(0.5)
+        anonymous = _probe(names[1], None, "-c", PUBLISHER, "0")
+        assert anonymous.returncode == 3, anonymous.stdout + anonymous.stderr
+        assert "publisher: refused" in anonymous.stdout
+        controller = _probe(names[2], "controller", "-c", PUBLISHER, "1000", detach=True)
+        assert controller.returncode == 0, controller.stderr
+        waited = _run(["docker", "wait", names[0]], PROBE_TIMEOUT_S)
+        log = _run(["docker", "logs", names[0]], 30).stdout
+        assert waited.stdout.strip() == "0", log
+        assert "reader: controller True anonymous []" in log, log
+    finally:
+        _run(["docker", "rm", "-f", *names], 60)

@@ -1,76 +1,182 @@
-"""docker-compose.yml gives every service that connects to the router its own Zenoh config
-file (access control / TLS, docs/security.md): ZENOH_CONFIG from ZENOH_CONFIG_<SERVICE>,
-and the same read-only config directory mounted at the same path in each of them. Checked
-against the generator (`screwrail.runtime.access_control`) and the nodes' own parsers, so
-the compose file, the generated files and the flags cannot drift apart."""
+"""Access control is on by default in docker-compose.yml and `screwrail up` (docs/security.md):
+the one-shot zenoh_init service writes one identity per service into one named volume per
+identity, each service mounts only its own volume and loads its own file; `screwrail up`
+writes the same files per run into a private temporary folder. Checked against the
+generator (`screwrail.runtime.access_control`) and the nodes' own parsers, so the compose
+file, the generated files and the flags cannot drift apart. The router's enforcement of
+these defaults: test_default_access_control.py."""
 
 from __future__ import annotations
 
+import argparse
 import json
+import logging
+import os
+import stat
 from pathlib import Path
 
 import pytest
 
+from schemas.keys import SERVICES
+from screwrail.runtime import access_control as acl
 from screwrail.runtime import cli as runtime_cli
-from screwrail.runtime.access_control import ROUTER_USER, write_deployment
 from screwrail.runtime.compose import load_compose, services
+from screwrail.runtime.launcher import CREDENTIALS_VARIABLE, add_arguments, build
 
 PROFILES = ("telemetry",)
+MOUNT_ROOT = "/etc/screwrail/zenoh"
 
 
 def _zenoh_clients() -> list[str]:
     """Compose services whose node has --zenoh-config (the router and every Zenoh client)."""
     out = []
-    for name in load_compose()["services"]:
-        parser = runtime_cli.service_parser(name)
+    for name, svc in load_compose()["services"].items():
+        if name == acl.INIT_SERVICE:
+            continue
+        parser = runtime_cli.service_parser(svc["command"][2])
         if any("--zenoh-config" in a.option_strings for a in parser._actions):
             out.append(name)
     return out
 
 
-def test_every_zenoh_service_gets_its_own_config_variable_and_the_same_mount() -> None:
-    doc = load_compose()["services"]
+def _zenoh_volumes(svc: dict[str, object]) -> list[str]:
+    vols = svc.get("volumes") or []
+    assert isinstance(vols, list)
+    return [v for v in vols if isinstance(v, str) and v.startswith("zenoh_")]
+
+
+def test_each_zenoh_service_mounts_only_its_own_identity() -> None:
+    doc = load_compose()
+    svcs = doc["services"]
     clients = _zenoh_clients()
     assert set(clients) >= {"router", "simulator", "controller", "reshaper", "identifier",
-                            "operator_bridge", "telemetry"}, clients
-    mounts = set()
-    for name, svc in doc.items():
+                            "operator_bridge", "telemetry", "summary"}, clients
+    for name, svc in svcs.items():
         env = svc.get("environment", {})
+        if name == acl.INIT_SERVICE:
+            continue
         if name in clients:
-            assert env.get("ZENOH_CONFIG") == f"${{ZENOH_CONFIG_{name.upper()}:-}}", (name, env)
-            vols = [v for v in svc.get("volumes", []) if "ZENOH_CONFIG_DIR" in v]
-            assert len(vols) == 1 and vols[0].endswith(":ro"), (name, svc.get("volumes"))
-            mounts.add(vols[0])
+            own = f"{MOUNT_ROOT}/{name}"
+            assert env.get("ZENOH_CONFIG") == (
+                f"${{ZENOH_CONFIG_{name.upper()}:-{own}/{name}.json5}}"), (name, env)
+            assert _zenoh_volumes(svc) == [f"zenoh_{name}:{own}:ro"], (name, svc.get("volumes"))
         else:  # not a Zenoh session: no config, no credentials mounted
             assert "ZENOH_CONFIG" not in env, name
-            assert not any("ZENOH_CONFIG_DIR" in v for v in svc.get("volumes", [])), name
-    assert len(mounts) == 1, mounts  # one directory, the same path in every container
-    # unset (`screwrail up`, a plain `docker compose up`): no config anywhere
-    specs = {s.name: s for s in services({}, PROFILES)}
-    assert all(specs[n].environment["ZENOH_CONFIG"] == "" for n in clients)
+            assert not _zenoh_volumes(svc), name
+    # the init service writes every identity (the supervisor's too), each into its volume
+    init = svcs[acl.INIT_SERVICE]
+    users = (acl.ROUTER_USER, *SERVICES)
+    assert _zenoh_volumes(init) == [f"zenoh_{u}:{MOUNT_ROOT}/{u}" for u in users]
+    assert set(doc["volumes"]) == {f"zenoh_{u}" for u in users}
+    assert init["command"][:4] == ["screwrail", "acl", "--init", MOUNT_ROOT]
+    assert init["restart"] == "no"
+    assert init["environment"] == {
+        acl.ACCESS_CONTROL_VARIABLE: f"${{{acl.ACCESS_CONTROL_VARIABLE}:-on}}"}
+    # the router starts only once the files are there; every other service after the router
+    assert svcs["router"]["depends_on"] == {
+        acl.INIT_SERVICE: {"condition": "service_completed_successfully"}}
 
 
-def test_generated_files_reach_each_node_as_its_own_identity(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+def _private(path: Path, mode: int) -> bool:
+    return stat.S_IMODE(path.stat().st_mode) == mode
+
+
+def test_the_init_service_writes_private_files_once_and_honours_the_switch(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """With the generator's directory and one variable per service, every service's
-    ZENOH_CONFIG names the file of its own user (the router: the access-control file), and
-    its parser takes it as --zenoh-config."""
-    clients = _zenoh_clients()
-    dep = write_deployment(tmp_path / "zenoh")
-    files = {n: str(dep.router if n == "router" else dep.clients[n]) for n in clients}
-    variables = {"ZENOH_CONFIG_DIR": str(dep.directory)}
-    variables |= {f"ZENOH_CONFIG_{n.upper()}": f for n, f in files.items()}
-    specs = {s.name: s for s in services(variables, PROFILES)}
-    for name in clients:
-        path = specs[name].environment["ZENOH_CONFIG"]
-        assert path == files[name]
-        assert Path(path).parent == dep.directory  # inside the one mounted directory
-        cfg = json.loads(Path(path).read_text())
+    """`screwrail acl --init DIR --owner UID:GID` (the compose init service's command): one
+    folder per identity (0700) with its file (0600), kept on the next start, rewritten when
+    damaged; SCREWRAIL_ACCESS_CONTROL=off writes open files and warns; a typo is an error."""
+    d = tmp_path / "zenoh"
+    owner = f"{os.getuid()}:{os.getgid()}"
+    monkeypatch.delenv(acl.ACCESS_CONTROL_VARIABLE, raising=False)
+    assert acl.main(["--init", str(d), "--owner", owner]) == 0
+    router, dictionary, clients = acl.deployment_paths(d, SERVICES, per_service=True)
+    for user in (acl.ROUTER_USER, *SERVICES):
+        assert _private(d / user, 0o700), user
+        assert sorted(p.name for p in (d / user).iterdir()) == (
+            ["credentials.txt", "router.json5"] if user == acl.ROUTER_USER
+            else [f"{user}.json5"]), user
+    for path in (router, dictionary, *clients.values()):
+        assert _private(path, 0o600), path
+        assert (path.stat().st_uid, path.stat().st_gid) == (os.getuid(), os.getgid())
+    cfg = json.loads(router.read_text())
+    assert cfg["access_control"]["enabled"] is True
+    assert cfg["transport"]["auth"]["usrpwd"]["dictionary_file"] == str(dictionary.resolve())
+    first = clients["controller"].read_text()
+    assert json.loads(first)["transport"]["auth"]["usrpwd"]["user"] == "controller"
+
+    # the next start keeps the files (running services keep their passwords)
+    assert acl.main(["--init", str(d)]) == 0
+    assert clients["controller"].read_text() == first
+    # a damaged deployment is written anew, whole
+    clients["reshaper"].write_text("{}")
+    assert acl.main(["--init", str(d)]) == 0
+    assert clients["controller"].read_text() != first
+    assert acl._complete(d, SERVICES) is not None
+
+    # off: open files, the stale dictionary gone, a warning
+    monkeypatch.setenv(acl.ACCESS_CONTROL_VARIABLE, "off")
+    with caplog.at_level(logging.WARNING, logger=acl.__name__):
+        assert acl.main(["--init", str(d)]) == 0
+    assert acl.OFF_WARNING in caplog.text
+    assert json.loads(router.read_text()) == {} and not dictionary.exists()
+    assert all(json.loads(p.read_text()) == {} for p in clients.values())
+    # on again: a new access-controlled deployment
+    monkeypatch.setenv(acl.ACCESS_CONTROL_VARIABLE, "on")
+    assert acl.main(["--init", str(d)]) == 0
+    assert json.loads(router.read_text())["access_control"]["enabled"] is True
+    monkeypatch.setenv(acl.ACCESS_CONTROL_VARIABLE, "of")
+    assert acl.main(["--init", str(d)]) == 2
+
+
+def _up_args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def test_screwrail_up_gives_each_process_its_own_identity_from_a_private_folder(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv(acl.ACCESS_CONTROL_VARIABLE, raising=False)
+    procs, variables = build(_up_args("--record", "x.rrd"))
+    folder = Path(variables[CREDENTIALS_VARIABLE])
+    assert _private(folder, 0o700)
+    assert acl.INIT_SERVICE not in {p.name for p in procs}  # the launcher wrote its files
+    clients = set(_zenoh_clients())
+    for p in procs:
+        if p.name not in clients:
+            assert "ZENOH_CONFIG" not in p.env, p.name
+            continue
+        path = Path(p.env["ZENOH_CONFIG"])
+        assert path.parent == folder / p.name and _private(path, 0o600), (p.name, path)
+        cfg = json.loads(path.read_text())
         usrpwd = cfg["transport"]["auth"]["usrpwd"]
-        assert usrpwd["user"] == (ROUTER_USER if name == "router" else name)
-        if name == "router":
+        assert usrpwd["user"] == (acl.ROUTER_USER if p.name == "router" else p.name)
+        if p.name == "router":
             assert cfg["access_control"]["enabled"] is True
-        monkeypatch.setenv("ZENOH_CONFIG", path)
-        args = runtime_cli.service_parser(name).parse_args([])
-        assert args.zenoh_config == path, name
+        monkeypatch.setenv("ZENOH_CONFIG", str(path))
+        command = next(s.command for s in services(variables, PROFILES) if s.name == p.name)
+        args = runtime_cli.service_parser(command[2]).parse_args([])
+        assert args.zenoh_config == str(path), p.name
+    # a second run has its own folder and passwords
+    _, again = build(_up_args())
+    assert again[CREDENTIALS_VARIABLE] != str(folder)
+    assert (Path(again["ZENOH_CONFIG_CONTROLLER"]).read_text()
+            != Path(variables["ZENOH_CONFIG_CONTROLLER"]).read_text())
+
+
+def test_screwrail_up_turned_off_writes_open_files_and_warns(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setenv(acl.ACCESS_CONTROL_VARIABLE, "off")
+    with caplog.at_level(logging.WARNING):
+        procs, _ = build(_up_args())
+    assert acl.OFF_WARNING in caplog.text
+    configs = [p.env["ZENOH_CONFIG"] for p in procs if "ZENOH_CONFIG" in p.env]
+    assert len(configs) >= 7
+    assert all(json.loads(Path(c).read_text()) == {} for c in configs)
+    monkeypatch.setenv(acl.ACCESS_CONTROL_VARIABLE, "maybe")
+    with pytest.raises(SystemExit, match="expected 'on' or 'off'"):
+        build(_up_args())
