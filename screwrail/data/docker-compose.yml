@@ -15,11 +15,14 @@
 # topology as local processes, pointing the ${...} endpoints at loopback (docs/runtime.md).
 # Only the operator bridge's TCP port is published, and only on the host's loopback.
 #
-# Access control is ON by default (docs/security.md): the one-shot zenoh_init service writes
-# one identity per service (user, random password; the router's rules from the key table)
-# into one named volume per identity on first start (kept afterwards; owned by the service
-# user, folders 0700, files 0600), and each service mounts only its own volume, read-only.
-# The router refuses a session without credentials; only the controller may publish
+# Access control is ON by default (docs/security.md): the router's container first runs the
+# one-shot init step `screwrail acl --init`, which writes one identity per service (user,
+# random password; the router's rules from the key table) into one named volume per identity
+# on first start (kept afterwards; owned by the service user, folders 0700, files 0600), then
+# runs the router as the service user; each other service mounts only its own volume,
+# read-only, and starts once the router is healthy. (Not a container of its own: a container
+# that exits would end `docker compose up --exit-code-from summary` at once.) The router
+# refuses a session without credentials; only the controller may publish
 # cmd/torque. `screwrail up` generates the same files per run into a private temporary
 # folder. To turn it off (one explicit variable; the stack then logs a warning):
 #   SCREWRAIL_ACCESS_CONTROL=off docker compose up
@@ -46,6 +49,14 @@ x-out-writer: &out-writer
   entrypoint: ["sh", "-c", "chmod a+rwx /out && exec setpriv --reuid=1000 --regid=1000
     --init-groups \"$$@\"", "out-writer"]
 
+# the router's container: as root, the init step writes the identities into their volumes
+# (`screwrail acl --init`, kept once written), then the router runs as uid 1000; `screwrail
+# up` runs only the command (it writes the same files itself, per run)
+x-zenoh-init: &zenoh-init
+  user: "0:0"
+  entrypoint: ["sh", "-c", "screwrail acl --init /etc/screwrail/zenoh --owner 1000:1000 &&
+    exec setpriv --reuid=1000 --regid=1000 --init-groups \"$$@\"", "zenoh-init"]
+
 x-service: &service
   image: screwrail:latest
   init: true  # signals reach the service (not PID 1), so a stop takes no grace period
@@ -53,28 +64,8 @@ x-service: &service
   depends_on: *healthy-router
 
 services:
-  zenoh_init:
-    image: screwrail:latest
-    init: true
-    restart: "no"
-    # root only to hand the fresh volumes to the service user (uid 1000); the same paths as
-    # in each service's container (the router's file names its dictionary by absolute path)
-    user: "0:0"
-    command: ["screwrail", "acl", "--init", "/etc/screwrail/zenoh", "--owner", "1000:1000"]
-    environment:
-      SCREWRAIL_ACCESS_CONTROL: ${SCREWRAIL_ACCESS_CONTROL:-on}
-    volumes:
-      - zenoh_router:/etc/screwrail/zenoh/router
-      - zenoh_simulator:/etc/screwrail/zenoh/simulator
-      - zenoh_controller:/etc/screwrail/zenoh/controller
-      - zenoh_reshaper:/etc/screwrail/zenoh/reshaper
-      - zenoh_identifier:/etc/screwrail/zenoh/identifier
-      - zenoh_operator_bridge:/etc/screwrail/zenoh/operator_bridge
-      - zenoh_telemetry:/etc/screwrail/zenoh/telemetry
-      - zenoh_summary:/etc/screwrail/zenoh/summary
-      - zenoh_supervisor:/etc/screwrail/zenoh/supervisor
-
   router:
+    <<: *zenoh-init
     build:
       context: .
       args:
@@ -82,9 +73,6 @@ services:
     image: screwrail:latest
     init: true
     restart: on-failure
-    depends_on:
-      zenoh_init:
-        condition: service_completed_successfully
     command: ["screwrail", "run", "router"]
     healthcheck:  # listening on 7447 (0x1D17); no connection made
       test: ["CMD", "grep", "-q", ":1D17 00000000:0000 0A", "/proc/net/tcp"]
@@ -96,12 +84,22 @@ services:
       # `screwrail up` sets loopback. Not published to the host.
       ZENOH_LISTEN: ${ZENOH_LISTEN:-tcp/0.0.0.0:7447}
       ZENOH_CONFIG: ${ZENOH_CONFIG_ROUTER:-/etc/screwrail/zenoh/router/router.json5}
+      # on (default) or off: the one switch (off: open files, and the init step warns)
+      SCREWRAIL_ACCESS_CONTROL: ${SCREWRAIL_ACCESS_CONTROL:-on}
       # the motion path (router, simulator, controller) at SCHED_FIFO when set
       # (`screwrail up --rt-priority N`; in Docker also needs the SYS_NICE capability below)
       SCREWRAIL_RT_PRIORITY: ${SCREWRAIL_RT_PRIORITY:-}
     cap_add: [SYS_NICE]
-    volumes:
-      - zenoh_router:/etc/screwrail/zenoh/router:ro
+    volumes:  # every identity: the init step writes them (the router's dictionary has all)
+      - zenoh_router:/etc/screwrail/zenoh/router
+      - zenoh_simulator:/etc/screwrail/zenoh/simulator
+      - zenoh_controller:/etc/screwrail/zenoh/controller
+      - zenoh_reshaper:/etc/screwrail/zenoh/reshaper
+      - zenoh_identifier:/etc/screwrail/zenoh/identifier
+      - zenoh_operator_bridge:/etc/screwrail/zenoh/operator_bridge
+      - zenoh_telemetry:/etc/screwrail/zenoh/telemetry
+      - zenoh_summary:/etc/screwrail/zenoh/summary
+      - zenoh_supervisor:/etc/screwrail/zenoh/supervisor
 
   simulator:
     <<: *service
@@ -228,8 +226,8 @@ services:
       - "127.0.0.1:${VIEWER_PORT:-9090}:9090"
       - "127.0.0.1:${VIEWER_GRPC_PORT:-9876}:9876"
 
-# one volume per identity: each service mounts only its own (zenoh_supervisor holds the
-# credentials of `screwrail enable`, the re-enable; no service mounts it)
+# one volume per identity: each service mounts only its own, the router all of them (its init
+# step writes them); zenoh_supervisor holds the credentials of `screwrail enable`
 volumes:
   zenoh_router:
   zenoh_simulator:

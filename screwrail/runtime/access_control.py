@@ -22,7 +22,7 @@ says how to deploy them.
 Per-service layout (``per_service=True``): ``DIR/router/{router.json5, credentials.txt}`` and
 ``DIR/<service>/<service>.json5``, one folder per identity, so that each one can be mounted
 into its own container alone. Access control is ON by default in `docker compose up` and
-`screwrail up`: the compose file's one-shot ``zenoh_init`` service runs
+`screwrail up`: the compose router container's one-shot init step runs
 ``screwrail acl --init DIR`` into one named volume per identity (`init_deployment`: kept when
 already complete, owned by the service user, folders 0700, files 0600), and `screwrail up`
 generates the same layout per run into a private temporary folder. The one explicit way to
@@ -31,7 +31,7 @@ written without credentials or rules (``{}``) and the stack logs `OFF_WARNING`.
 
 CLI (also ``python -m screwrail.runtime.access_control``):
 ``screwrail acl DIR [--robot R] [--services ...] [--tls-ca CA --tls-cert C --tls-key K]``;
-``screwrail acl --init DIR [--owner UID:GID]`` (the compose init service).
+``screwrail acl --init DIR [--owner UID:GID]`` (the compose init step).
 """
 
 from __future__ import annotations
@@ -54,8 +54,6 @@ ROUTER_USER = "router"
 ALL_KEYS = f"{PREFIX}/**"
 ACCESS_CONTROL_VARIABLE = "SCREWRAIL_ACCESS_CONTROL"
 """``on`` (the default, also when unset or empty) or ``off``: the one switch."""
-INIT_SERVICE = "zenoh_init"
-"""The compose file's one-shot service that writes the files (`screwrail up` does it itself)."""
 OFF_WARNING = (
     f"{ACCESS_CONTROL_VARIABLE}=off: Zenoh access control is OFF; the router accepts "
     "sessions without credentials, and any process that reaches it can publish cmd/torque")
@@ -277,7 +275,7 @@ def _chown_tree(directory: Path, owner: tuple[int, int]) -> None:
 
 def init_deployment(directory: str | Path, enabled: bool, services: Iterable[str] = SERVICES,
                     owner: tuple[int, int] | None = None) -> tuple[Deployment, bool]:
-    """The compose init service: a per-service deployment in `directory` (each identity's
+    """The compose init step: a per-service deployment in `directory` (each identity's
     folder may be a volume of its own). With `enabled`, a complete one already there is kept
     (a restart does not change passwords under running services), else one is generated;
     without, open files are written. Folders and files go to `owner` (uid, gid) when given.
@@ -317,7 +315,7 @@ def _owner(text: str) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("directory", type=Path, help="where to write the config files")
     parser.add_argument("--init", action="store_true",
-                        help="the compose init service: one folder per identity, a complete "
+                        help="the compose init step: one folder per identity, a complete "
                         f"deployment kept, {ACCESS_CONTROL_VARIABLE}=off honoured")
     parser.add_argument("--owner", type=_owner, default=None, metavar="UID:GID",
                         help="with --init: owner of the folders and files written")
@@ -359,10 +357,16 @@ def register(subparsers: Any) -> None:
     p.set_defaults(handler=run)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m screwrail.runtime.access_control DIR ...``: the same as `screwrail acl`."""
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of `screwrail acl` / ``python -m screwrail.runtime.access_control``."""
     parser = argparse.ArgumentParser(prog="screwrail acl", description=__doc__.split("\n")[0])
     add_arguments(parser)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m screwrail.runtime.access_control DIR ...``: the same as `screwrail acl`."""
+    parser = build_parser()
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     return run(parser.parse_args(argv))
 

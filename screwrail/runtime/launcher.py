@@ -10,8 +10,8 @@ pointing every endpoint at loopback on free ports:
     "telemetry" with --record. A scenario with an end (the default, door_task) ends the
     stack by itself; the exit code is then the summary service's verdict.
     ZENOH_CONFIG_<SERVICE> = that service's file of the run's credentials: access control is
-    on by default, as in `docker compose up`; instead of the compose file's init service the
-    launcher writes the same files itself, per run, into a private temporary folder (mode
+    on by default, as in `docker compose up`; instead of the router container's init step
+    the launcher writes the same files itself, per run, into a private temporary folder (mode
     0700, removed at exit); SCREWRAIL_ACCESS_CONTROL=off writes them open, with a warning.
 
 A ``screwrail ...`` command runs as ``<this python> -P -m screwrail.cli ...`` (the entry
@@ -38,7 +38,6 @@ from pathlib import Path
 
 import screwrail
 from screwrail.runtime.access_control import (
-    INIT_SERVICE,
     OFF_WARNING,
     access_control_enabled,
     config_variables,
@@ -170,7 +169,7 @@ CREDENTIALS_VARIABLE = "SCREWRAIL_ZENOH_DIR"
 
 
 def run_credentials(environ: Mapping[str, str] = os.environ) -> dict[str, str]:
-    """The run's Zenoh files (the compose init service's, per-service layout) in a fresh
+    """The run's Zenoh files (those of the compose init step, per-service layout) in a fresh
     private temporary folder, removed when this process exits: ZENOH_CONFIG_<SERVICE> for
     every identity, and `CREDENTIALS_VARIABLE`. SCREWRAIL_ACCESS_CONTROL=off: open files."""
     try:
@@ -204,7 +203,7 @@ def process_specs(
     imports = import_path_env()
     out = []
     for s in specs:
-        if s.name in skip or s.name == INIT_SERVICE:  # its files: `run_credentials`
+        if s.name in skip:
             continue
         cmd = s.command
         argv = (sys.executable, "-P", "-m", module, *cmd[1:]) if cmd[0] == "screwrail" else cmd

@@ -1,7 +1,7 @@
 """Access control is on by default in docker-compose.yml and `screwrail up` (docs/security.md):
-the one-shot zenoh_init service writes one identity per service into one named volume per
-identity, each service mounts only its own volume and loads its own file; `screwrail up`
-writes the same files per run into a private temporary folder. Checked against the
+the router container's one-shot init step writes one identity per service into one named
+volume per identity, each other service mounts only its own volume and loads its own file;
+`screwrail up` writes the same files per run into a private temporary folder. Checked against the
 generator (`screwrail.runtime.access_control`) and the nodes' own parsers, so the compose
 file, the generated files and the flags cannot drift apart. The router's enforcement of
 these defaults: test_default_access_control.py."""
@@ -31,8 +31,6 @@ def _zenoh_clients() -> list[str]:
     """Compose services whose node has --zenoh-config (the router and every Zenoh client)."""
     out = []
     for name, svc in load_compose()["services"].items():
-        if name == acl.INIT_SERVICE:
-            continue
         parser = runtime_cli.service_parser(svc["command"][2])
         if any("--zenoh-config" in a.option_strings for a in parser._actions):
             out.append(name)
@@ -51,30 +49,34 @@ def test_each_zenoh_service_mounts_only_its_own_identity() -> None:
     clients = _zenoh_clients()
     assert set(clients) >= {"router", "simulator", "controller", "reshaper", "identifier",
                             "operator_bridge", "telemetry", "summary"}, clients
+    users = (acl.ROUTER_USER, *SERVICES)
     for name, svc in svcs.items():
         env = svc.get("environment", {})
-        if name == acl.INIT_SERVICE:
-            continue
+        own = f"{MOUNT_ROOT}/{name}"
         if name in clients:
-            own = f"{MOUNT_ROOT}/{name}"
             assert env.get("ZENOH_CONFIG") == (
                 f"${{ZENOH_CONFIG_{name.upper()}:-{own}/{name}.json5}}"), (name, env)
+        if name == "router":  # its init step writes every identity (the supervisor's too)
+            assert _zenoh_volumes(svc) == [f"zenoh_{u}:{MOUNT_ROOT}/{u}" for u in users]
+        elif name in clients:
             assert _zenoh_volumes(svc) == [f"zenoh_{name}:{own}:ro"], (name, svc.get("volumes"))
+            # it starts once the router is healthy, so after the init step
+            assert svc["depends_on"] == {"router": {"condition": "service_healthy"}}, name
         else:  # not a Zenoh session: no config, no credentials mounted
             assert "ZENOH_CONFIG" not in env, name
             assert not _zenoh_volumes(svc), name
-    # the init service writes every identity (the supervisor's too), each into its volume
-    init = svcs[acl.INIT_SERVICE]
-    users = (acl.ROUTER_USER, *SERVICES)
-    assert _zenoh_volumes(init) == [f"zenoh_{u}:{MOUNT_ROOT}/{u}" for u in users]
     assert set(doc["volumes"]) == {f"zenoh_{u}" for u in users}
-    assert init["command"][:4] == ["screwrail", "acl", "--init", MOUNT_ROOT]
-    assert init["restart"] == "no"
-    assert init["environment"] == {
-        acl.ACCESS_CONTROL_VARIABLE: f"${{{acl.ACCESS_CONTROL_VARIABLE}:-on}}"}
-    # the router starts only once the files are there; every other service after the router
-    assert svcs["router"]["depends_on"] == {
-        acl.INIT_SERVICE: {"condition": "service_completed_successfully"}}
+    # the init step, then the router as the service user; the switch reaches the init step
+    router = svcs["router"]
+    assert router["user"] == "0:0"
+    assert router["entrypoint"][:2] == ["sh", "-c"]
+    step = router["entrypoint"][2]
+    assert step.startswith(f"screwrail acl --init {MOUNT_ROOT} --owner 1000:1000 && exec "
+                           "setpriv --reuid=1000 --regid=1000"), step
+    assert router["environment"][acl.ACCESS_CONTROL_VARIABLE] == (
+        f"${{{acl.ACCESS_CONTROL_VARIABLE}:-on}}")
+    args = acl.build_parser().parse_args(step.split(" && ")[0].split()[2:])
+    assert args.init and args.owner == (1000, 1000) and str(args.directory) == MOUNT_ROOT
 
 
 def _private(path: Path, mode: int) -> bool:
@@ -84,7 +86,7 @@ def _private(path: Path, mode: int) -> bool:
 def test_the_init_service_writes_private_files_once_and_honours_the_switch(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """`screwrail acl --init DIR --owner UID:GID` (the compose init service's command): one
+    """`screwrail acl --init DIR --owner UID:GID` (the compose init step): one
     folder per identity (0700) with its file (0600), kept on the next start, rewritten when
     damaged; SCREWRAIL_ACCESS_CONTROL=off writes open files and warns; a typo is an error."""
     d = tmp_path / "zenoh"
@@ -143,7 +145,6 @@ def test_screwrail_up_gives_each_process_its_own_identity_from_a_private_folder(
     procs, variables = build(_up_args("--record", "x.rrd"))
     folder = Path(variables[CREDENTIALS_VARIABLE])
     assert _private(folder, 0o700)
-    assert acl.INIT_SERVICE not in {p.name for p in procs}  # the launcher wrote its files
     clients = set(_zenoh_clients())
     for p in procs:
         if p.name not in clients:

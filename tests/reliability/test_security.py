@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -209,14 +210,24 @@ def _non_loopback_sockets(pids: list[int]) -> list[str]:
 def test_every_listener_of_screwrail_up_binds_loopback(procs: Processes, tmp_path: Path) -> None:
     """`screwrail up` (the whole stack from docker-compose.yml): every listening TCP socket
     and every bound UDP socket of every process is on a loopback address, and the router's
-    and the bridge's listeners exist."""
+    and the bridge's listeners exist. Its router refuses a session without credentials; the
+    observer logs in with the run's supervisor identity (the path the launcher logs)."""
     zport, oport = free_port(), free_port()
     procs.spawn("up", ["up", "--port", str(zport), "--operator-port", str(oport),
                        "--duration", "300"])
     ep = f"tcp/127.0.0.1:{zport}"
     wait_port(zport, proc=procs.proc("up"), timeout=60)
+    # access control is on by default: the run's credentials, as the launcher tells them
+    deadline = time.monotonic() + START_TIMEOUT
+    said = r"ZENOH_CONFIG=(\S+) screwrail enable"
+    while (found := re.search(said, procs.log("up", 10**6))) is None:
+        assert time.monotonic() < deadline, procs.log("up")
+        time.sleep(0.2)
+    supervisor = found.group(1)
+    with pytest.raises(ConnectionError):  # no credentials: refused
+        ZenohBus(ZenohSettings(connect=(ep,), connect_timeout_s=2.0))
     obs = Observer()
-    with client_bus(ep) as bus:
+    with client_bus(ep, supervisor) as bus:
         observe(bus, obs)
         obs.wait(lambda: obs.step() >= 100 and obs.operator_commands > 0, START_TIMEOUT,
                  "the stack running", procs.logs)

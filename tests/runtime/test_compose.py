@@ -15,9 +15,7 @@ import jsonschema
 import pytest
 import yaml
 
-from screwrail import cli
 from screwrail.runtime import cli as runtime_cli
-from screwrail.runtime.access_control import INIT_SERVICE
 from screwrail.runtime.compose import COMPOSE_FILE, REPO_ROOT, interpolate, load_compose, services
 from screwrail.runtime.launcher import add_arguments, build
 from services.identifier.node import parse_stiffness
@@ -65,10 +63,6 @@ def test_every_command_resolves_to_a_real_entry_point() -> None:
     doc = load_compose()
     for name, svc in doc["services"].items():
         cmd = svc["command"]
-        if name == INIT_SERVICE:  # a one-shot `screwrail acl --init` before the router
-            args = cli.build_parser().parse_args(cmd[1:])
-            assert cmd[:3] == ["screwrail", "acl", "--init"] and args.init, cmd
-            continue
         assert cmd[:2] == ["screwrail", "run"], f"{name}: {cmd}"
         assert cmd[2] == name, f"service {name} runs {cmd[2]}: names must match"
         module = importlib.import_module(runtime_cli.SERVICE_MODULES[cmd[2]])
@@ -82,8 +76,7 @@ def test_compose_services_equal_the_launchers() -> None:
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     # the viewer service is the containers' way to watch; `up --viewer` starts its own
-    # the init service's files: `screwrail up` writes them itself (per run)
-    compose_names = set(load_compose()["services"]) - {"viewer", INIT_SERVICE}
+    compose_names = set(load_compose()["services"]) - {"viewer"}
     with_rec, _ = build(parser.parse_args(["--record", "x.rrd"]))
     without, variables = build(parser.parse_args([]))
     watched, watched_vars = build(parser.parse_args(["--viewer", "web", "--viewer-port", "9191"]))
