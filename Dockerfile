@@ -41,6 +41,7 @@ COPY se3 ./se3
 COPY schemas ./schemas
 COPY robots ./robots
 COPY services ./services
+COPY drivers ./drivers
 COPY experiments ./experiments
 RUN pip wheel --no-index --find-links /wheels --no-deps --wheel-dir /dist .
 

@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 SERVICE_MODULES: dict[str, str] = {
     "router": "screwrail.runtime.router",
     "simulator": "services.simulator.node",
+    "mujoco_driver": "drivers.mujoco_torque.node",
     "controller": "services.controller.node",
     "reshaper": "services.reshaper.node",
     "identifier": "services.identifier.node",

@@ -31,7 +31,7 @@ REPO = Path(__file__).resolve().parents[2]
 PROJECT = "screwrail-containers-test"
 IMAGES_TIMEOUT_S = 600.0  # [s] wall: a rebuild of the source layers; the base and wheels kept
 UP_TIMEOUT_S = 900.0  # [s] wall: the end (14 s simulated) took 10 min at load 14 on 2 cores
-SERVICES = ("zenoh_init", "router", "simulator", "controller", "reshaper", "identifier",
+SERVICES = ("router", "simulator", "controller", "reshaper", "identifier",
             "operator_bridge", "emulated_operator", "telemetry", "summary")
 PROBE_TIMEOUT_S = 240.0  # [s] wall: a probe container's start, imports and bounded wait
 TORQUE_KEY = "screwrail/indy7/cmd/torque"
@@ -163,8 +163,7 @@ def test_compose_stack_runs_the_door_task_to_its_end(engine: None, tmp_path: Pat
         bad = {s: v for s, v in state.items() if v[0] != "exited" or v[1] != 0}
         assert not bad, bad
         sim_end = _finished_at(state["simulator"][2])
-        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()
-                if s != "zenoh_init"}  # the one-shot init ended before the router started
+        late = {s: (_finished_at(v[2]) - sim_end).total_seconds() for s, v in state.items()}
         assert max(late.values()) <= 10.0, late
 
         _check_access_control(env)
@@ -212,3 +211,71 @@ def _check_access_control(env: dict[str, str]) -> None:
         assert "reader: controller True anonymous []" in log, log
     finally:
         _run(["docker", "rm", "-f", *names], 60)
+
+
+DRIVER_PROJECT = "screwrail-containers-driver"
+# a probe with the supervisor's identity: re-enables (as `screwrail enable` does) until a
+# state the driver reports "ok" applied a torque command it saw from the controller
+DRIVER_PROBE = """
+import sys, threading, time
+from screwrail.bus import ZenohBus
+from screwrail.runtime.enable import request_enable
+lock, sent, seen = threading.Lock(), [], {}
+def on(key, msg):
+    with lock:
+        if msg.type == "torque_command":
+            sent.append(tuple(msg.tau))
+        elif msg.type == "joint_state" and msg.status == "ok":
+            tau = tuple(msg.tau_measured)
+            if any(max(abs(a - b) for a, b in zip(tau, s)) < 1e-9 for s in sent[-200:]):
+                seen["applied"] = msg.seq
+        elif msg.type == "node_stats" and msg.service == "simulator":
+            seen["counters"] = dict(msg.counters)
+with ZenohBus.connect("tcp/router:7447", config_file=sys.argv[1]) as bus:
+    bus.subscribe("screwrail/indy7/**", on)
+    deadline = time.monotonic() + 180
+    k = 0
+    while time.monotonic() < deadline:
+        with lock:
+            if "applied" in seen and "counters" in seen:
+                break
+        request_enable(bus, "indy7", "N1", k, requested_by="re_enable")
+        k += 1
+        time.sleep(1.0)
+with lock:
+    print("driver probe:", seen, flush=True)
+    # commands_received: a counter of the stand-alone driver's (the simulator has none)
+    ok = "applied" in seen and seen.get("counters", {}).get("commands_received", 0) > 0
+sys.exit(0 if ok else 1)
+"""
+
+
+def test_driver_override_runs_the_stack_on_the_stand_alone_driver(engine: None) -> None:
+    """docker-compose.driver.yml: the `simulator` service runs the stand-alone MuJoCo torque
+    driver (drivers/mujoco_torque), the controller stays its own service; the controller's
+    torque commands reach the driver over the network path and are applied."""
+    files = ["-f", "docker-compose.yml", "-f", "docker-compose.driver.yml"]
+    compose = ["docker", "compose", "-p", DRIVER_PROJECT, *files]
+    cfg = _run([*compose, "config", "--format", "json"], 60)
+    assert cfg.returncode == 0, cfg.stderr
+    svcs = json.loads(cfg.stdout)["services"]
+    assert svcs["simulator"]["command"] == ["screwrail", "run", "mujoco_driver"]
+    assert "controller" in svcs and svcs["controller"]["command"][2] == "controller"
+    built = _run(["make", "images"], IMAGES_TIMEOUT_S)
+    assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
+    _run([*compose, "down", "-v", "--remove-orphans"], 120)
+    name = f"{DRIVER_PROJECT}-probe"
+    try:
+        up = _run([*compose, "up", "-d", "--wait", "router", "simulator", "controller"],
+                  PROBE_TIMEOUT_S)
+        assert up.returncode == 0, up.stdout[-3000:] + up.stderr[-3000:]
+        probe = _run(["docker", "run", "--name", name, "--network", f"{DRIVER_PROJECT}_default",
+                      "-v", f"{DRIVER_PROJECT}_zenoh_supervisor:/etc/screwrail/zenoh/supervisor:ro",
+                      "screwrail:latest", "python", "-c", DRIVER_PROBE,
+                      "/etc/screwrail/zenoh/supervisor/supervisor.json5"], PROBE_TIMEOUT_S)
+        logs = _run([*compose, "logs", "simulator"], 60).stdout
+        assert probe.returncode == 0, probe.stdout + probe.stderr + logs[-3000:]
+        assert "MuJoCo Indy7" in logs, logs[-3000:]  # the stand-alone driver, not the simulator
+    finally:
+        _run(["docker", "rm", "-f", name], 60)
+        _run([*compose, "down", "-v", "--remove-orphans"], 120)

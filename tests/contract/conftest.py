@@ -1,7 +1,12 @@
 """Fixtures of the driver contract suite: one Zenoh router process and one test-side Zenoh
 client session for the session; one driver process per configuration (clock, attached, tag),
 each on its own robot id so that instances never see each other. See contract_harness.py for
-the environment variables that select the driver under test."""
+the environment variables that select the driver under test.
+
+Every test runs against two drivers: the one the environment selects (default: our simulator
+node, started exactly as before) and the stand-alone MuJoCo torque driver
+(`drivers.mujoco_torque`, real-time clock only: the lock-step tests skip for it, saying why),
+which shows that the contract, not the simulator service, is what the stack relies on."""
 
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from contract_harness import (  # noqa: E402
+    MUJOCO_DRIVER,
     WAIT_S,
     Driver,
     DriverClient,
@@ -34,9 +40,11 @@ STARTUP_S = 3 * WAIT_S
 """Bound on a driver's start-up (imports, model building) on a loaded machine."""
 
 
-@pytest.fixture(scope="session")
-def settings() -> DriverSettings:
-    return DriverSettings.from_env()
+@pytest.fixture(scope="session", params=["env", "mujoco_torque"])
+def settings(request: pytest.FixtureRequest) -> DriverSettings:
+    """The driver under test: the environment's (default: the simulator), then the
+    stand-alone MuJoCo torque driver."""
+    return DriverSettings.from_env() if request.param == "env" else MUJOCO_DRIVER
 
 
 @pytest.fixture(scope="session")

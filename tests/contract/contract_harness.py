@@ -72,6 +72,12 @@ DEFAULT_DRIVER_CMD = (
     "--attached {attached} --stats-period {stats_period_s} --scenario hold"
 )
 
+MUJOCO_DRIVER_CMD = (
+    "{python} -m drivers.mujoco_torque --connect {connect} --robot {robot} --clock {clock} "
+    "--watchdog-steps {watchdog_steps} --stats-period {stats_period_s}"
+)
+"""The stand-alone MuJoCo torque driver (drivers/mujoco_torque), the suite's second driver."""
+
 CONTRACT_COUNTERS: tuple[str, ...] = (
     "steps",
     "torque_clipped_steps",
@@ -128,6 +134,11 @@ class DriverSettings:
                 f"SCREWRAIL_DRIVER_CMD uses an unknown placeholder {exc}: {self.command!r}"
             ) from None
         return shlex.split(text)
+
+
+MUJOCO_DRIVER = DriverSettings(MUJOCO_DRIVER_CMD, frozenset({"realtime", "stall"}),
+                               "simulator", 20)
+"""The stand-alone driver as the suite runs it: its own real-time clock only, no fixture."""
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCES = ("pyproject.toml", "README.md", "screwrail", "se3", "schemas", "robots", "services",
-           "experiments")
+           "experiments", "drivers")
 PACKAGE_DATA = ("screwrail/data/docker-compose.yml", "screwrail/data/paper_table1.json",
                 "robots/data/indy7.json", "schemas/json/joint_state.json")
 
@@ -82,9 +82,26 @@ def test_the_installed_package_does_not_import_from_the_sources(
         installed: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
     bin_dir, env = installed
     out = _run([str(bin_dir / "python"), "-c",
-                "import screwrail, services, experiments, schemas, robots, se3; "
+                "import screwrail, services, experiments, schemas, robots, se3, drivers; "
                 "print(screwrail.__file__, services.__file__)"], tmp_path, env, timeout=300)
     assert "site-packages" in out and str(ROOT) not in out, out
+
+
+def test_the_stand_alone_driver_is_installed_with_its_commands(
+        installed: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
+    """The MuJoCo torque driver (drivers/mujoco_torque) comes with the wheel, under both of
+    its commands."""
+    bin_dir, env = installed
+    module = _run([str(bin_dir / "python"), "-m", "drivers.mujoco_torque", "--help"], tmp_path,
+                  env, timeout=300)
+    run = _run([str(bin_dir / "screwrail"), "run", "mujoco_driver", "--help"], tmp_path, env,
+               timeout=300)
+    for out in (module, run):
+        assert "--watchdog-steps" in out and "--connect" in out, out
+    where = _run([str(bin_dir / "python"), "-c",
+                  "import drivers.mujoco_torque.node as n; print(n.__file__)"], tmp_path, env,
+                 timeout=300)
+    assert "site-packages" in where and str(ROOT) not in where, where
 
 
 def test_demo_runs_from_an_empty_folder(installed: tuple[Path, dict[str, str]],

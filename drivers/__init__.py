@@ -1,0 +1,1 @@
+"""Stand-alone robot drivers that implement the driver contract (docs/driver-contract.md)."""
