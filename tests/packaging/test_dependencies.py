@@ -14,7 +14,7 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("screwrail", "se3", "schemas", "robots", "services", "experiments")
+PACKAGES = ("screwrail", "se3", "schemas", "robots", "services", "experiments", "drivers")
 TOOLS = ("tests", "bench", "examples")
 
 # modules whose distribution metadata does not list them (installed under a prefix)
