@@ -322,7 +322,10 @@ def run(seconds: float, pings: int, startup_timeout: float, loop_only: bool = Fa
     load0 = os.getloadavg()
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "SIM_RT_PRIORITY": str(rt_priority),
            "SIM_RT_SPIN_US": str(spin_us), "SIM_RT_COMMANDS": commands,
-           "SIM_RT_NICE": str(nice)}
+           "SIM_RT_NICE": str(nice),
+           # this observer logs in without credentials, so `screwrail up` runs without access
+           # control here (as every figure of this bench was measured)
+           "SCREWRAIL_ACCESS_CONTROL": "off"}
     if rt_services:
         # the observer (this process: arrival times, the ping side of the floors) and the
         # pong processes run at the same priority as the services it compares
