@@ -11,12 +11,20 @@ services:
     environment:
       SCREWRAIL_CLOCK: realtime
       SCREWRAIL_MODE: ${SCREWRAIL_MODE:-}
+      # one process, one Zenoh session: the grouping's identity may publish what the
+      # simulator and the controller may (screwrail/runtime/access_control.py, GROUPINGS)
+      ZENOH_CONFIG: ${ZENOH_CONFIG_SIMULATOR_CONTROLLER:-/etc/screwrail/zenoh/simulator_controller/simulator_controller.json5}
       # the hosted controller is up with the simulator: nobody else to wait for on its behalf
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-reshaper,identifier,operator_bridge,summary}
+    volumes:
+      - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller:ro
     # SCHED_FIFO for a non-root container user (SCREWRAIL_RT_PRIORITY); a rootless engine
     # refuses it, so it is here and not in the default file
     ulimits:
       rtprio: 99
+  router:
+    volumes:  # added to the router's: it holds every identity's volume
+      - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller
   reshaper: &realtime
     environment:
       SCREWRAIL_CLOCK: realtime
@@ -28,3 +36,6 @@ services:
   controller:
     # its stage runs in the simulator's process; `--profile split` starts it anyway
     profiles: ["split"]
+
+volumes:
+  zenoh_simulator_controller:

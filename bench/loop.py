@@ -136,7 +136,9 @@ def start_stack(zport: int, oport: int, split: bool, rt_priority: int, spin_us: 
         argv.append("--split")
     if rt_priority:
         argv += ["--rt-priority", str(rt_priority)]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "SIM_RT_SPIN_US": str(spin_us)}
+    # this observer logs in without credentials: the stack runs with access control off
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "SIM_RT_SPIN_US": str(spin_us),
+           "SCREWRAIL_ACCESS_CONTROL": "off"}
     return subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
 

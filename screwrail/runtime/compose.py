@@ -96,9 +96,14 @@ def _names(name: str, what: str, value: Any) -> tuple[str, ...]:
 
 def merged(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     """Compose's merge of an override file: a service's mappings (``environment``) merge key
-    by key, every other value (``command``, ``profiles``, ...) is replaced; new services are
-    added."""
+    by key, its ``volumes`` are appended, every other value (``command``, ``profiles``, ...)
+    is replaced; new services are added; top-level mappings (``volumes``) merge."""
     out = dict(base)
+    for key, value in override.items():
+        if key != "services" and isinstance(value, dict) and isinstance(base.get(key), dict):
+            out[key] = {**base[key], **value}
+        elif key != "services":
+            out[key] = value
     out["services"] = dict(base["services"])
     for name, svc in override["services"].items():
         old = out["services"].get(name)
@@ -109,6 +114,8 @@ def merged(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
         for key, value in svc.items():
             if isinstance(value, dict) and isinstance(old.get(key), dict):
                 new[key] = {**old[key], **value}
+            elif key == "volumes" and isinstance(value, list) and isinstance(old.get(key), list):
+                new[key] = [*old[key], *(v for v in value if v not in old[key])]
             else:
                 new[key] = value
         out["services"][name] = new

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -32,7 +33,12 @@ from reliability_harness import (
 import schemas as s
 from schemas.keys import SERVICES, resolve
 from screwrail.bus import ZenohBus, ZenohSettings
-from screwrail.runtime.access_control import TlsFiles, client_config, write_deployment
+from screwrail.runtime.access_control import (
+    IDENTITIES,
+    TlsFiles,
+    client_config,
+    write_deployment,
+)
 
 START_TIMEOUT = 150.0
 ROUND = 10**6
@@ -209,14 +215,24 @@ def _non_loopback_sockets(pids: list[int]) -> list[str]:
 def test_every_listener_of_screwrail_up_binds_loopback(procs: Processes, tmp_path: Path) -> None:
     """`screwrail up` (the whole stack from docker-compose.yml): every listening TCP socket
     and every bound UDP socket of every process is on a loopback address, and the router's
-    and the bridge's listeners exist."""
+    and the bridge's listeners exist. Its router refuses a session without credentials; the
+    observer logs in with the run's supervisor identity (the path the launcher logs)."""
     zport, oport = free_port(), free_port()
     procs.spawn("up", ["up", "--port", str(zport), "--operator-port", str(oport),
                        "--duration", "300"])
     ep = f"tcp/127.0.0.1:{zport}"
     wait_port(zport, proc=procs.proc("up"), timeout=60)
+    # access control is on by default: the run's credentials, as the launcher tells them
+    deadline = time.monotonic() + START_TIMEOUT
+    said = r"ZENOH_CONFIG=(\S+) screwrail enable"
+    while (found := re.search(said, procs.log("up", 10**6))) is None:
+        assert time.monotonic() < deadline, procs.log("up")
+        time.sleep(0.2)
+    supervisor = found.group(1)
+    with pytest.raises(ConnectionError):  # no credentials: refused
+        ZenohBus(ZenohSettings(connect=(ep,), connect_timeout_s=2.0))
     obs = Observer()
-    with client_bus(ep) as bus:
+    with client_bus(ep, supervisor) as bus:
         observe(bus, obs)
         obs.wait(lambda: obs.step() >= 100 and obs.operator_commands > 0, START_TIMEOUT,
                  "the stack running", procs.logs)
@@ -323,12 +339,12 @@ def test_acl_cli_writes_private_files_for_every_service(tmp_path: Path) -> None:
                           "--robot", ROBOT], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     files = {p.name for p in out.iterdir()}
-    assert files == {"router.json5", "credentials.txt", *(f"{svc}.json5" for svc in SERVICES)}
+    assert files == {"router.json5", "credentials.txt", *(f"{svc}.json5" for svc in IDENTITIES)}
     for p in out.iterdir():
         assert p.stat().st_mode & 0o777 == 0o600, p
     users = [line.split(":", 1)[0] for line in (out / "credentials.txt").read_text().split()]
-    assert sorted(users) == sorted(SERVICES)
-    for svc in SERVICES:
+    assert sorted(users) == sorted(IDENTITIES)
+    for svc in IDENTITIES:
         cfg = json.loads((out / f"{svc}.json5").read_text())
         assert cfg["transport"]["auth"]["usrpwd"]["user"] == svc
     acl = json.loads((out / "router.json5").read_text())["access_control"]
@@ -336,4 +352,6 @@ def test_acl_cli_writes_private_files_for_every_service(tmp_path: Path) -> None:
     torque = f"screwrail/{ROBOT}/cmd/torque"
     allowed = {p["subjects"][0] for p in acl["policies"] for r in acl["rules"]
                if r["id"] in p["rules"] and torque in r["key_exprs"] and r["flows"] == ["ingress"]}
-    assert allowed == {"user_controller"}
+    # the controller, and the grouping that hosts its stage in the simulator's loop; never
+    # the simulator's own identity
+    assert allowed == {"user_controller", "user_simulator_controller"}
