@@ -12,12 +12,21 @@ Safety: torques are clipped to the limits (counted); the protective stop latches
 limits and raises an event; ``re_enable()`` releases it. ``step(tau, hold=True)`` applies safe
 hold for this step (the real-time node's watchdog uses it).
 
+Realism items of the mismatch (all off in today's plant, whose step is unchanged):
+``physics_substeps`` MuJoCo steps of 1 ms / n inside each control step (the torque held; the
+wrench is MuJoCo's at the start of the last substep); ``actuator_delay_steps``: the torque
+commanded at step k acts from step k + delay (safe hold acts at once: it is the drives'
+own); Stribeck friction, an explicit joint torque recomputed every substep from the joint
+velocity; a sensor output slower than 1 kHz is held (``FTSensorModel.age_steps``), so
+``step`` still returns one wrench per state.
+
 Ground truth (MuJoCo TCP pose, fixture joint values, realised pitch) comes from
 ``ground_truth()`` and is for the ``sim/`` key only.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -43,6 +52,13 @@ from services.simulator.scenes import Scene, get_scene
 Array = NDArray[np.float64]
 
 MIN_ROTATION_FOR_PITCH = 0.02  # [rad] below this the realised pitch ratio is not defined
+STRIBECK_SMOOTHING = 0.1  # sign(v) ~ tanh(v / (0.1 v_s)) in the Stribeck term
+
+
+def stribeck_torque(dq: Array, excess: Array, v_s: float) -> Array:
+    """The Stribeck part of joint friction (6,) [N m]: -(F_s - F_c) exp(-(v/v_s)^2) sgn(v),
+    with a smooth sign (Coulomb and viscous friction are MuJoCo's frictionloss and damping)."""
+    return -excess * np.exp(-((dq / v_s) ** 2)) * np.tanh(dq / (STRIBECK_SMOOTHING * v_s))
 
 
 class JointStateSample(NamedTuple):
@@ -121,6 +137,11 @@ class Simulator:
         self._gravity = np.array(self.model.opt.gravity)
         self._fx_names = [n for n in (SLIDE_JOINT, HINGE_JOINT) if n in self.index.fixture_qpos]
         self._fx_adr = [self.index.fixture_qpos[n] for n in self._fx_names]
+        self._substeps = mismatch.physics_substeps
+        self._stribeck = np.asarray(mismatch.joint_stribeck, dtype=float)
+        self._has_stribeck = mismatch.has_stribeck
+        self._plain_step = self._substeps == 1 and not self._has_stribeck
+        self._tau_line: deque[Array] | None = None
         # the arm's joints come first in the plant: slices are cheaper than fancy indexing
         if not (
             np.array_equal(self.index.arm_qpos, np.arange(6))
@@ -146,6 +167,9 @@ class Simulator:
         self._step = 0
         self._last_tau = np.zeros(6)
         self._last_status = RobotStatus.OK
+        if self.mismatch.actuator_delay_steps > 0:
+            self._tau_line = deque([self.data.ctrl[:6].copy()] * self.mismatch.actuator_delay_steps,
+                                   maxlen=self.mismatch.actuator_delay_steps + 1)
         self.attached = False
         attach = self.scene.attached if self.config.attached is None else self.config.attached
         if attach:
@@ -214,8 +238,19 @@ class Simulator:
         clipped = np.minimum(np.maximum(applied, self._tau_min), self._tau_max)
         if (clipped != applied).any():
             self.counters.torque_clipped_steps += 1
+        if self._tau_line is not None:
+            self._tau_line.append(clipped)
+            if not in_hold:
+                clipped = self._tau_line[0]
         d.ctrl[:6] = clipped
-        mujoco.mj_step(self.model, d)  # sensors/site frames: start of step; qpos: end
+        if self._plain_step:
+            mujoco.mj_step(self.model, d)  # sensors/site frames: start of step; qpos: end
+        else:
+            for _ in range(self._substeps):
+                if self._has_stribeck:
+                    d.qfrc_applied[:6] = stribeck_torque(
+                        d.qvel[:6], self._stribeck, self.mismatch.stribeck_velocity)
+                mujoco.mj_step(self.model, d)
         t_measured = self.t
         self._step += 1
         self.counters.steps += 1

@@ -50,7 +50,14 @@ def environment_wrench(
 
 
 class FTSensorModel:
-    """Bias, white noise, first-order low-pass and delay on a true wrench (pure; 1 call/step)."""
+    """Bias, white noise, first-order low-pass, output sample-and-hold and delay on a true
+    wrench (pure; 1 call/step).
+
+    The on-board filter runs every step (the sensor's ADC is faster than its output); with
+    ``sample_period_steps`` = P > 1 the output is a new filtered sample every P steps, held
+    in between, then delayed by ``delay_steps``. ``age_steps`` is the age of the value last
+    returned: steps since its strain was filtered (hold + transport delay).
+    """
 
     def __init__(self, config: FTSensorConfig, dt: float, rng: np.random.Generator) -> None:
         self.config = config
@@ -65,10 +72,21 @@ class FTSensorModel:
             self._alpha = dt / (dt + tau)
         self._state: Array | None = None
         self._delay: deque[Array] = deque(maxlen=config.delay_steps + 1)
+        self._period = config.sample_period_steps
+        self._held: Array | None = None
+        self._calls = 0
+        self._held_at = 0
+        self._ages: deque[int] = deque(maxlen=config.delay_steps + 1)
+        self.age_steps = 0
 
     def reset(self) -> None:
         self._state = None
         self._delay.clear()
+        self._held = None
+        self._calls = 0
+        self._held_at = 0
+        self._ages.clear()
+        self.age_steps = 0
 
     def measure(self, true_wrench: Array) -> Array:
         """The sensor output (6,) for this step's true wrench (6,)."""
@@ -79,5 +97,14 @@ class FTSensorModel:
             self._state = raw.copy()
         else:
             self._state = self._state + self._alpha * (raw - self._state)
-        self._delay.append(self._state)
+        if self._period == 1:
+            self._delay.append(self._state)
+            self.age_steps = len(self._delay) - 1
+            return self._delay[0].copy()
+        if self._held is None or self._calls % self._period == 0:
+            self._held, self._held_at = self._state, self._calls
+        self._delay.append(self._held)
+        self._ages.append(self._held_at)
+        self.age_steps = self._calls - self._ages[0]
+        self._calls += 1
         return self._delay[0].copy()

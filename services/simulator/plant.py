@@ -56,7 +56,7 @@ def build_plant(scene: Scene, mismatch: ModelMismatch) -> tuple[mujoco.MjModel, 
     """The compiled MuJoCo plant of ``scene`` with ``mismatch`` applied, and its index."""
     spec = indy7.mjcf_spec(payload=mismatch.payload, link_scale=mismatch.link_scale)
     spec.modelname = f"screwrail_{scene.name}"
-    spec.option.timestep = DT
+    spec.option.timestep = DT if mismatch.physics_substeps == 1 else mismatch.physics_dt
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     for k, name in enumerate(JOINT_NAMES):
         joint = spec.joint(name)
