@@ -35,8 +35,8 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -54,7 +54,7 @@ from experiments.sources import (
 )
 from screwrail.runtime.edges import Edges, WireEdges
 from services.controller import ControllerOutput, ControlSetpoint, RobotSample, make_controller
-from services.controller.configs import CONFIGURATIONS
+from services.controller.configs import BOUND_C, CONFIGURATIONS, ControllerConfig
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.operator_bridge.mapping import BridgeCommand
@@ -110,6 +110,8 @@ class RunSpec:
         in); False: it starts unseeded and takes the first command as it is (the node's).
     wire: every edge between cores as on the wire of the distributed stack
         (screwrail.runtime.edges.WireEdges); False: the cores' values directly.
+    nric_bandwidth: the NRIC inner-loop bandwidth ω [rad/s] of every configuration
+        (experiments.settings.nric_gains); None = the configurations' own (50 rad/s).
     """
 
     scene: Scene | str
@@ -133,6 +135,7 @@ class RunSpec:
     operator_constrains: bool = False
     seed_reshaper: bool = True
     wire: bool = False
+    nric_bandwidth: float | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in CONFIGURATIONS:
@@ -147,6 +150,10 @@ class RunSpec:
                              "identify=True")
         if self.tick_every < 0 or self.identifier_every < 1:
             raise ValueError("tick_every must be >= 0 and identifier_every >= 1")
+        if self.nric_bandwidth is not None and not (
+            math.isfinite(self.nric_bandwidth) and self.nric_bandwidth > 0
+        ):
+            raise ValueError(f"nric_bandwidth must be > 0 rad/s, got {self.nric_bandwidth}")
 
     @property
     def projects(self) -> bool:
@@ -220,6 +227,8 @@ class Trajectory:
     constraint_changes: tuple[tuple[int, se3.ConstraintLine], ...] = ()  # (step k, line):
     #   the constraint in force from the tick of step k on (edge-converted, as the cores had it)
     wall_time_s: float = field(default=float("nan"), compare=False)
+    max_tau_a_over_c: float = field(default=float("nan"), compare=False)  # max_k,i |τ_a,i|/c_i
+    #   (c of section IV, also for the unbounded configurations)
 
     @property
     def position(self) -> Array:
@@ -245,7 +254,7 @@ def run(
     wall0 = time.perf_counter()
     scene = as_scene(spec.scene)
     sim = Simulator(scene, spec.mismatch, SimConfig(seed=spec.seed, attached=spec.attached))
-    ctl = make_controller(spec.controller)
+    ctl = make_controller(spec.controller, configs=_configs(spec.nric_bandwidth))
     reshaper = Reshaper()
     source = make_source(spec.source)
     edges: Edges = WireEdges() if spec.wire else Edges()
@@ -290,6 +299,8 @@ def run(
     haptic_edges = 0
     re_enables = 0
     ef_clipped = 0
+    tau_a_over_c = 0.0
+    inv_c = 1.0 / BOUND_C
     mode = spec.controller
     stopped_at: float | None = None
     t_finished: float | None = None
@@ -364,6 +375,7 @@ def run(
         tau = edges.vector(result.tau)
         if result.status.energy_flow_clipped:
             ef_clipped += 1
+        tau_a_over_c = max(tau_a_over_c, float(np.max(np.abs(result.tau_a) * inv_c)))
         if result.haptic_warning and not prev_haptic:
             haptic_edges += 1
             f, nn = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
@@ -440,7 +452,18 @@ def run(
         estimates=tuple(estimates), counters=counters, motion_window=window,
         constraint_changes=tuple(constraint.changes),
         wall_time_s=time.perf_counter() - wall0,
+        max_tau_a_over_c=tau_a_over_c,
     )
+
+
+def _configs(nric_bandwidth: float | None) -> Mapping[str, ControllerConfig]:
+    """The named configurations, with the NRIC gains of `nric_bandwidth` when given."""
+    if nric_bandwidth is None:
+        return CONFIGURATIONS
+    from experiments.settings import nric_gains
+
+    gains = nric_gains(nric_bandwidth)
+    return {name: replace(cfg, nric=gains) for name, cfg in CONFIGURATIONS.items()}
 
 
 def _identifier(spec: RunSpec, edges: Edges) -> IdentifierStage | None:

@@ -13,6 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from services.controller.configs import NOMINAL_JOINT_INERTIA
+from services.controller.energy_flow import NricGains
 from services.operator_bridge.emulated_operator import CAREFUL, CARELESS, OperatorProfile
 from services.simulator.mismatch import DEFAULT, ModelMismatch
 from services.simulator.scenes import scene_names
@@ -24,6 +28,25 @@ DOOR_IDENTIFICATION_SCENE = "revolute_r30"  # Table I row whose door the free-mo
 IDENTIFICATION_CONTROLLER = "IDENT"  # modified admittance, eq. 24 gains
 FREE_MOTION_CONTROLLERS = ("N1", "N2", "N3", "N4")
 INTERACTION_CONTROLLERS = ("C4", "C1", "C2", "C3")  # C4 first: its commands are replayed
+
+
+HEADLINE_NRIC_BANDWIDTH = 100.0  # [rad/s] the headline regime's (docs/experiments.md)
+"""NRIC inner-loop bandwidth of the headline regime: 16 Hz, below the 20-30 Hz first
+resonance of harmonic-drive arms of this size, 6 degrees of phase at the 1 ms actuator
+delay. The configurations' own 50 rad/s stays the default of every experiment."""
+
+
+def nric_gains(omega: float) -> NricGains:
+    """The NRIC gains of services/controller/configs.py for bandwidth ``omega`` [rad/s]: a
+    critically damped inner loop per joint on the nominal joint inertia at HOME,
+    K_γ = 2ω m_ii, K_p = ω/2, K_i = K_p²/4 (``nric_gains(50)`` = the configurations')."""
+    if not omega > 0:
+        raise ValueError(f"NRIC bandwidth must be > 0 rad/s, got {omega}")
+    return NricGains(
+        K_gamma=2.0 * omega * NOMINAL_JOINT_INERTIA,
+        K_p=np.full(6, omega / 2.0),
+        K_i=np.full(6, (omega / 2.0) ** 2 / 4.0),
+    )
 
 
 @dataclass(frozen=True)
@@ -43,6 +66,7 @@ class Settings:
     rrd: bool = True
     csv: bool = True
     notes: tuple[str, ...] = field(default=())
+    nric_bandwidth: float | None = None  # [rad/s]; None: the configurations' 50 rad/s
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.scale <= 1.0:

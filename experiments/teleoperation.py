@@ -28,4 +28,5 @@ def teleoperation_spec(
         constraint_source=ConstraintSource.FIXED if uses_line else ConstraintSource.NONE,
         constraint=line if uses_line else None, tail=TAIL,
         re_enable_after=settings.re_enable_after, name=name,
+        nric_bandwidth=settings.nric_bandwidth,
     )
