@@ -27,6 +27,7 @@ from experiments.lockstep import (
     replay_of,
 )
 from experiments.pool import Job
+from experiments.run_metrics import run_metrics
 from experiments.scenes import TASK_DURATION, as_scene, task_for_scene
 from experiments.settings import FREE_MOTION_SCENE, Settings
 from experiments.teleoperation import TAIL, teleoperation_spec
@@ -85,6 +86,10 @@ class DeviationRow:
     protective_stops: int
     haptic_warnings: int
     bound_active_steps: int  # steps with the energy-flow bound clipping (N4 only can)
+    force_peak_N: float = float("nan")  # experiments.run_metrics (detached: inertial only)
+    force_rms_N: float = float("nan")
+    max_tau_a_over_c: float = float("nan")
+    oscillation: float = float("nan")  # [N]
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,10 +123,16 @@ def analyse(
             None if di is None else di.max_mm, None if di is None else di.rms_mm,
             int(sel.sum()), window, tr.counters.protective_stops, tr.counters.haptic_warnings,
             tr.counters.energy_flow_clipped_steps,
+            *_metrics(tr),
         ))
         series.append(DeviationSeries(tr.controller, tr.t[sel], dt_.distances_mm,
                                       None if di is None else di.distances_mm))
     return rows, series
+
+
+def _metrics(tr: Trajectory) -> tuple[float, float, float, float]:
+    rm = run_metrics(tr)
+    return rm.force_peak_N, rm.force_rms_N, rm.max_tau_a_over_c, rm.oscillation
 
 
 def _f(x: float | None) -> str:

@@ -24,6 +24,7 @@ from experiments.lockstep import (
     replay_of,
 )
 from experiments.pool import Job
+from experiments.run_metrics import run_metrics
 from experiments.scenes import TASK_DURATION, as_scene, task_for_scene
 from experiments.settings import Settings
 from experiments.teleoperation import TAIL, teleoperation_spec, truth_line
@@ -80,6 +81,9 @@ class ContactRow:
     energy_flow_clipped_steps: int
     safe_hold_s: float
     travel_reached: float  # fixture coordinate at the end: slide [m] (drawer), hinge [rad]
+    bound_active_steps: int = 0  # = energy_flow_clipped_steps (one name in both experiments)
+    max_tau_a_over_c: float = float("nan")  # experiments.run_metrics
+    oscillation: float = float("nan")  # [N] experiments.run_metrics
 
 
 def analyse(runs: list[Trajectory]) -> list[ContactRow]:
@@ -89,10 +93,12 @@ def analyse(runs: list[Trajectory]) -> list[ContactRow]:
         fq = tr.fixture_q[-1]
         prismatic = as_scene(tr.scene).fixture.kind is FixtureKind.PRISMATIC
         reached = float(fq[0] if prismatic else fq[1])
+        rm = run_metrics(tr)
         rows.append(ContactRow(
             tr.scene, tr.controller, s.force_peak_N, s.force_rms_N, s.moment_peak_Nm,
             s.moment_rms_Nm, tr.counters.protective_stops, tr.counters.haptic_warnings,
             tr.counters.energy_flow_clipped_steps, tr.counters.safe_hold_steps * 1e-3, reached,
+            rm.bound_active_steps, rm.max_tau_a_over_c, rm.oscillation,
         ))
     return rows
 
