@@ -305,15 +305,17 @@ def heatmaps(results: list[CellResult], out_dir: Path) -> list[Path]:
             continue
         fig, ax = plt.subplots(figsize=(1.0 + 0.75 * len(cols), 1.2 + 0.42 * len(results)))
         im = ax.imshow(data, aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(cols)), [c.replace("/", "\n") for c in cols], fontsize=6)
+        ax.set_xticks(range(len(cols)), [_short(c) for c in cols], fontsize=6)
         ax.set_yticks(range(len(results)),
                       [r.cell.name + (" *" if r.cell == HEADLINE else "") for r in results],
                       fontsize=7)
+        lo, hi = np.nanmin(data), np.nanmax(data)
         for i in range(data.shape[0]):
             for j in range(data.shape[1]):
                 if np.isfinite(data[i, j]):
+                    bright = hi > lo and (data[i, j] - lo) / (hi - lo) > 0.6
                     ax.text(j, i, f"{data[i, j]:.3g}", ha="center", va="center", fontsize=5,
-                            color="w")
+                            color="k" if bright else "w")
         ax.set_title(f"{metric} (* = headline)", fontsize=9)
         fig.colorbar(im, ax=ax, fraction=0.03)
         fig.tight_layout()
@@ -322,6 +324,15 @@ def heatmaps(results: list[CellResult], out_dir: Path) -> list[Path]:
         plt.close(fig)
         files.append(path)
     return files
+
+
+SHORT_SCENES = {"prismatic": "drawer", "revolute_r30": "door", "helical_r7p7_h3": "valve",
+                FREE_MOTION_SCENE: "free door"}
+
+
+def _short(column: str) -> str:
+    scene, _, rest = column.partition("/")
+    return f"{SHORT_SCENES.get(scene, scene)}\n{rest}"
 
 
 def run_grid(out_dir: Path, jobs: int, full: bool = False, bar: ProgressBar | None = None,
