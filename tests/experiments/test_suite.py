@@ -102,6 +102,15 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
         assert c.force_peak_N >= c.force_rms_N > 0
     data = json.loads((suite.out_dir / "interaction.json").read_text())
     assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4"}
+    free = json.loads((suite.out_dir / "free_motion.json").read_text())
+    declared = ("force_peak_N", "force_rms_N", "protective_stops", "bound_active_steps",
+                "max_tau_a_over_c", "oscillation")
+    for row in data["rows"] + free["rows"]:
+        missing = [k for k in declared if not isinstance(row.get(k), int | float)]
+        assert not missing, (row["controller"], missing)
+        assert row["max_tau_a_over_c"] >= 0 and row["oscillation"] >= 0
+    for row in data["rows"]:
+        assert row["bound_active_steps"] == row["energy_flow_clipped_steps"]
 
 
 def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteResult) -> None:
