@@ -322,6 +322,10 @@ class ZenohBus(_BusBase):
         self._lock = threading.Lock()
         self._publishers: dict[str, Any] = {}
         self._subs: list[_ZenohSubscription] = []
+        self.drop_when_congested = False
+        """Publishers declared from now on drop instead of blocking when the link is
+        congested: a real-time loop's observers take the newest message, and a blocked put
+        would hold the loop's process (set by the real-time driver before it publishes)."""
 
     @classmethod
     def connect(cls, endpoints: str | Iterable[str] = DEFAULT_ENDPOINT, **kw: Any) -> ZenohBus:
@@ -345,7 +349,8 @@ class ZenohBus(_BusBase):
                     key,
                     express=fast,
                     priority=z.Priority.REAL_TIME if fast else z.Priority.DATA,
-                    congestion_control=z.CongestionControl.BLOCK,
+                    congestion_control=(z.CongestionControl.DROP if self.drop_when_congested
+                                        else z.CongestionControl.BLOCK),
                 )
                 self._publishers[key] = pub
         return pub

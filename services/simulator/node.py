@@ -50,6 +50,7 @@ from __future__ import annotations
 import argparse
 import gc
 import logging
+import os
 import sys
 import threading
 import time
@@ -520,8 +521,13 @@ class SimulatorNode(Node):
         gc.collect()
         gc.freeze()  # start-up's objects (MuJoCo, pydantic, numpy) leave the collector's scans
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        if hasattr(self.bus, "drop_when_congested"):
+            self.bus.drop_when_congested = True  # the loop's streams: newest wins, never block
         self._pub = QueuedPublisher(self.bus, name="rt-publisher")
         self.rt_scheduling = apply_scheduling(self.sim_cfg.rt_clock)
+        if os.sched_getscheduler(0) == os.SCHED_FIFO and "FIFO" not in self.rt_scheduling:
+            # the process was started at SCHED_FIFO (SCREWRAIL_RT_PRIORITY, the motion path)
+            self.rt_scheduling = f"SCHED_FIFO {os.sched_getparam(0).sched_priority} (process)"
         log.info("real-time loop: %s, spin %.0f us, plant clock %s, %s", self.rt_scheduling,
                  self.sim_cfg.rt_clock.spin_s * 1e6, self.sim_cfg.plant_clock,
                  "hosting " + ",".join(self.sim_cfg.host) if self._hosted is not None
@@ -614,7 +620,18 @@ class SimulatorNode(Node):
             clock.wait()
             self._catch_up(wd)
             now = time.monotonic()
+            st, w = self._state, self._wrench
+            status = self._status(st.status.value)
             with self._hosted_lock:
+                tau, out = stage.control(  # type: ignore[attr-defined]
+                    st.seq, st.t, st.q, st.dq, w.wrench, status, now)
+            self._apply_period(wd, tau, tau is not None)  # the torque first, then the rest
+            observed = st.seq % self.sim_cfg.observe_every == 0
+            if observed:
+                self._publish_state(st, w, status)
+            # the torque is applied here; observers get it with the observed states
+            self._send_all([m for m in out if observed or not isinstance(m, TorqueCommand)])
+            with self._hosted_lock:  # inputs for the next period (setpoints come at 50 Hz)
                 for inbox, check in inboxes:
                     for msg in inbox.drain():
                         why = check(msg) if check is not None else None
@@ -622,16 +639,6 @@ class SimulatorNode(Node):
                             self.reject(inbox.key, msg, why)
                             continue
                         self._send_all(stage.handle(msg, now))  # type: ignore[attr-defined]
-                st, w = self._state, self._wrench
-                status = self._status(st.status.value)
-                tau, out = stage.control(  # type: ignore[attr-defined]
-                    st.seq, st.t, st.q, st.dq, w.wrench, status, now)
-            observed = st.seq % self.sim_cfg.observe_every == 0
-            if observed:
-                self._publish_state(st, w, status)
-            # the torque is applied here; observers get it with the observed states
-            self._send_all([m for m in out if observed or not isinstance(m, TorqueCommand)])
-            self._apply_period(wd, tau, tau is not None)
             self._pub.flush()  # type: ignore[union-attr]
         self._publish_final()
 
