@@ -403,8 +403,12 @@ class Stack:
         if service == "router":
             return ["run", "router", "--listen", self.endpoint]
         if service == "simulator":
+            # the runtime's failure rules on the split grouping, on the ticks plant clock: on
+            # the wall-clock plant a 2-core machine cannot hold the split 1 kHz loop at all
+            # (docs/performance.md), and these tests are about the rules, not that loop
+            plant = ["--plant-clock", "ticks"] if self.clock == "realtime" else []
             return ["run", "simulator", *c, "--scenario", self.scenario,
-                    "--attached", "yes" if self.attached else "no", *self.sim_extra]
+                    "--attached", "yes" if self.attached else "no", *plant, *self.sim_extra]
         if service == "controller":
             tick = self.tick_every
             if tick is None:

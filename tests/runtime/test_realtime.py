@@ -60,7 +60,10 @@ def test_watchdog_trips_holds_and_recovers_after_re_enable(
     with ZenohBus.connect(router) as bus:
         bus.subscribe("screwrail/indy7/state/joint", w)
         bus.subscribe("screwrail/indy7/events/safety", w)
-        procs.spawn(["run", "simulator", *rt], "simulator")
+        # the split grouping on the ticks plant clock (the rules, not the loop's timing; see
+        # tests/reliability/reliability_harness.py)
+        plant = ["--plant-clock", "ticks"] if clock == "realtime" else []
+        procs.spawn(["run", "simulator", *rt, *plant], "simulator")
         ctl = procs.spawn(["run", "controller", *rt], "controller")
         seq = 0
 
