@@ -32,6 +32,7 @@ SLOW: tuple[str, ...] = (
     # the runtime over real routers and processes
     "runtime/test_bridge_shutdown.py",
     "runtime/test_bus.py",
+    "runtime/test_colocated.py",
     "runtime/test_controller_outbox.py",
     "runtime/test_e2e_lockstep.py",
     "runtime/test_event_dedupe.py",

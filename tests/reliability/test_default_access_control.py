@@ -104,3 +104,26 @@ def test_turned_off_an_anonymous_session_publishes_torque(
             assert _arrives(anonymous, got, lock, 0), procs.log("router")
     finally:
         reader.close()
+
+
+@pytest.mark.slow
+def test_the_real_time_grouping_identity_publishes_torque_and_the_simulator_alone_cannot(
+    procs: Processes, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The co-located grouping's process (the controller's stage in the simulator's loop)
+    logs in as ``simulator_controller`` and may publish the controller's keys; the split
+    stack's simulator identity still may not publish torque."""
+    monkeypatch.delenv(ACCESS_CONTROL_VARIABLE, raising=False)
+    variables = run_credentials()
+    ep = _router(procs, variables)
+    reader, got, lock = _reader(ep, variables["ZENOH_CONFIG_TELEMETRY"])
+    try:
+        with client_bus(ep, variables["ZENOH_CONFIG_SIMULATOR"]) as simulator:
+            for k in range(20):
+                simulator.publish(TORQUE_KEY, _torque(k))
+            with client_bus(ep, variables["ZENOH_CONFIG_SIMULATOR_CONTROLLER"]) as grouped:
+                assert _arrives(grouped, got, lock, 1000), procs.log("router")
+        with lock:
+            assert not {q for q in got if q < 1000}, "a simulator torque command got through"
+    finally:
+        reader.close()
