@@ -142,6 +142,10 @@ def run_suite(
         res.free_rows, res.free_series = free_motion.analyse(
             fm_runs, free_motion.truth_line(settings), res.free_constraint.identified,
             n1.motion_window)
+    # the declared scene order, whichever identification finished first
+    res.interaction_constraints = {s: res.interaction_constraints[s]
+                                   for s in settings.interaction_scenes
+                                   if s in res.interaction_constraints}
     if res.interaction_constraints:
         res.interaction_rows = interaction.analyse([
             res.runs[interaction.label(s, c)]

@@ -5,8 +5,10 @@ decide (``safety.DriverSafety``), apply the command clipped to ``robots.indy7.TO
 or safe hold g(q) - D dq (the robot's own model), step the plant, publish ``JointState``
 (seq = sim_step = the tick) and ``Wrench`` (state_seq = that seq), and events on
 ``events/safety``; ``NodeStats`` with the contract's counters every ``--stats-period``.
-A stall of the process does not age commands (the watchdog counts ticks) and the clock
-resynchronises after one instead of fast-forwarding, counting an overrun.
+The arm's time is wall time: after a stall of the process (more than 5 periods behind) the
+clock resynchronises, counting an overrun, and the periods the stall skipped are missed
+cycles that the arm lived through: they are stepped with the held torque (at most
+`MAX_CATCH_UP`) and count toward the watchdog, which then trips after N of them in a row.
 
 Flags (the contract suite's template): --connect --robot --zenoh-config --watchdog-steps
 --stats-period --service (the identity's stats key, default simulator: the driver takes the
@@ -47,6 +49,8 @@ HOLD_DAMPING = np.array([20.0, 20.0, 10.0, 4.0, 4.0, 2.0])  # [N m s/rad], the c
 COMMAND_ABS_MAX = 1e4  # [N m] a command beyond this on any joint is not a torque: rejected
 RESYNC_S = 5 * PERIOD_S
 """Later than this behind its schedule, the clock resynchronises (an overrun)."""
+MAX_CATCH_UP = 50
+"""The most skipped periods stepped after one stall (the arm is in safe hold long before)."""
 
 
 class Inbox:
@@ -106,7 +110,8 @@ class Driver:
         self.safety = DriverSafety(limits)
         self.inbox = Inbox()
         self.counters = {"steps": 0, "torque_clipped_steps": 0, "safe_hold_steps": 0,
-                         "late_commands": 0, "overruns": 0}
+                         "late_commands": 0, "overruns": 0, "missed_cycles": 0}
+        self._held: TorqueCommand | None = None
         self._stop = threading.Event()
         self._k = {"joint": key_for(JointState, robot), "wrench": key_for(Wrench, robot),
                    "event": key_for(SafetyEvent, robot),
@@ -138,6 +143,9 @@ class Driver:
     def tick(self, k: int, force_norm: float, moment_norm: float) -> tuple[float, float]:
         """Tick k: decide, step, publish. Returns the wrench norms of this step."""
         cmd, fresh, enable = self.inbox.take()
+        if not fresh and self.safety.commanded:
+            self.counters["missed_cycles"] += 1
+        self._held = cmd
         if fresh and cmd is not None and cmd.answers_state_seq < k - 1 - \
                 self.safety.limits.watchdog_steps:
             self.counters["late_commands"] += 1  # applied (newest held) but counted
@@ -156,6 +164,20 @@ class Driver:
         self.counters["steps"] += 1
         return float(np.linalg.norm(sample.force)), float(np.linalg.norm(sample.moment))
 
+    def _skipped(self, k: int, n: int, force_norm: float,
+                 moment_norm: float) -> tuple[float, float]:
+        """The periods a stall skipped: missed cycles, stepped with the held torque (the
+        watchdog counts them; nothing is published for them)."""
+        self.counters["missed_cycles"] += n
+        for _ in range(min(n, MAX_CATCH_UP)):
+            for ev in self.safety.tick(False, False, force_norm, moment_norm):
+                self._publish_event(ev.kind, ev.detail, ev.values)
+            sample = self.arm.step(self._torque(self._held, self.arm.q, self.arm.dq))
+            self.counters["steps"] += 1
+            force_norm = float(np.linalg.norm(sample.force))
+            moment_norm = float(np.linalg.norm(sample.moment))
+        return force_norm, moment_norm
+
     def run(self) -> int:
         log.info("driver on %s: MuJoCo Indy7, real-time 1 kHz, watchdog N = %d",
                  self.robot, self.safety.limits.watchdog_steps)
@@ -171,9 +193,12 @@ class Driver:
             if now >= next_stats:
                 self._publish_stats()
                 next_stats = now + self.stats_period_s
-            if now - next_t > RESYNC_S:  # a stall: resynchronise, never fast-forward
+            if now - next_t > RESYNC_S:  # a stall: resynchronise, then the arm's skipped time
                 self.counters["overruns"] += 1
-                next_t = now
+                skipped = int((now - next_t) / PERIOD_S)
+                force_norm, moment_norm = self._skipped(k, skipped, force_norm, moment_norm)
+                k += min(skipped, MAX_CATCH_UP)
+                next_t = time.monotonic()
             elif next_t > now:
                 time.sleep(next_t - now)
         self._publish_stats()

@@ -57,7 +57,7 @@ T = TypeVar("T")
 
 REPO = Path(__file__).resolve().parents[2]
 
-CAPABILITIES: tuple[str, ...] = ("lockstep", "realtime", "attach", "stall")
+CAPABILITIES: tuple[str, ...] = ("lockstep", "realtime", "attach", "stall", "ticks_plant")
 """Optional capabilities a driver may declare.
 
 lockstep: paced lock-step clock (a simulator; a real robot usually runs real time only).
@@ -67,6 +67,8 @@ attach: the tool can be attached to a fixed fixture on request ({attached} = yes
 stall: the driver process may be paused with SIGSTOP/SIGCONT (the stall tests). A robot's
     driver is paused only in the wall-clock test (its plant moves on); the ticks-clock test
     is a simulator-only rule ({plant_clock} = ticks: physics pauses with the process).
+ticks_plant: the driver is a simulator that can pause its physics with the process
+    ({plant_clock} = ticks); a robot's driver cannot.
 """
 
 DEFAULT_DRIVER_CMD = (

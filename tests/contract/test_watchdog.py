@@ -179,8 +179,9 @@ def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
     times N ms while commands stream: on resuming it must not trip at once (its watchdog
     counts ticks, not wall time) and it counts the overrun."""
     d: Driver = drivers(REALTIME_STALL)
-    if "stall" not in d.settings.capabilities:
-        pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
+    if not {"stall", "ticks_plant"} <= d.settings.capabilities:
+        pytest.skip("a simulator-only rule: the driver under test declares no 'stall' and "
+                    "'ticks_plant' capabilities (its plant runs on wall time)")
     c, n = d.client, d.n
     laws = ModelLaws()
     before = c.fresh_counters()
@@ -214,37 +215,42 @@ def test_driver_stall_on_the_wall_clock_plant_trips_and_counts_missed_cycles(
     drivers: DriverFactory,
 ) -> None:
     """The robot's rule: pause the driver process for many times N periods while commands
-    stream. The plant's time went on: on resuming, the periods it missed are stepped with
-    the held torque, the watchdog trips (N missed in a row), and ``missed_cycles`` grows by
-    at least the periods of the stall beyond N."""
+    stream. The plant's time went on: every period of the stall is a missed cycle
+    (``missed_cycles``), the first state after it is many periods on (the skipped periods
+    were stepped), and when the arm was following commands just before, the watchdog trips
+    (N missed in a row). Whether the arm was ok before the stall is up to this suite's own
+    Python client on a loaded machine; the counting is not."""
     d: Driver = drivers(REALTIME_WALL_STALL)
     if "stall" not in d.settings.capabilities:
         pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
     c, n = d.client, d.n
-    laws = ModelLaws()
+    c.set_law(ModelLaws().stream)
+    start = c.max_seq()
+    c.wait(lambda: c.max_seq() >= start + 200, "states while streaming")
     stall_s = max(0.3, 15 * n * 1e-3)
-    for _attempt in range(3):
-        _stream_until_ok(c, laws)
-        before = c.fresh_counters()
-        n_ev = c.n_events()
-        os.killpg(d.proc.pid, signal.SIGSTOP)
-        try:
-            time.sleep(stall_s)
-            stalled_at = c.max_seq()
-        finally:
-            os.killpg(d.proc.pid, signal.SIGCONT)
-        if c.by_seq[stalled_at].status == "ok":
-            break
-        # the suite's own lag tripped the watchdog just before the stall: try again
-    else:
-        raise AssertionError("could not stall the driver while it was following commands")
-    c.wait(lambda: any(e.kind == "watchdog_trip" for e in c.events_since(n_ev)),
-           "a watchdog trip after the stall")
-    c.wait(lambda: c.max_seq() >= stalled_at + int(stall_s * 1000) // 2,
-           "the plant's periods of the stall")
+    before = c.fresh_counters()
+    n_ev = c.n_events()
+    os.killpg(d.proc.pid, signal.SIGSTOP)
+    try:
+        time.sleep(stall_s)
+        stalled_at = c.max_seq()
+    finally:
+        os.killpg(d.proc.pid, signal.SIGCONT)
+    was_ok = c.by_seq[stalled_at].status == "ok"
+    c.wait(lambda: c.max_seq() >= stalled_at + 3 * n, "steps after the stall")
+    # the skipped periods show as a jump of the state seq just after the stall (the state
+    # the loop was publishing when it was stopped may still come first)
+    seqs = sorted(k for k in c.by_seq if k >= stalled_at)[:5]
+    jump = max(b - a for a, b in zip(seqs, seqs[1:], strict=False))
+    assert jump > n, (
+        f"no jump of more than {n} periods in the states after a {stall_s} s stall ({seqs}): "
+        "the plant paused with the process")
+    if was_ok:
+        c.wait(lambda: any(e.kind == "watchdog_trip" for e in c.events_since(n_ev)),
+               "a watchdog trip after the stall")
     c.stop_answering()
     counters = c.fresh_counters()
     assert "missed_cycles" in counters, f"no 'missed_cycles' counter: {sorted(counters)}"
     missed = counters["missed_cycles"] - before.get("missed_cycles", 0)
-    assert missed >= int(stall_s * 1000) // 2 - n, (
+    assert missed >= int(stall_s * 1000) - 5 * n, (
         f"{missed} missed cycles counted for a {stall_s} s stall")
