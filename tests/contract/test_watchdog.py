@@ -238,9 +238,9 @@ def test_driver_stall_on_the_wall_clock_plant_trips_and_counts_missed_cycles(
         os.killpg(d.proc.pid, signal.SIGCONT)
     was_ok = c.by_seq[stalled_at].status == "ok"
     c.wait(lambda: c.max_seq() >= stalled_at + 3 * n, "steps after the stall")
-    # the skipped periods show as a jump of the state seq just after the stall (the state
-    # the loop was publishing when it was stopped may still come first)
-    seqs = sorted(k for k in c.by_seq if k >= stalled_at)[:5]
+    # the skipped periods show as a jump of the state seq after the stall (states published
+    # just before it may still have been on their way when `stalled_at` was read)
+    seqs = sorted(k for k in c.by_seq if k >= stalled_at)[:3 * n]
     jump = max(b - a for a, b in zip(seqs, seqs[1:], strict=False))
     assert jump > n, (
         f"no jump of more than {n} periods in the states after a {stall_s} s stall ({seqs}): "
