@@ -32,7 +32,6 @@ from schemas import (
     Wrench,
 )
 from screwrail.bus import Bus
-from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import (
@@ -59,23 +58,10 @@ __all__ = ["DT", "SERVICE", "ControllerNode", "ControllerNodeConfig", "control_s
 
 
 @dataclass(frozen=True)
-class ControllerNodeConfig:
-    mode: str = "N1"
-    tick_every: int = 0  # lock-step setpoint ticks (simulator steps); 0 = none
-    setpoint_max_age_s: float = budgets.SETPOINT_MAX_AGE_S  # real time: older ones are stale
-    haptic_strength: float = 0.8
-    haptic_duration_s: float = 0.3
-    outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
-    # a whole-task scenario (Scenario.follow_up): the configuration switched to when the
-    # identified constraint arrives; None = the configuration stays
-    mode_after_estimate: str | None = None
+class ControllerNodeConfig(ControllerStageConfig):
+    """The stage's settings, plus what only the node has."""
 
-    def stage_config(self) -> ControllerStageConfig:
-        return ControllerStageConfig(
-            mode=self.mode, tick_every=self.tick_every,
-            setpoint_max_age_s=self.setpoint_max_age_s, haptic_strength=self.haptic_strength,
-            haptic_duration_s=self.haptic_duration_s,
-            mode_after_estimate=self.mode_after_estimate)
+    outbox: OutboxSettings = OutboxSettings()  # safety events re-published after an outage
 
 
 class ControllerNode(Node):
@@ -91,7 +77,7 @@ class ControllerNode(Node):
     ) -> None:
         super().__init__(cfg, bus)
         self.node_cfg = node_cfg
-        self.stage = ControllerStage(node_cfg.stage_config(), lockstep=cfg.clock != "realtime",
+        self.stage = ControllerStage(node_cfg, lockstep=cfg.clock != "realtime",
                                      controller=controller)
         self._clock = clock
         self._work = threading.Event()

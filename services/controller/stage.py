@@ -329,19 +329,18 @@ class ControllerStage:
         if seq <= self._last_k:
             self.count("old_states")
             return None, []
-        self._store_wrench(seq, wrench)
         self._pending = _State(seq, stamp, q, dq, status)
-        out = self._process_pending(now)
+        out = self._process_pending(now, wrench)  # the wrench of this instant, not buffered
         if self._last_k != seq or self._last_answer is None:
             return None, out
         return self._last_tau, out
 
-    def _process_pending(self, now: float) -> list[Message]:
+    def _process_pending(self, now: float, wrench: Array | None = None) -> list[Message]:
         st = self._pending
         if st is None:
             return []
         k = st.seq
-        w = self._wrenches.get(k)
+        w = wrench if wrench is not None else self._wrenches.get(k)
         if w is None:
             return []  # its wrench is on the way (published just before it)
         out: list[Message] = []

@@ -66,6 +66,19 @@ def _reader(ep: str, config: str) -> tuple[ZenohBus, set[int], threading.Lock]:
     return bus, got, lock
 
 
+def _only_the_second_publishes_torque(procs: Processes, ep: str, refused: str, allowed: str,
+                                      got: set[int], lock: threading.Lock, who: str) -> None:
+    """`refused`'s identity publishes 20 torque commands (seq < 1000), then `allowed`'s
+    publishes until one arrives: only the allowed ones may reach the reader."""
+    with client_bus(ep, refused) as rogue:
+        for k in range(20):
+            rogue.publish(TORQUE_KEY, _torque(k))
+        with client_bus(ep, allowed) as permitted:
+            assert _arrives(permitted, got, lock, 1000), procs.log("router")
+    with lock:
+        assert not {q for q in got if q < 1000}, f"a {who} torque command got through"
+
+
 @pytest.mark.slow
 def test_by_default_only_the_controller_identity_publishes_torque(
     procs: Processes, monkeypatch: pytest.MonkeyPatch
@@ -80,13 +93,9 @@ def test_by_default_only_the_controller_identity_publishes_torque(
             ZenohBus(ZenohSettings(connect=(ep,), connect_timeout_s=2.0))
         # another service's identity connects but its torque commands are dropped; the
         # controller's, published after them on the same key, arrive
-        with client_bus(ep, variables["ZENOH_CONFIG_RESHAPER"]) as rogue:
-            for k in range(20):
-                rogue.publish(TORQUE_KEY, _torque(k))
-            with client_bus(ep, variables["ZENOH_CONFIG_CONTROLLER"]) as controller:
-                assert _arrives(controller, got, lock, 1000), procs.log("router")
-        with lock:
-            assert not {q for q in got if q < 1000}, "a reshaper torque command got through"
+        _only_the_second_publishes_torque(procs, ep, variables["ZENOH_CONFIG_RESHAPER"],
+                                          variables["ZENOH_CONFIG_CONTROLLER"], got, lock,
+                                          "reshaper")
     finally:
         reader.close()
 
@@ -118,12 +127,8 @@ def test_the_real_time_grouping_identity_publishes_torque_and_the_simulator_alon
     ep = _router(procs, variables)
     reader, got, lock = _reader(ep, variables["ZENOH_CONFIG_TELEMETRY"])
     try:
-        with client_bus(ep, variables["ZENOH_CONFIG_SIMULATOR"]) as simulator:
-            for k in range(20):
-                simulator.publish(TORQUE_KEY, _torque(k))
-            with client_bus(ep, variables["ZENOH_CONFIG_SIMULATOR_CONTROLLER"]) as grouped:
-                assert _arrives(grouped, got, lock, 1000), procs.log("router")
-        with lock:
-            assert not {q for q in got if q < 1000}, "a simulator torque command got through"
+        _only_the_second_publishes_torque(procs, ep, variables["ZENOH_CONFIG_SIMULATOR"],
+                                          variables["ZENOH_CONFIG_SIMULATOR_CONTROLLER"], got,
+                                          lock, "simulator")
     finally:
         reader.close()
