@@ -467,6 +467,11 @@ class DriverClient:
         with self.cond:
             return len(self.events)
 
+    def latest_counters(self) -> dict[str, int]:
+        """Counters of the newest NodeStats received so far (none yet: empty)."""
+        with self.cond:
+            return dict(self.stats[-1].counters) if self.stats else {}
+
     def fresh_counters(self, timeout: float = WAIT_S) -> dict[str, int]:
         """Counters of a NodeStats published after this call (waits for the next one)."""
         with self.cond:

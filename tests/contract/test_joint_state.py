@@ -16,15 +16,25 @@ TOOL_MOMENT_TOL_NM = 0.15
 
 
 def test_joint_state_seq_fields_and_units(drivers: DriverFactory) -> None:
-    """seq counts up by one per step, sim_step with it; q, dq, tau_measured are 6 finite
-    numbers in rad, rad/s, N m inside the robot's limits; status is a contract word."""
+    """seq counts up by one per step, sim_step with it; a gap (a wall-time plant's periods the
+    driver's stalled process could not serve) is counted in ``missed_cycles``; q, dq,
+    tau_measured are 6 finite numbers in rad, rad/s, N m inside the robot's limits; status is
+    a contract word."""
     c = drivers(PHYSICAL_FREE).client
     laws = ModelLaws()
+    before = c.latest_counters()
     states = c.run_law_ok(laws.hold, 60, recover=laws.hold)
     seqs = [s.seq for s in states]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and len(seqs) == 61, seqs
-    steps = [s.sim_step for s in states]
-    assert all(b == a + 1 for a, b in zip(steps, steps[1:], strict=False)), steps
+    assert len(seqs) == 61, seqs
+    assert all(s.sim_step - s.seq == states[0].sim_step - seqs[0] for s in states), (
+        "seq and sim_step do not move together", [(s.seq, s.sim_step) for s in states])
+    gaps = [b - a - 1 for a, b in zip(seqs, seqs[1:], strict=False)]
+    assert all(g >= 0 for g in gaps), f"seq not counting up: {seqs}"
+    if sum(gaps):
+        missed = c.fresh_counters().get("missed_cycles", 0) - before.get("missed_cycles", 0)
+        assert missed >= sum(gaps), (
+            f"{sum(gaps)} periods skipped in {seqs[0]}..{seqs[-1]}, only {missed} counted as "
+            "missed cycles")
     lo, hi = indy7.POSITION_LIMITS[:, 0], indy7.POSITION_LIMITS[:, 1]
     for s in states:
         for name in ("q", "dq", "tau_measured"):
