@@ -38,7 +38,8 @@ from schemas import (
     key_for,
 )
 from screwrail.bus import Bus
-from screwrail.runtime.config import add_common_arguments, env, node_config
+from screwrail.runtime.config import add_common_arguments, node_config
+from screwrail.runtime.environment import env_int
 from screwrail.runtime.node import stop_on_signals
 
 log = logging.getLogger(__name__)
@@ -185,7 +186,7 @@ class Driver:
         next_t = time.monotonic()
         next_stats = next_t
         k = 0
-        while not self._stop.is_set() and not (self.max_steps and k >= self.max_steps):
+        while not self._stop.is_set() and not (self.max_steps > 0 and k >= self.max_steps):
             force_norm, moment_norm = self.tick(k, force_norm, moment_norm)
             k += 1
             next_t += PERIOD_S
@@ -222,7 +223,7 @@ class Driver:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
     parser.add_argument("--watchdog-steps", type=int,
-                        default=int(env("SIM_WATCHDOG_STEPS", "20")),
+                        default=env_int("SIM_WATCHDOG_STEPS"),
                         help="ticks without a fresh command before safe hold (default 20)")
     parser.add_argument("--force-limit", type=float, default=100.0,
                         help="protective stop above this |f| [N] (default 100)")
@@ -230,8 +231,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="protective stop above this |n| [N m] (default 30)")
     parser.add_argument("--service", default=SERVICE,
                         help="the identity whose stats/{service} key it publishes")
-    parser.add_argument("--max-steps", type=int, default=int(env("SIM_MAX_STEPS", "0")),
-                        help="stop after this many ticks (0: run until stopped)")
+    parser.add_argument("--max-steps", type=int, default=env_int("SIM_MAX_STEPS"),
+                        help="stop after this many ticks (0 or negative: run until stopped)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from schemas.keys import ANY_SERVICE, KEYS, PREFIX, SERVICES
+from screwrail.runtime.environment import env
 
 log = logging.getLogger(__name__)
 
@@ -248,7 +249,7 @@ def write_open_deployment(directory: str | Path, services: Iterable[str] = IDENT
 def access_control_enabled(environ: Mapping[str, str] = os.environ) -> bool:
     """`ACCESS_CONTROL_VARIABLE`: unset, empty or ``on`` -> True; ``off`` -> False; anything
     else is an error (a typo must not turn it off, nor be taken for on silently)."""
-    value = environ.get(ACCESS_CONTROL_VARIABLE, "").strip().lower()
+    value = env(ACCESS_CONTROL_VARIABLE, environ).strip().lower()
     if value in ("", "on"):
         return True
     if value == "off":

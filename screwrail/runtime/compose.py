@@ -159,6 +159,18 @@ def services(
     return _ordered(specs)
 
 
+def variable_defaults(path: Path = COMPOSE_FILE) -> dict[str, str]:
+    """What the compose file's services get in each environment variable when the user sets
+    none (every profile): one value, or ``per service`` where the services differ."""
+    seen: dict[str, set[str]] = {}
+    everything = tuple({p for svc in load_compose(path)["services"].values()
+                        for p in _names("", "profiles", svc.get("profiles"))})
+    for spec in services({}, everything, path):
+        for key, value in spec.environment.items():
+            seen.setdefault(key, set()).add(value)
+    return {k: (v.pop() if len(v) == 1 else "per service") for k, v in seen.items()}
+
+
 def _ordered(specs: dict[str, ServiceSpec]) -> list[ServiceSpec]:
     out: list[ServiceSpec] = []
     state: dict[str, int] = {}

@@ -1,32 +1,20 @@
 """Runtime configuration shared by every node: flags with environment-variable defaults.
 
-Environment (the names docker-compose.yml sets):
-    ZENOH_CONNECT   router endpoint(s) a node connects to, comma-separated
-                    (default tcp/127.0.0.1:7447)
-    ZENOH_LISTEN    where `screwrail run router` listens (default tcp/127.0.0.1:7447)
-    ZENOH_CONFIG    optional json5 Zenoh config file (access control, TLS)
-    ROBOT_ID        robot id in every key (default indy7)
-    SCREWRAIL_CLOCK lockstep | realtime (default lockstep)
+The variables and their defaults: `screwrail.runtime.environment` (docs/environment.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 from dataclasses import dataclass
 from typing import Literal
 
 from screwrail.bus import DEFAULT_ENDPOINT, ZenohBus, ZenohSettings, split_endpoints
+from screwrail.runtime.environment import env
 
 ClockMode = Literal["lockstep", "realtime"]
 CLOCK_MODES: tuple[str, ...] = ("lockstep", "realtime")
 DEFAULT_ROBOT = "indy7"
-
-
-def env(name: str, default: str) -> str:
-    """`os.environ[name]`, or `default` when unset or empty (compose passes empty strings)."""
-    value = os.environ.get(name, "")
-    return value if value else default
 
 
 @dataclass(frozen=True)
@@ -51,21 +39,21 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags every node takes (defaults from the environment)."""
     parser.add_argument(
         "--connect",
-        default=env("ZENOH_CONNECT", DEFAULT_ENDPOINT),
+        default=env("ZENOH_CONNECT"),
         help="Zenoh router endpoint(s), comma-separated (env ZENOH_CONNECT)",
     )
     parser.add_argument(
         "--zenoh-config",
-        default=env("ZENOH_CONFIG", "") or None,
+        default=env("ZENOH_CONFIG") or None,
         help="json5 Zenoh config file loaded first (env ZENOH_CONFIG)",
     )
     parser.add_argument(
-        "--robot", default=env("ROBOT_ID", DEFAULT_ROBOT), help="robot id (env ROBOT_ID)"
+        "--robot", default=env("ROBOT_ID"), help="robot id (env ROBOT_ID)"
     )
     parser.add_argument(
         "--clock",
         choices=CLOCK_MODES,
-        default=env("SCREWRAIL_CLOCK", "lockstep"),
+        default=env("SCREWRAIL_CLOCK"),
         help="lockstep (paced, default) or realtime (env SCREWRAIL_CLOCK)",
     )
     parser.add_argument(

@@ -27,9 +27,10 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from screwrail.runtime.config import CLOCK_MODES, env
+from screwrail.runtime.config import CLOCK_MODES
+from screwrail.runtime.environment import env, env_int
 from screwrail.runtime.node import stop_on_signals
-from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.scenarios import get_scenario
 from services.operator_bridge.client import ProtocolClient
 from services.operator_bridge.emulated_client import (
     DEVICE_HOME,
@@ -45,7 +46,6 @@ from services.operator_bridge.emulated_operator import (
 )
 from services.operator_bridge.mapping import Anchor, MappingConfig
 from services.operator_bridge.protocol import HAPTIC_TYPE, Buttons, DeviceFrame
-from services.operator_bridge.server import DEFAULT_PORT
 
 log = logging.getLogger(__name__)
 
@@ -179,13 +179,13 @@ class LockstepOperatorClient:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bridge-host", default=env("OPERATOR_BRIDGE_HOST", "127.0.0.1"),
+    parser.add_argument("--bridge-host", default=env("OPERATOR_BRIDGE_HOST"),
                         help="operator bridge host (env OPERATOR_BRIDGE_HOST)")
-    parser.add_argument("--port", type=int, default=int(env("OPERATOR_PORT", str(DEFAULT_PORT))))
-    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
-    parser.add_argument("--seed", type=int, default=int(env("SCREWRAIL_SEED", "0")))
+    parser.add_argument("--port", type=int, default=env_int("OPERATOR_PORT"))
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO"))
+    parser.add_argument("--seed", type=int, default=env_int("SCREWRAIL_SEED"))
     parser.add_argument("--profile", default=None, help="operator profile (default: scenario's)")
-    parser.add_argument("--clock", choices=CLOCK_MODES, default=env("SCREWRAIL_CLOCK", "lockstep"))
+    parser.add_argument("--clock", choices=CLOCK_MODES, default=env("SCREWRAIL_CLOCK"))
     parser.add_argument("--connect-timeout", type=float, default=30.0,
                         help="keep retrying the bridge this long [s] before the first "
                         "connection; once connected, reconnect forever")

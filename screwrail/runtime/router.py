@@ -13,7 +13,7 @@ from typing import Any
 
 from schemas import SchemaError, decode
 from screwrail.bus import DEFAULT_ENDPOINT, open_router, split_endpoints
-from screwrail.runtime.config import env
+from screwrail.runtime.environment import env
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.stack_end import END_LINGER_S, end_key, is_end
 
@@ -25,16 +25,16 @@ END_GRACE_S = END_LINGER_S + 3.0  # [s] the router outlives the scenario's end b
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--listen",
-        default=env("ZENOH_LISTEN", DEFAULT_ENDPOINT),
+        default=env("ZENOH_LISTEN"),
         help=f"endpoint(s) to listen on, comma-separated (env ZENOH_LISTEN; default "
         f"{DEFAULT_ENDPOINT}: loopback only)",
     )
     parser.add_argument(
         "--zenoh-config",
-        default=env("ZENOH_CONFIG", "") or None,
+        default=env("ZENOH_CONFIG") or None,
         help="json5 Zenoh config file loaded first (access control, TLS; env ZENOH_CONFIG)",
     )
-    parser.add_argument("--robot", default=env("ROBOT_ID", "indy7"),
+    parser.add_argument("--robot", default=env("ROBOT_ID"),
                         help="robot whose scenario end stops the router (env ROBOT_ID)")
 
 

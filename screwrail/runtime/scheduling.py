@@ -15,6 +15,8 @@ import logging
 import os
 from collections.abc import Mapping
 
+from screwrail.runtime.environment import env
+
 log = logging.getLogger(__name__)
 
 RT_PRIORITY_VARIABLE = "SCREWRAIL_RT_PRIORITY"
@@ -24,7 +26,7 @@ MOTION_PATH = ("simulator", "controller", "router")
 
 def requested_priority(environ: Mapping[str, str]) -> int:
     """The SCHED_FIFO priority asked for (0: none). Raises ValueError for a bad value."""
-    text = environ.get(RT_PRIORITY_VARIABLE, "").strip()
+    text = env(RT_PRIORITY_VARIABLE, environ).strip()
     if not text:
         return 0
     try:

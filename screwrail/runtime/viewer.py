@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
+from screwrail.runtime.environment import env
+
 log = logging.getLogger(__name__)
 
 VIEWER_KINDS = ("none", "web", "native")
@@ -139,7 +141,7 @@ class ViewerProcess:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``screwrail run viewer``: the web viewer as a service of its own (compose's viewer)."""
     parser.add_argument("--kind", choices=("web", "native"), default="web")
-    parser.add_argument("--bind", default=os.environ.get("VIEWER_BIND", "127.0.0.1"),
+    parser.add_argument("--bind", default=env("VIEWER_BIND"),
                         help="address to listen on (env VIEWER_BIND; a container: 0.0.0.0)")
     parser.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT,
                         help="the page's HTTP port (default %(default)s)")

@@ -32,7 +32,8 @@ from schemas import (
     Wrench,
 )
 from screwrail.bus import Bus
-from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
+from screwrail.runtime.environment import env, env_int
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import (
     check_constraint,
@@ -41,7 +42,7 @@ from screwrail.runtime.limits import (
     check_wrench,
 )
 from screwrail.runtime.node import Node, serve
-from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.scenarios import get_scenario
 from services.controller.controller import Controller
 from services.controller.stage import (
     DT,
@@ -164,12 +165,14 @@ class ControllerNode(Node):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE") or None,
                         help="initial configuration N1..N4, C1..C4, IDENT, hold (env "
                         "SCREWRAIL_MODE; default: the scenario's)")
-    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
-    parser.add_argument("--tick-every", type=int, default=int(env("SCREWRAIL_TICK_EVERY", "0")),
-                        help="lock-step: wait at every Nth state for that tick's setpoint")
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO"))
+    parser.add_argument("--tick-every", type=int, default=env_int("SCREWRAIL_TICK_EVERY"),
+                        help="lock-step: wait at every Nth state for that tick's setpoint (env "
+                        "SCREWRAIL_TICK_EVERY, default 20, the operator chain's tick; 0: no "
+                        "operator chain)")
     parser.add_argument("--setpoint-max-age", type=float, default=0.2,
                         help="realtime: a setpoint older than this [s] is stale")
 

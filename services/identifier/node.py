@@ -52,8 +52,9 @@ from schemas import (
 from schemas.errors import SchemaError
 from screwrail.bus import Bus
 from screwrail.runtime import budgets
-from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
+from screwrail.runtime.environment import env
 from screwrail.runtime.limits import check_tcp, check_wrench
 from screwrail.runtime.node import Node, serve
 from services.identifier.compliance import grasp_config
@@ -429,11 +430,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="refit after this many new samples while identifying (0 = only "
                         "at the end of the demonstration)")
     parser.add_argument("--publish-estimate", type=Path,
-                        default=env("IDENTIFIER_PUBLISH_ESTIMATE", "") or None,
+                        default=env("IDENTIFIER_PUBLISH_ESTIMATE") or None,
                         help="publish this stored estimate at start-up (JSON: the wire message, "
                         "the demo's summary.json, or `screwrail identify --json`; env "
                         "IDENTIFIER_PUBLISH_ESTIMATE)")
-    parser.add_argument("--grasp-stiffness", default=env("IDENTIFIER_GRASP_STIFFNESS", ""),
+    parser.add_argument("--grasp-stiffness", default=env("IDENTIFIER_GRASP_STIFFNESS"),
                         metavar="'KT KR'",
                         help="stated grasp stiffness [N/m, N m/rad]: correct the poses for the "
                         "grasp's deflection before the fit (empty: rigid grasp; env "

@@ -45,11 +45,12 @@ from schemas import (
 from schemas.supervision import ModeName
 from screwrail.bus import Bus
 from screwrail.runtime import budgets
-from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import pose_matrix, pose_msg
+from screwrail.runtime.environment import env, env_int
 from screwrail.runtime.limits import check_tcp
 from screwrail.runtime.node import Node, serve
-from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.scenarios import get_scenario
 from screwrail.runtime.shutdown import enable_deadline, exit_process, stop_requested
 from services.operator_bridge.mapping import (
     R_Z_UP_FROM_Y_UP,
@@ -263,17 +264,17 @@ class BridgeNode(Node):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--host", default=env("OPERATOR_HOST", "127.0.0.1"),
+    parser.add_argument("--host", default=env("OPERATOR_HOST"),
                         help="TCP listen address (env OPERATOR_HOST; loopback by default)")
-    parser.add_argument("--port", type=int, default=int(env("OPERATOR_PORT", str(DEFAULT_PORT))),
+    parser.add_argument("--port", type=int, default=env_int("OPERATOR_PORT"),
                         help=f"TCP port (env OPERATOR_PORT; default {DEFAULT_PORT})")
     parser.add_argument("--tick-every", type=int,
-                        default=int(env("SCREWRAIL_TICK_EVERY", "20")),
+                        default=env_int("SCREWRAIL_TICK_EVERY"),
                         help="lock-step: send a clock line every N simulator steps")
     parser.add_argument("--device-frame", choices=("y_up", "z_up"), default="y_up")
-    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE") or None,
                         help="mode named in re-enable requests (default: the scenario's)")
-    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO"))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -70,8 +70,9 @@ from schemas import (
 )
 from screwrail.bus import Bus
 from screwrail.runtime import budgets
-from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.convert import floats, pose_msg, vec
+from screwrail.runtime.environment import env, env_float, env_int
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
@@ -752,8 +753,8 @@ def _sleep_until(deadline: float) -> float:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
-    parser.add_argument("--seed", type=int, default=int(env("SCREWRAIL_SEED", "0")))
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO"))
+    parser.add_argument("--seed", type=int, default=env_int("SCREWRAIL_SEED"))
     parser.add_argument(
         "--fault-after",
         type=float,
@@ -775,7 +776,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-steps",
         type=int,
-        default=int(env("SIM_MAX_STEPS", "-1") or "-1"),
+        default=env_int("SIM_MAX_STEPS"),
         help="stop (exit 0) after this many steps; 0 = run until stopped; -1 (default) = "
         "at the scenario's end (its end_s; none: run until stopped)",
     )
@@ -786,30 +787,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lock-step as fast as possible (no 1 kHz wall-clock pacing)",
     )
     parser.add_argument("--attached", choices=("scene", "yes", "no"), default="scene")
-    parser.add_argument("--rt-priority", type=int, default=int(env("SIM_RT_PRIORITY", "0")),
+    parser.add_argument("--rt-priority", type=int, default=env_int("SIM_RT_PRIORITY"),
                         help="realtime: SCHED_FIFO priority 1..99 of every thread; 0 = normal "
                         "scheduling; falls back to normal when not permitted (env "
                         "SIM_RT_PRIORITY)")
-    parser.add_argument("--rt-nice", type=int, default=int(env("SIM_RT_NICE", "0")),
+    parser.add_argument("--rt-nice", type=int, default=env_int("SIM_RT_NICE"),
                         help="realtime, without --rt-priority: nice value of every thread "
                         "(e.g. -10; unchanged when not permitted) (env SIM_RT_NICE)")
-    parser.add_argument("--rt-spin-us", type=float, default=float(env("SIM_RT_SPIN_US", "0")),
+    parser.add_argument("--rt-spin-us", type=float, default=env_float("SIM_RT_SPIN_US"),
                         help="realtime: sleep to the deadline minus this [us], then busy-wait "
                         "(env SIM_RT_SPIN_US)")
     parser.add_argument("--rt-commands", choices=("poll", "callback"),
-                        default=env("SIM_RT_COMMANDS", "poll"),
+                        default=env("SIM_RT_COMMANDS"),
                         help="realtime: read torque commands by polling in the loop thread "
                         "(default) or in a Zenoh callback (env SIM_RT_COMMANDS)")
     parser.add_argument("--plant-clock", choices=("wall", "ticks"),
-                        default=env("SIM_PLANT_CLOCK", "wall"),
+                        default=env("SIM_PLANT_CLOCK"),
                         help="realtime: 'wall' steps the periods a stall skipped with the held "
                         "torque, as a robot moves on (default); 'ticks' pauses the physics "
                         "during a stall (a simulator-only rule) (env SIM_PLANT_CLOCK)")
-    parser.add_argument("--host", default=env("SIM_HOST", ""),
+    parser.add_argument("--host", default=env("SIM_HOST"),
                         help="realtime: comma-separated stages run inside this loop, e.g. "
                         "'controller' (the co-located grouping); empty: torque commands come "
                         "over the bus (env SIM_HOST)")
-    parser.add_argument("--mode", default=env("SCREWRAIL_MODE", "") or None,
+    parser.add_argument("--mode", default=env("SCREWRAIL_MODE") or None,
                         help="with --host controller: its configuration (default: the "
                         "scenario's) (env SCREWRAIL_MODE)")
     parser.add_argument("--setpoint-max-age", type=float, default=0.2,
@@ -817,7 +818,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--observe-every", type=int, default=budgets.IDENTIFIER_SAMPLE_EVERY,
                         help="with --host controller: publish the joint state and wrench of "
                         "every Nth state (default 10: 100 Hz; the identifier samples these)")
-    parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR", ""),
+    parser.add_argument("--wait-for", default=env("SIM_WAIT_FOR"),
                         help="comma-separated services that must be up (NodeStats seen) before "
                         "the first step (env SIM_WAIT_FOR)")
 

@@ -32,9 +32,10 @@ from experiments.scenes import ground_truth
 from schemas import ConstraintEstimate, JointState, Message, TcpState, Wrench, all_keys_for
 from screwrail.bus import Bus
 from screwrail.demo.observer import Observer, PhaseData
-from screwrail.runtime.config import add_common_arguments, env, node_config
+from screwrail.runtime.config import add_common_arguments, node_config
+from screwrail.runtime.environment import env, env_float, env_int
 from screwrail.runtime.node import Node, stop_on_signals
-from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario
+from screwrail.runtime.scenarios import get_scenario
 from screwrail.runtime.stack_end import watch_end
 from services.simulator.mismatch import DEFAULT as DEFAULT_MISMATCH
 from services.summary.core import Constrained, build, text
@@ -101,20 +102,20 @@ def check_writable(out: Path) -> str | None:
         return f"cannot create {out}: {exc}"
     if not os.access(out, os.W_OK | os.X_OK):
         return (f"{out} is not writable by uid {os.getuid()} (owner uid {out.stat().st_uid}); "
-                "run the stack with SCREWRAIL_UID=$(id -u) or make the folder writable")
+                f"make the folder writable by uid {os.getuid()}")
     return None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO", DEFAULT_SCENARIO))
-    parser.add_argument("--seed", type=int, default=int(env("SCREWRAIL_SEED", "0")))
-    parser.add_argument("--out", type=Path, default=Path(env("SUMMARY_OUT", "out")),
+    parser.add_argument("--scenario", default=env("SCREWRAIL_SCENARIO"))
+    parser.add_argument("--seed", type=int, default=env_int("SCREWRAIL_SEED"))
+    parser.add_argument("--out", type=Path, default=Path(env("SUMMARY_OUT")),
                         help="folder for summary.json (env SUMMARY_OUT)")
     parser.add_argument("--progress-every", type=float,
-                        default=float(env("SUMMARY_PROGRESS_S", "10")),
+                        default=env_float("SUMMARY_PROGRESS_S"),
                         help="[s] wall time between progress lines (env SUMMARY_PROGRESS_S)")
-    parser.add_argument("--timeout", type=float, default=float(env("SUMMARY_TIMEOUT_S", "1800")),
+    parser.add_argument("--timeout", type=float, default=env_float("SUMMARY_TIMEOUT_S"),
                         help="[s] wall time to wait for the scenario's end")
     parser.add_argument("--settle", type=float, default=1.0,
                         help="[s] after the end, for the other services' final stats")

@@ -24,7 +24,8 @@ from pathlib import Path
 
 from schemas import Message, all_keys_for
 from screwrail.bus import Bus
-from screwrail.runtime.config import NodeConfig, add_common_arguments, env, node_config
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
+from screwrail.runtime.environment import env
 from screwrail.runtime.node import Node, serve
 from services.telemetry.config import TelemetryConfig
 from services.telemetry.core import Telemetry
@@ -91,10 +92,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The node's flags (common runtime flags + outputs and decimation)."""
     add_common_arguments(parser)
     parser.add_argument("--record", type=Path, metavar="FILE.rrd",
-                        default=env("TELEMETRY_RECORD", "") or None,
+                        default=env("TELEMETRY_RECORD") or None,
                         help="save the recording to this file (env TELEMETRY_RECORD)")
     parser.add_argument("--spawn", action="store_true", help="start a local Rerun viewer")
-    parser.add_argument("--viewer", metavar="URL", default=env("TELEMETRY_VIEWER", "") or None,
+    parser.add_argument("--viewer", metavar="URL", default=env("TELEMETRY_VIEWER") or None,
                         help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy "
                         "(env TELEMETRY_VIEWER)")
     parser.add_argument("--decimation", type=int, default=TelemetryConfig.decimation,

@@ -41,7 +41,8 @@ def test_lockstep_arm_holds_position_over_zenoh(router: str, procs: Any) -> None
     rec = Recorder()
     with ZenohBus.connect(router) as bus:
         bus.subscribe("screwrail/indy7/**", rec)
-        ctl = procs.spawn(["run", "controller", "--connect", router], "controller")
+        ctl = procs.spawn(["run", "controller", "--connect", router, "--tick-every", "0"],
+                          "controller")  # no operator chain: no tick to wait for
         sim = procs.spawn(
             ["run", "simulator", "--connect", router, "--max-steps", str(STEPS)], "simulator"
         )
