@@ -34,12 +34,10 @@ def _sources() -> list[Path]:
 
 def _environ_reads(tree: ast.AST) -> list[tuple[int, str]]:
     """`os.environ.get(...)`, `os.environ[...]`, `os.getenv(...)` in a module."""
-    found = []
-    for node in ast.walk(tree):
-        text = ast.unparse(node) if isinstance(node, ast.Call | ast.Subscript) else ""
-        if isinstance(node, ast.Call) and text.startswith(("os.environ.get(", "os.getenv(")) or isinstance(node, ast.Subscript) and text.startswith("os.environ["):
-            found.append((node.lineno, text))
-    return found
+    reads = ("os.environ.get(", "os.getenv(", "os.environ[")
+    return [(node.lineno, ast.unparse(node)) for node in ast.walk(tree)
+            if isinstance(node, ast.Call | ast.Subscript)
+            and ast.unparse(node).startswith(reads)]
 
 
 def _reader_names(tree: ast.AST) -> list[str]:
