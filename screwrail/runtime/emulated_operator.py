@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from screwrail.runtime.config import CLOCK_MODES
 from screwrail.runtime.environment import env, env_int
 from screwrail.runtime.node import stop_on_signals
-from screwrail.runtime.scenarios import get_scenario
+from screwrail.runtime.scenarios import TaskSequence, get_scenario
 from services.operator_bridge.client import ProtocolClient
 from services.operator_bridge.emulated_client import (
     DEVICE_HOME,
@@ -206,12 +206,14 @@ class _Streamer:
     (the operator's hand moved on while the bridge was away); seq and t keep increasing.
     """
 
-    def __init__(self, operator: EmulatedOperator, address: tuple[str, int]) -> None:
+    def __init__(self, operator: EmulatedOperator | TaskSequence,
+                 address: tuple[str, int]) -> None:
         self.operator = operator
         self.address = address
         self.origin: float | None = None
         self.next_tick = 0
         self.connections = 0
+        self.last_time = 0.0  # [s] the operator's time at the last frame sent
 
     def serve(self, stop: threading.Event) -> bool:
         """One connection until it ends or `stop`; True if it got as far as streaming."""
@@ -226,6 +228,7 @@ class _Streamer:
             self.connections += 1
             self.origin = client.wall_origin
             self.next_tick = client.resume_tick()
+            self.last_time = max(self.last_time, client.next_tick / client.rate_hz)
         if client.error is not None and not isinstance(client.error, OSError):
             log.error("emulated operator stream failed: %r", client.error)
         return streamed
@@ -234,15 +237,15 @@ class _Streamer:
 def run(args: argparse.Namespace) -> int:
     """Connect (retrying with backoff), serve until stopped; when the connection ends (the
     bridge restarted or dropped us), reconnect by itself and go on streaming. Gives up only
-    if no connection was ever made within --connect-timeout. Lock-step: exits 0 when the
-    connection ends at the scenario's end (`Scenario.end_s`)."""
+    if no connection was ever made within --connect-timeout. Exits 0 when the
+    connection ends at or after the scenario's end (`Scenario.end_s`), on either clock."""
     address = (args.bridge_host, args.port)
     stop = threading.Event()
     operator = make_operator(args.scenario, args.seed, args.profile)
-    if args.clock != "lockstep" and not isinstance(operator, EmulatedOperator):
+    streamer = (_Streamer(operator, address)
+                if isinstance(operator, EmulatedOperator | TaskSequence) else None)
+    if args.clock != "lockstep" and streamer is None:
         raise SystemExit("realtime streaming needs a scenario with a task")
-    streamer = (_Streamer(operator, address) if isinstance(operator, EmulatedOperator)
-                else None)
     deadline = time.monotonic() + args.connect_timeout
     connected_once = False
     attempt = 0
@@ -259,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
                 else:
                     assert streamer is not None
                     served = streamer.serve(stop)
+                    # the operator's clock started before the simulator's: past the end too
+                    last_t = streamer.last_time
             except (OSError, ConnectionError) as exc:
                 log.debug("emulated operator: no connection to %s:%d: %s", *address, exc)
             if served and end_s > 0 and last_t >= end_s - END_MARGIN_S:

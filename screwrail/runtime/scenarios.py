@@ -114,6 +114,11 @@ class TaskSequence:
     def active(self) -> EmulatedOperator:
         return self.first if self.second is None else self.second
 
+    @property
+    def task(self) -> TaskParams:
+        """The first task: where the operator grabs the dead-man (the clutch-in anchor)."""
+        return self.first.task
+
     def step(self, t: float) -> OperatorSample:
         if self.second is None and self.first.finished:
             if self._switch_at is None:

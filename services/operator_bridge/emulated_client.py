@@ -15,13 +15,14 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 import se3
 from services.operator_bridge.client import ProtocolClient
-from services.operator_bridge.emulated_operator import EmulatedOperator, OperatorSample
+from services.operator_bridge.emulated_operator import OperatorSample
 from services.operator_bridge.mapping import (
     R_Z_UP_FROM_Y_UP,
     Anchor,
@@ -34,6 +35,7 @@ from services.operator_bridge.protocol import (
     ProtocolError,
     RejectNotice,
 )
+from services.operator_bridge.tasks import TaskParams
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +69,21 @@ def device_frame_for(
     )
 
 
+class StreamedOperator(Protocol):
+    """What the client streams: an `EmulatedOperator`, or a sequence of them (a whole task)."""
+
+    @property
+    def task(self) -> TaskParams: ...  # the first task: its start pose is the clutch anchor
+    @property
+    def finished(self) -> bool: ...
+    @property
+    def haptics_received(self) -> int: ...
+    @property
+    def haptic_stops(self) -> int: ...
+    def step(self, t: float) -> OperatorSample: ...
+    def on_haptic(self, t: float, strength: float = 1.0, reason: str = "") -> None: ...
+
+
 @dataclass(frozen=True, slots=True)
 class EmulatedRunStats:
     """What one run of the client did."""
@@ -95,7 +112,7 @@ class EmulatedOperatorClient:
 
     def __init__(
         self,
-        operator: EmulatedOperator,
+        operator: StreamedOperator,
         address: tuple[str, int],
         mapping: MappingConfig = EMULATOR_MAPPING,
         *,
