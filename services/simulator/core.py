@@ -18,7 +18,9 @@ wrench is MuJoCo's at the start of the last substep); ``actuator_delay_steps``: 
 commanded at step k acts from step k + delay (safe hold acts at once: it is the drives'
 own); Stribeck friction, an explicit joint torque recomputed every substep from the joint
 velocity; a sensor output slower than 1 kHz is held (``FTSensorModel.age_steps``), so
-``step`` still returns one wrench per state.
+``step`` still returns one wrench per state; harmonic-drive joint elasticity
+(services.simulator.elasticity): the torque and the friction act on the rotors, the joint
+state is the rotors' (motor-side encoders), the link side is ``link_state()``.
 
 Ground truth (MuJoCo TCP pose, fixture joint values, realised pitch) comes from
 ``ground_truth()`` and is for the ``sim/`` key only.
@@ -35,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robots import indy7
+from services.simulator.elasticity import check_explicit_spring
 from services.simulator.fixtures import HINGE_JOINT, SLIDE_JOINT, FixtureKind
 from services.simulator.ft_sensor import FTSensorModel, environment_wrench
 from services.simulator.mismatch import DEFAULT, ModelMismatch
@@ -59,6 +62,14 @@ def stribeck_torque(dq: Array, excess: Array, v_s: float) -> Array:
     """The Stribeck part of joint friction (6,) [N m]: -(F_s - F_c) exp(-(v/v_s)^2) sgn(v),
     with a smooth sign (Coulomb and viscous friction are MuJoCo's frictionloss and damping)."""
     return -excess * np.exp(-((dq / v_s) ** 2)) * np.tanh(dq / (STRIBECK_SMOOTHING * v_s))
+
+
+def _contiguous(adr: Array, what: str) -> slice:
+    """``adr`` (6 consecutive addresses) as a slice."""
+    a0 = int(adr[0])
+    if not np.array_equal(adr, np.arange(a0, a0 + len(adr))):
+        raise RuntimeError(f"{what} addresses are not contiguous: {adr}")
+    return slice(a0, a0 + len(adr))
 
 
 class JointStateSample(NamedTuple):
@@ -142,13 +153,20 @@ class Simulator:
         self._has_stribeck = mismatch.has_stribeck
         self._plain_step = self._substeps == 1 and not self._has_stribeck
         self._tau_line: deque[Array] | None = None
-        # the arm's joints come first in the plant: slices are cheaper than fancy indexing
+        # the arm's joints come first in the plant, the encoders' (the rotors' with elastic
+        # joints) are contiguous: slices are cheaper than fancy indexing
         if not (
             np.array_equal(self.index.arm_qpos, np.arange(6))
             and np.array_equal(self.index.arm_dof, np.arange(6))
         ):
             raise RuntimeError(f"arm joints are not the plant's first six: {self.index}")
+        self._enc_q = _contiguous(self.index.motor_qpos, "encoder qpos")
+        self._enc_v = _contiguous(self.index.motor_dof, "motor dof")
+        self._elastic = mismatch.joint_elasticity
         self.reset()
+        if self._elastic is not None:
+            check_explicit_spring(self.model, self.data, self.index.arm_dof,
+                                  self.index.motor_dof, self._elastic)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> JointStateSample:
@@ -156,6 +174,12 @@ class Simulator:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.index.arm_qpos] = self.scene.start_q
         q0 = np.asarray(self.scene.start_q, dtype=float)
+        if self._elastic is not None:  # the link at start_q, the flex splines wound up by g(q)
+            self.data.qpos[self._enc_q] = q0
+            mujoco.mj_forward(self.model, self.data)
+            g_link = self.data.qfrc_bias[self.index.arm_dof].copy()
+            q0 = q0 + g_link / np.asarray(self._elastic.stiffness, dtype=float)
+            self.data.qpos[self._enc_q] = q0
         self.data.ctrl[:6] = self._hold.torque(q0, np.zeros(6))  # held, not falling, at t=0
         mujoco.mj_forward(self.model, self.data)
         self.counters = SimCounters()
@@ -197,11 +221,17 @@ class Simulator:
         return JointStateSample(
             self._step,
             self.t,
-            d.qpos[:6].copy(),
-            d.qvel[:6].copy(),
+            d.qpos[self._enc_q].copy(),
+            d.qvel[self._enc_v].copy(),
             self._last_tau.copy(),
             self._last_status,
         )
+
+    def link_state(self) -> tuple[Array, Array]:
+        """Link-side joint position and velocity (6,), (6,): the encoders' (``joint_state``)
+        for rigid joints, the flex splines' output side for elastic ones (no encoder there)."""
+        d = self.data
+        return d.qpos[:6].copy(), d.qvel[:6].copy()
 
     def last_wrench(self) -> WrenchSample:
         return self._last_wrench
@@ -222,8 +252,8 @@ class Simulator:
     def step(self, tau: Array | None, hold: bool = False) -> tuple[JointStateSample, WrenchSample]:
         """Apply ``tau`` (6,) [N m, gravity included] for dt; ``None``/``hold`` -> safe hold."""
         d = self.data
-        q = d.qpos[:6]
-        dq = d.qvel[:6]
+        q = d.qpos[self._enc_q]
+        dq = d.qvel[self._enc_v]
         in_hold = hold or self._latched or tau is None
         if not in_hold:
             cmd = np.asarray(tau, dtype=float)
@@ -248,8 +278,8 @@ class Simulator:
         else:
             for _ in range(self._substeps):
                 if self._has_stribeck:
-                    d.qfrc_applied[:6] = stribeck_torque(
-                        d.qvel[:6], self._stribeck, self.mismatch.stribeck_velocity)
+                    d.qfrc_applied[self._enc_v] = stribeck_torque(
+                        d.qvel[self._enc_v], self._stribeck, self.mismatch.stribeck_velocity)
                 mujoco.mj_step(self.model, d)
         t_measured = self.t
         self._step += 1

@@ -9,7 +9,8 @@ used for every controller of a comparison; ``description()`` says what it is.
 Realism items (each off by default, so ``DEFAULT`` = the ``gentle`` preset is today's plant
 bit for bit): an F/T output slower than the control rate (sample-and-hold, the age carried),
 an actuator/communication delay, Stribeck friction with joint-to-joint spread (in the
-per-joint values), and physics substeps inside the 1 ms control step that integrate a stiff,
+per-joint values), harmonic-drive joint elasticity (services.simulator.elasticity), and
+physics substeps inside the 1 ms control step that integrate a stiff,
 lightly damped attachment stably. ``REALISTIC`` is the headline regime of
 docs/experiments.md; ``description()`` names each realism item that is on.
 """
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robots.description import Payload
+from services.simulator.elasticity import HARMONIC_DRIVE, JointElasticity
 
 Vec6 = tuple[float, float, float, float, float, float]
 CONTROL_DT = 0.001  # [s] the control step (services.simulator.plant.DT)
@@ -79,6 +81,7 @@ class ModelMismatch:
     actuator_delay_steps: int = 0  # [1 kHz steps] command of step k acts in step k + delay
     joint_stribeck: Vec6 = ZERO6  # static minus Coulomb friction [N m] (0 = no Stribeck)
     stribeck_velocity: float = 0.05  # [rad/s] decay velocity of the Stribeck term
+    joint_elasticity: JointElasticity | None = None  # two-mass harmonic-drive joints; None: rigid
 
     def __post_init__(self) -> None:
         for label, v in (
@@ -142,6 +145,8 @@ class ModelMismatch:
         if self.has_stribeck:
             parts.append(f"Stribeck static-minus-Coulomb {list(self.joint_stribeck)} N m, "
                          f"Stribeck velocity {self.stribeck_velocity} rad/s")
+        if self.joint_elasticity is not None:
+            parts.append(self.joint_elasticity.description())
         return (" Realism: " + "; ".join(parts) + ".") if parts else ""
 
     def with_ft(self, ft: FTSensorConfig) -> ModelMismatch:
@@ -224,11 +229,13 @@ def realistic(
     k: float = 1.0e5,
     ft: FTSensorConfig = RFT80_FT,
     friction: float = 3.0,
+    elastic: bool = False,
     name: str | None = None,
 ) -> ModelMismatch:
-    """The headline regime's plant (``k``, ``ft`` and ``friction`` are axes of the sensitivity
-    grid; the NRIC bandwidth is the controller's, experiments.settings).
-    ``friction`` = 1: today's friction, no Stribeck, no spread."""
+    """The headline regime's plant (``k``, ``ft``, ``friction`` and ``elastic`` are axes of
+    the sensitivity grid; the NRIC bandwidth is the controller's, experiments.settings).
+    ``friction`` = 1: today's friction, no Stribeck, no spread; ``elastic``: the stated
+    harmonic-drive joints (services.simulator.elasticity.HARMONIC_DRIVE)."""
     from dataclasses import replace
 
     stiff, damp = bolted_attachment(k)
@@ -246,6 +253,7 @@ def realistic(
         attachment_solref=(0.0005, 1.0),
         physics_substeps=4,
         actuator_delay_steps=1,
+        joint_elasticity=HARMONIC_DRIVE if elastic else None,
     )
 
 
@@ -253,8 +261,12 @@ REALISTIC = realistic()
 """The headline regime of docs/experiments.md: the plant most like an Indy7 with an
 RFT80-class sensor and a bolted printed tool. Opt-in (the experiments default to GENTLE)."""
 
+REALISTIC_ELASTIC = realistic(elastic=True, name="realistic_elastic")
+"""The headline regime with harmonic-drive joint elasticity (the grid's elasticity axis)."""
+
 MISMATCHES: dict[str, ModelMismatch] = {
     "ideal": IDEAL, "default": DEFAULT, "gentle": GENTLE, "realistic": REALISTIC,
+    "realistic_elastic": REALISTIC_ELASTIC,
 }
 
 

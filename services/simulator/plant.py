@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from robots import indy7
 from robots.description import JOINT_NAMES
+from services.simulator.elasticity import ROTOR_JOINT, add_joint_elasticity, rotor_addresses
 from services.simulator.fixtures import (
     COUPLING_EQ,
     HANDLE_BODY,
@@ -50,6 +51,13 @@ class PlantIndex:
     coupling_eq: int  # -1 if not helical
     ft_tool_mass: float  # [kg] subtree below the sensor (tool + payload)
     ft_tool_com: Array  # (3,) its COM in the sensor frame [m]
+    motor_qpos: Array  # (6,) int qpos addresses of the encoders (= arm_qpos for rigid joints)
+    motor_dof: Array  # (6,) int dof addresses the motor torque acts on (= arm_dof if rigid)
+
+    @property
+    def elastic(self) -> bool:
+        """The joints are two-mass (rotor + flex spline + link)."""
+        return not np.array_equal(self.motor_qpos, self.arm_qpos)
 
 
 def build_plant(scene: Scene, mismatch: ModelMismatch) -> tuple[mujoco.MjModel, PlantIndex]:
@@ -88,6 +96,9 @@ def build_plant(scene: Scene, mismatch: ModelMismatch) -> tuple[mujoco.MjModel, 
     for a in (TOOL_BODY, "ft_housing", "link6"):
         for b in (HANDLE_BODY, MOVING_BODY):
             spec.add_exclude(bodyname1=a, bodyname2=b)
+    if mismatch.joint_elasticity is not None:  # last: the rotor joints follow every other
+        add_joint_elasticity(spec, mismatch.joint_elasticity, mismatch.joint_damping,
+                             mismatch.joint_coulomb)
     model = spec.compile()
     return model, _index(model)
 
@@ -114,9 +125,14 @@ def _index(model: mujoco.MjModel) -> PlantIndex:
     mujoco.mj_forward(model, data)
     R_ws = data.site_xmat[ft_site].reshape(3, 3)
     com_s = R_ws.T @ (data.subtree_com[tool] - data.site_xpos[ft_site])
+    arm_qpos = np.array([model.jnt_qposadr[j] for j in jids])
+    arm_dof = np.array([model.jnt_dofadr[j] for j in jids])
+    motor_qpos, motor_dof = arm_qpos, arm_dof
+    if int(mujoco.mj_name2id(model, O.mjOBJ_JOINT, ROTOR_JOINT.format(0))) >= 0:
+        motor_qpos, motor_dof = rotor_addresses(model)
     return PlantIndex(
-        arm_qpos=np.array([model.jnt_qposadr[j] for j in jids]),
-        arm_dof=np.array([model.jnt_dofadr[j] for j in jids]),
+        arm_qpos=arm_qpos,
+        arm_dof=arm_dof,
         fixture_qpos=fixture_qpos,
         tool_body=tool,
         handle_body=_id(model, O.mjOBJ_BODY, HANDLE_BODY),
@@ -129,6 +145,8 @@ def _index(model: mujoco.MjModel) -> PlantIndex:
         coupling_eq=int(mujoco.mj_name2id(model, O.mjOBJ_EQUALITY, COUPLING_EQ)),
         ft_tool_mass=float(model.body_subtreemass[tool]),
         ft_tool_com=com_s,
+        motor_qpos=motor_qpos,
+        motor_dof=motor_dof,
     )
 
 

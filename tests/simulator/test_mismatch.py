@@ -20,7 +20,7 @@ def test_description_states_every_parameter() -> None:
     ):
         assert needle in text, needle
     assert "rigid" in IDEAL.description()
-    assert set(MISMATCHES) == {"ideal", "default", "gentle", "realistic"}
+    assert set(MISMATCHES) == {"ideal", "default", "gentle", "realistic", "realistic_elastic"}
 
 
 def test_rejects_invalid_values() -> None:
