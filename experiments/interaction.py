@@ -39,7 +39,7 @@ def label(scene: str, controller: str) -> str:
 def _spec(scene: str, controller: str, source: EmulatedSource | ReplaySource,
           settings: Settings, line: se3.ConstraintLine, duration: float) -> RunSpec:
     return teleoperation_spec(scene, controller, source, settings, line, duration,
-                              uses_line=controller in ("C2", "C4"),
+                              uses_line=controller in ("C2", "C4", "N3"),
                               name=label(scene, controller))
 
 
@@ -62,7 +62,8 @@ def replay_job(
     c4: Trajectory, controller: str, settings: Settings, line: se3.ConstraintLine,
     out_dir: Path | None,
 ) -> Job:
-    """`controller` (C1-C3) on C4's command stream, as long as the C4 run."""
+    """`controller` (C1-C3, or N3: C4 without the bound, attached) on C4's command stream,
+    as long as the C4 run."""
     duration = float(c4.t[-1]) + 1e-6
     return Job(_spec(c4.scene, controller, replay_of(c4), settings, line, duration), out_dir,
                truth_line(c4.scene, settings), duration, settings.rrd, settings.csv)

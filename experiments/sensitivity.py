@@ -4,13 +4,14 @@ grid of plant regimes (docs/experiments.md, "Plant presets and the sensitivity g
 A cell is one regime: the NRIC bandwidth ω, the attachment stiffness k (its rotational
 stiffness k·(0.1 m)²), the F/T sensor (`mild` = today's, `rft80` = the headline's), the
 friction level (×1 today's, ×3 the headline's with Stribeck and spread) and joint elasticity
-(not modelled: every cell has it off, and the axis is reported as not run). Per cell:
-C4 records the careless operator on the drawer, the 30 cm door and the valve, C1-C3 replay
-its stream; N1 records on the detached door, N3 and N4 replay it. Every controller that uses
+(off: rigid joints; on: the harmonic-drive two-mass joints of services.simulator.elasticity).
+Per cell: C4 records the careless operator on the drawer, the 30 cm door and the valve,
+C1-C3 and N3 (C4 without the bound, attached) replay its stream; N1 records on the detached
+door, N3 and N4 replay it. Every controller that uses
 a constraint gets the fixture's ground truth (no re-identification). The default grid is the
 whole ω × k plane at the headline's F/T and friction, plus the other axes one at a time
 around the headline; the headline cell's free-motion runs are repeated with seeds 1 and 2
-(the rule "N4 deviates more than N3"). `--full` runs the product of the modelled axes.
+(the rule "N4 deviates more than N3"). `--full` runs the product of every axis.
 """
 
 from __future__ import annotations
@@ -53,8 +54,9 @@ OMEGAS = (50.0, 100.0, 200.0)  # [rad/s]
 STIFFNESSES = (3.0e4, 1.0e5, 3.0e5)  # [N/m]
 SENSORS: dict[str, FTSensorConfig] = {"mild": MILD_FT, "rft80": RFT80_FT}
 FRICTIONS = (1.0, 3.0)
+ELASTICITY = (False, True)
 SEEDS_FOR_N3_N4 = (0, 1, 2)
-INTERACTION = ("C4", "C1", "C2", "C3")
+INTERACTION = ("C4", "C1", "C2", "C3", "N3")  # N3 attached: the Lie law without the bound
 FREE = ("N1", "N3", "N4")
 C3_DIFFERS_REL = 0.05  # C3 differs from C1: peak force differs by more than 5 % ...
 C4_AIM = 1.0 / 3.0  # C4's peak <= 1/3 of C3's, with 0 stops
@@ -72,10 +74,12 @@ class Cell:
     ft: str
     friction: float
     seeds: tuple[int, ...] = (0,)
+    elastic: bool = False  # harmonic-drive joint elasticity
 
     @property
     def name(self) -> str:
-        return f"w{self.omega:g}_k{self.k:.0e}_{self.ft}_f{self.friction:g}".replace("+0", "")
+        base = f"w{self.omega:g}_k{self.k:.0e}_{self.ft}_f{self.friction:g}".replace("+0", "")
+        return base + ("_elastic" if self.elastic else "")
 
     @property
     def rotational_stiffness(self) -> float:
@@ -83,7 +87,7 @@ class Cell:
 
     def mismatch(self) -> ModelMismatch:
         return realistic(k=self.k, ft=SENSORS[self.ft], friction=self.friction,
-                         name=f"grid {self.name}")
+                         elastic=self.elastic, name=f"grid {self.name}")
 
     def settings(self, seed: int) -> Settings:
         return Settings(seed=seed, mismatch=self.mismatch(), nric_bandwidth=self.omega,
@@ -100,14 +104,15 @@ def default_cells() -> list[Cell]:
              for w, k in itertools.product(OMEGAS, STIFFNESSES)]
     cells.append(Cell(HEADLINE.omega, HEADLINE.k, "mild", HEADLINE.friction))
     cells.append(Cell(HEADLINE.omega, HEADLINE.k, HEADLINE.ft, 1.0))
+    cells.append(Cell(HEADLINE.omega, HEADLINE.k, HEADLINE.ft, HEADLINE.friction, elastic=True))
     return cells
 
 
 def full_cells() -> list[Cell]:
-    """The product of every modelled axis."""
+    """The product of every axis."""
     out = []
-    for w, k, ft, f in itertools.product(OMEGAS, STIFFNESSES, SENSORS, FRICTIONS):
-        c = Cell(w, k, ft, f)
+    for w, k, ft, f, e in itertools.product(OMEGAS, STIFFNESSES, SENSORS, FRICTIONS, ELASTICITY):
+        c = Cell(w, k, ft, f, elastic=e)
         out.append(HEADLINE if replace(c, seeds=HEADLINE.seeds) == HEADLINE else c)
     return out
 
@@ -245,6 +250,13 @@ def verdicts(runs: dict[str, dict[str, float | int]], scenes: tuple[str, ...],
         aim = p4 <= C4_AIM * p3 and int(c4["protective_stops"]) == 0
         v[f"{scene}: C4 peak <= C3/3 with 0 stops"] = (
             f"{'yes' if aim else 'no'} ({p4:.1f} vs {p3:.1f} N, {c4['protective_stops']} stops)")
+        att = runs.get(f"{scene}/N3")
+        if att is not None:
+            osc3 = float(att["oscillation"]) > OSCILLATION_THRESHOLD_N
+            v[f"{scene}: N3 attached oscillates / stops"] = (
+                f"{'yes' if osc3 else 'no'} ({att['oscillation']:.2f} N) / "
+                f"{'yes' if int(att['protective_stops']) else 'no'} ({att['protective_stops']}); "
+                f"peak {float(att['force_peak_N']):.1f} N vs C4's {p4:.1f} N")
     n3, n4 = np.array(dev["N3"]), np.array(dev["N4"])
     d = n4 - n3
     if len(d) >= 2:
@@ -263,12 +275,14 @@ def verdicts(runs: dict[str, dict[str, float | int]], scenes: tuple[str, ...],
 def markdown(results: list[CellResult], wall_s: float, n_runs: int) -> str:
     lines = [f"# Sensitivity grid: {len(results)} cells, {n_runs} runs, {wall_s:.0f} s wall",
              "", "Constraint given to C2, C4, N3, N4 in every cell: the fixture's ground truth "
-             "(not re-identified). Joint elasticity: not modelled, off in every cell.", ""]
+             "(not re-identified). Joint elasticity: on in the cells named `..._elastic` "
+             "(harmonic-drive two-mass joints), off (rigid joints) in the others.", ""]
     for r in results:
         c = r.cell
         lines += [f"## {c.name}", "",
                   f"ω = {c.omega:g} rad/s, k = {c.k:.0e} N/m with {c.rotational_stiffness:.0f} "
-                  f"N m/rad, F/T {c.ft}, friction ×{c.friction:g}, seeds {list(c.seeds)}"
+                  f"N m/rad, F/T {c.ft}, friction ×{c.friction:g}, joint elasticity "
+                  f"{'on' if c.elastic else 'off'}, seeds {list(c.seeds)}"
                   + (" — **the headline regime**" if c == HEADLINE else ""), "",
                   f"Plant: {r.mismatch}", "",
                   "| run | peak \\|f\\| [N] | RMS \\|f\\| [N] | stops | bound active [steps] "
@@ -356,7 +370,7 @@ def run_grid(out_dir: Path, jobs: int, full: bool = False, bar: ProgressBar | No
     files.append(write_json({
         "cells": [{"name": r.cell.name, "omega_rad_s": r.cell.omega, "k_N_m": r.cell.k,
                    "k_rot_Nm_rad": r.cell.rotational_stiffness, "ft": r.cell.ft,
-                   "friction": r.cell.friction, "elasticity": False,
+                   "friction": r.cell.friction, "elasticity": r.cell.elastic,
                    "seeds": list(r.cell.seeds), "headline": r.cell == HEADLINE,
                    "constraint": "ground truth", "mismatch": r.mismatch, "runs": r.runs,
                    "verdicts": r.verdicts} for r in results],

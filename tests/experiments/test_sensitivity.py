@@ -31,16 +31,22 @@ from services.operator_bridge.emulated_operator import CARELESS
 
 def test_default_grid_is_the_declared_one() -> None:
     cells = default_cells()
-    at_headline = [c for c in cells if (c.ft, c.friction) == (HEADLINE.ft, HEADLINE.friction)]
+    at_headline = [c for c in cells if (c.ft, c.friction, c.elastic)
+                   == (HEADLINE.ft, HEADLINE.friction, HEADLINE.elastic)]
     plane = {(c.omega, c.k) for c in at_headline}
     assert plane == {(w, k) for w in OMEGAS for k in STIFFNESSES}
-    assert len(cells) == 11 and cells.count(HEADLINE) == 1
+    assert len(cells) == 12 and cells.count(HEADLINE) == 1 and not HEADLINE.elastic
     assert HEADLINE.seeds == (0, 1, 2) and all(c.seeds == (0,) for c in cells if c != HEADLINE)
-    one_at_a_time = [c for c in cells if (c.ft, c.friction) != (HEADLINE.ft, HEADLINE.friction)]
-    assert {(c.ft, c.friction) for c in one_at_a_time} == {("mild", 3.0), ("rft80", 1.0)}
+    one_at_a_time = [c for c in cells if c not in at_headline]
+    assert {(c.ft, c.friction, c.elastic) for c in one_at_a_time} == {
+        ("mild", 3.0, False), ("rft80", 1.0, False), ("rft80", 3.0, True)}
     assert all((c.omega, c.k) == (HEADLINE.omega, HEADLINE.k) for c in one_at_a_time)
+    elastic = next(c for c in one_at_a_time if c.elastic)
+    assert elastic.name == HEADLINE.name + "_elastic"
+    assert elastic.mismatch().joint_elasticity is not None
+    assert HEADLINE.mismatch().joint_elasticity is None
     full = full_cells()
-    assert len({c.name for c in full}) == 36 and HEADLINE in full
+    assert len({c.name for c in full}) == 72 and HEADLINE in full
     assert HEADLINE.rotational_stiffness == pytest.approx(1e3)
     assert select_cells(False, ["headline"]) == [HEADLINE]
     with pytest.raises(ValueError, match="unknown grid cells"):
@@ -51,13 +57,14 @@ def test_default_grid_is_the_declared_one() -> None:
 def test_every_cell_runs_every_declared_run() -> None:
     graph = tasks([default_cells()[0], HEADLINE])
     labels = [t.label for t in graph]
-    assert len(labels) == len(set(labels)) == 2 * 15 + 2 * 3
+    assert len(labels) == len(set(labels)) == 2 * 18 + 2 * 3
     records = {t.label for t in graph if not t.after}
     assert all(set(t.after) <= records for t in graph)
     head = [lab for lab in labels if lab.startswith(HEADLINE.name + "/")]
     assert {lab.split("/")[-1] for lab in head} >= {
         "interaction_prismatic_C1", "interaction_revolute_r30_C3",
-        "interaction_helical_r7p7_h3_C4", "free_N1", "free_N3", "free_N4"}
+        "interaction_helical_r7p7_h3_C4", "interaction_revolute_r30_N3", "free_N1", "free_N3",
+        "free_N4"}
 
 
 def test_oscillation_statistic_passes_vibration_not_motion() -> None:
@@ -102,6 +109,10 @@ def test_verdicts_follow_the_declared_rules() -> None:
     assert v["door: N4 vs N3 (RMS deviation)"].startswith("N4 deviates more")
     close = verdicts(runs, ("door",), {"N3": [1.0, 1.5, 1.2], "N4": [1.1, 1.4, 1.3]})
     assert close["door: N4 vs N3 (RMS deviation)"].startswith("no difference resolved")
+    assert "door: N3 attached oscillates / stops" not in v
+    runs["door/N3"] = _m(130.0, stops=2, osc=6.0)
+    assert verdicts(runs, ("door",), dev)["door: N3 attached oscillates / stops"].startswith(
+        "yes (6.00 N) / yes (2); peak 130.0 N vs C4's 15.0 N")
     runs["door/C4"] = _m(25.0)
     assert verdicts(runs, ("door",), dev)["door: C4 peak <= C3/3 with 0 stops"].startswith("no")
 
