@@ -18,10 +18,12 @@ services:
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-reshaper,identifier,operator_bridge,summary}
     volumes:
       - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller:ro
-    # SCHED_FIFO for a non-root container user (SCREWRAIL_RT_PRIORITY); a rootless engine
-    # refuses it, so it is here and not in the default file
+    # SCHED_FIFO for a non-root container user (with SCREWRAIL_RT_PRIORITY) needs the
+    # rtprio limit raised: SCREWRAIL_RTPRIO_LIMIT=99. An engine that may not raise it (a
+    # rootless one, or one whose own hard limit is 0) refuses to start the container with
+    # it, so it stays 0 (normal scheduling) unless asked for
     ulimits:
-      rtprio: 99
+      rtprio: ${SCREWRAIL_RTPRIO_LIMIT:-0}
   router:
     volumes:  # added to the router's: it holds every identity's volume
       - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller
