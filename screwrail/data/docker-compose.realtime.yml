@@ -18,12 +18,9 @@ services:
       SIM_WAIT_FOR: ${SIM_WAIT_FOR:-reshaper,identifier,operator_bridge,summary}
     volumes:
       - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller:ro
-    # SCHED_FIFO for a non-root container user (with SCREWRAIL_RT_PRIORITY) needs the
-    # rtprio limit raised: SCREWRAIL_RTPRIO_LIMIT=99. An engine that may not raise it (a
-    # rootless one, or one whose own hard limit is 0) refuses to start the container with
-    # it, so it stays 0 (normal scheduling) unless asked for
-    ulimits:
-      rtprio: ${SCREWRAIL_RTPRIO_LIMIT:-0}
+    # SCHED_FIFO for the non-root container user (SCREWRAIL_RT_PRIORITY) needs the rtprio
+    # limit raised: add docker-compose.rtprio.yml. It is not here because an engine that may
+    # not raise the limit (rootless, or its own hard limit 0) refuses to start the container
   router:
     volumes:  # added to the router's: it holds every identity's volume
       - zenoh_simulator_controller:/etc/screwrail/zenoh/simulator_controller

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from screwrail.runtime import cli as runtime_cli
+from screwrail.runtime import compose
 from screwrail.runtime.compose import (
     COMPOSE_FILE,
     REALTIME_OVERRIDE,
@@ -26,6 +27,7 @@ from screwrail.runtime.compose import (
     services,
 )
 from screwrail.runtime.launcher import add_arguments, build
+from screwrail.runtime.scheduling import MOTION_PATH
 from services.identifier.node import parse_stiffness
 from services.simulator.mismatch import DEFAULT
 
@@ -64,6 +66,21 @@ def test_the_realtime_override_is_valid_and_hosts_the_controller_in_the_simulato
             if "SCREWRAIL_SCENARIO" in s.environment} == {"realtime"}
     split = {s.name for s in services({}, ("split",), overrides=(REALTIME_OVERRIDE,))}
     assert "controller" in split
+
+
+def test_the_rtprio_override_raises_the_limit_of_the_motion_path_only() -> None:
+    """docker-compose.rtprio.yml over the real-time grouping: valid, and the rtprio limit on
+    the motion path's services alone; the real-time override itself sets no ulimit (an engine
+    that may not raise it would refuse to start the containers)."""
+    rtprio = compose.REPO_ROOT / "docker-compose.rtprio.yml"
+    doc = merged(merged(load_compose(), load_compose(REALTIME_OVERRIDE)), load_compose(rtprio))
+    errors = sorted(validator().iter_errors(doc), key=str)
+    assert not errors, "\n".join(f"{list(e.path)}: {e.message}" for e in errors)
+    limited = {n for n, svc in doc["services"].items() if "ulimits" in svc}
+    assert limited == set(MOTION_PATH)
+    assert all(doc["services"][n]["ulimits"]["rtprio"] == 99 for n in limited)
+    assert not any("ulimits" in svc for svc in load_compose(REALTIME_OVERRIDE)["services"]
+                   .values())
 
 
 @pytest.mark.parametrize(
