@@ -10,7 +10,9 @@ and the type rule uses the sensor prior (`--sensor-prior`; `--sensor-prior 0 0` 
 for a robot's own kinematics). The wrench columns are the environment's wrench on the tool
 (f [N], n [N m]) in the TCP frame, about the TCP unless `--sensor-origin` says where the F/T
 sensor's origin is (TCP frame, axes parallel). With `--grasp-stiffness KT KR` the poses are
-corrected for a compliant grasp before the fit (compliance.py). Exit codes: 0 identified
+corrected for a compliant grasp before the fit; without it, and with the wrench columns, the
+grasp's compliance is regressed from the data (the deviation from the fitted motion on the
+wrench, compliance.py; `--rigid-grasp` uses the poses as measured). Exit codes: 0 identified
 (the type may be "unknown"), 2 bad input (one line on stderr naming the problem and the
 line). Also runnable as `python -m services.identifier.cli identify FILE [--json]`.
 """
@@ -79,6 +81,11 @@ def register(subparsers: Any) -> None:
         "the poses for the grasp's deflection (needs the wrench columns)",
     )
     parser.add_argument(
+        "--rigid-grasp", action="store_true",
+        help="without --grasp-stiffness: use the poses as measured (default: the grasp's "
+        "compliance is regressed from the wrench and the deviation from the fitted motion)",
+    )
+    parser.add_argument(
         "--sensor-origin", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
         help="origin of the wrench columns in the TCP frame [m] (default: at the TCP)",
     )
@@ -87,11 +94,12 @@ def register(subparsers: Any) -> None:
 
 def config_from_args(args: argparse.Namespace) -> IdentifierConfig:
     """The identifier's configuration for the command-line flags."""
-    base = IdentifierConfig()
+    ox, oy, oz = args.sensor_origin
+    base = IdentifierConfig(wrench_origin_in_tcp=(ox, oy, oz),
+                            estimate_compliance=not args.rigid_grasp)
     if args.grasp_stiffness is not None:
         kt, kr = args.grasp_stiffness
-        ox, oy, oz = args.sensor_origin
-        base = IdentifierConfig(grasp_stiffness=(kt, kr), wrench_origin_in_tcp=(ox, oy, oz))
+        base = replace(base, grasp_stiffness=(kt, kr))
     prior: tuple[float, float] | None = TRACKER_PRIOR
     if args.sensor_prior is not None:
         deg_per_m, mm_per_rad = args.sensor_prior
@@ -134,12 +142,23 @@ def estimate_to_json(e: ConstraintEstimate) -> dict[str, Any]:
         },
         "reason": e.evidence.reason,
         "samples_rejected": e.samples_rejected,
+        "grasp_compliance": _compliance_json(e),
         "noise": {
             "position_m": e.noise_position,
             "orientation_deg": None if e.noise_orientation is None
             else float(np.rad2deg(e.noise_orientation)),
         },
     }
+
+
+def _compliance_json(e: ConstraintEstimate) -> dict[str, float | None] | None:
+    """The grasp compliance estimated from the data and applied (None: not estimated)."""
+    c = e.evidence.grasp_compliance
+    if c is None:
+        return None
+    return {"translational_m_per_N": c[0], "rotational_rad_per_Nm": c[1],
+            "stiffness_N_per_m": 1.0 / c[0] if c[0] > 0 else None,
+            "stiffness_Nm_per_rad": 1.0 / c[1] if c[1] > 0 else None}
 
 
 def summary(e: ConstraintEstimate, path: str) -> str:

@@ -29,6 +29,8 @@ class IdentifierConfig:
     wrench_origin_in_tcp: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m] F/T sensor origin
     #   in the TCP frame (sensor axes parallel to the TCP's); Indy7: (0, 0, -0.13)
     grasp_stiffness_uncertainty: float = 0.5  # relative uncertainty of the stated stiffness
+    estimate_compliance: bool = True  # batch fit without a stated stiffness, with wrenches:
+    #   regress the grasp compliance from the data (compliance.estimate_compliance)
 
     # --- unwrapping beyond 180 degrees ----------------------------------------------------
     anchor_angle: float = np.deg2rad(90.0)  # [rad] new anchor past this rotation from the last

@@ -65,6 +65,8 @@ class TypeEvidence:
     pitch_z_critical: float  # t quantile with the fit's dof (block covariance, fit.py)
     pitch_floor: float | None = None  # [m/rad] smallest |h| called helical (classify.py, 5)
     pitch_removed_by_compliance: float | None = None  # [m/rad] h(raw) - h(corrected poses)
+    grasp_compliance: tuple[float, float] | None = None  # (c_t [m/N], c_r [rad/(N m)])
+    #   estimated from the data and applied (no stated stiffness; compliance.py); 0: none
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,12 @@ from services.identifier.classify import (
     prior_rotation_floor,
     rotation_test,
 )
-from services.identifier.compliance import object_poses
+from services.identifier.compliance import (
+    ComplianceEstimate,
+    corrected_poses,
+    estimate_compliance,
+    object_poses,
+)
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import (
     ConstraintEstimate,
@@ -146,10 +151,13 @@ def estimate_from_fit(
     config: IdentifierConfig,
     t_last: float | None = None,
     pitch_removed: float | None = None,
+    compliance: ComplianceEstimate | None = None,
 ) -> ConstraintEstimate:
     """Screw parameters, uncertainty and type of a fitted line (classify.py's rule).
 
     pitch_removed: `removed_pitch` (grasp-compliance correction), for the pitch floor.
+    compliance: the compliance estimated from the data (no stated stiffness); its
+    undetermined pitch is the floor instead.
     """
     # Travel along the fitted line (projections, so bursts pushed off the path do not count).
     span = float(np.ptp(fit.alpha))
@@ -175,7 +183,8 @@ def estimate_from_fit(
         )
     else:
         assert screw.pitch is not None and screw.pitch_sigma is not None
-        floor = compliance_floor(pitch_removed, config)
+        floor = (compliance_floor(pitch_removed, config) if compliance is None
+                 else compliance.pitch_floor)
         pt = pitch_test(screw.pitch, screw.pitch_sigma, fit.dof, config, floor)
         kind = pt.kind
         reason = (
@@ -186,7 +195,9 @@ def estimate_from_fit(
             f"autocorrelation time {fit.correlation_time:.1f} samples); |h| "
             f"{'>' if abs(screw.pitch) > pt.floor else '<='} floor {pt.floor * 1e3:.3f} mm/rad"
         )
-        if pitch_removed is not None:
+        if compliance is not None:
+            reason += f" ({compliance.describe()})"
+        elif pitch_removed is not None:
             reason += (
                 f" (grasp compliance removed {pitch_removed * 1e3:.3f} mm/rad, stiffness known "
                 f"to {config.grasp_stiffness_uncertainty:.0%})"
@@ -224,6 +235,7 @@ def estimate_from_fit(
         pitch_z_critical=pitch_critical(fit.dof, config),
         pitch_floor=None if pt is None else pt.floor,
         pitch_removed_by_compliance=None if pt is None else pitch_removed,
+        grasp_compliance=None if compliance is None else compliance.applied,
     )
     line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
     return ConstraintEstimate(
@@ -350,7 +362,20 @@ def identify(
             T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref)
         rejected = len(P) - len(idx)
     removed = removed_pitch(T_ref, P, F, plan, idx, fit, cfg) if corrected else None
-    e = estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed)
+    ce = None
+    if F is not None and not corrected and cfg.estimate_compliance:
+        ce = estimate_compliance(T_ref, Q, F, plan, idx, _weights(F, idx, cfg), cfg)
+        if ce is not None and max(ce.applied) > 0:
+            h_raw = fit.line[3:] @ fit.line[:3] / max(float(fit.line[3:] @ fit.line[3:]), 1e-300)
+            Q = corrected_poses(P, F, ce.applied, cfg.wrench_origin_in_tcp)
+            T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref)
+            h_new = fit.line[3:] @ fit.line[:3] / max(float(fit.line[3:] @ fit.line[3:]), 1e-300)
+            removed = float(h_raw - h_new)
+        elif ce is not None:
+            removed = 0.0
+        if ce is not None:
+            ce = replace(ce, pitch_removed=removed if removed is not None else 0.0)
+    e = estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed, ce)
     e = replace(e, samples_rejected=rejected, noise_position=noise.position,
                 noise_orientation=noise.orientation)
     if cfg.position_geometry:

@@ -183,8 +183,9 @@ def test_grasp_stiffness_flag_corrects_a_compliant_door(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A door held through a soft grasp (fake pitch ~1 mm/rad): revolute by default (the
-    tracker prior's pitch floor is 28.6 mm/rad), helical as robot kinematics (`--raw`, no
-    prior), and revolute there with the stated stiffness."""
+    tracker prior's pitch floor is 28.6 mm/rad); as robot kinematics (`--raw`, no prior)
+    revolute with the compliance regressed from the data, helical with the poses as measured
+    (`--rigid-grasp`), and revolute there with the stated stiffness."""
     k = (3.0e4, 300.0)
     truth = make_truth("revolute", [0, 0, -1.0], 0.30, 0.0, np.deg2rad(60.0))
     demo = compliant_demonstration(truth, k, 1.0, np.random.default_rng(0))
@@ -195,10 +196,16 @@ def test_grasp_stiffness_flag_corrects_a_compliant_door(
     code, out, _ = run(["identify", str(path), "--json"], capsys)
     assert code == 0 and json.loads(out)["type"] == "revolute", out
     code, out, _ = run(["identify", str(path), "--json", "--raw"], capsys)
+    got = json.loads(out)
+    assert code == 0 and got["type"] == "revolute", out
+    # the regressed stiffness is the grasp's within 25 %
+    assert got["grasp_compliance"]["stiffness_N_per_m"] == pytest.approx(k[0], rel=0.25)
+    assert got["grasp_compliance"]["stiffness_Nm_per_rad"] == pytest.approx(k[1], rel=0.25)
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--rigid-grasp"], capsys)
     assert code == 0 and json.loads(out)["type"] == "helical"
     # no stiffness, but a stated robot-grade prior (axial drift 0.5 mm/rad: floor 1.5 mm/rad)
-    code, out, _ = run(["identify", str(path), "--json", "--raw", "--sensor-prior", "0.5",
-                        "0.5"], capsys)
+    code, out, _ = run(["identify", str(path), "--json", "--raw", "--rigid-grasp",
+                        "--sensor-prior", "0.5", "0.5"], capsys)
     assert code == 0 and json.loads(out)["type"] == "revolute", out
     code, out, _ = run(["identify", str(path), "--json", "--raw", "--grasp-stiffness", "3e4",
                         "300"], capsys)

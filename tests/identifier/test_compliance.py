@@ -18,6 +18,8 @@ K = (3.0e4, 300.0)  # [N/m, N m/rad] the simulated grasp's stated stiffness (mis
 SLOPE = 1.0  # [N m/rad] moment trend: tilt 3.3 mrad/rad -> fake pitch ~ 0.3 m x 3.3 mrad
 DOOR = make_truth("revolute", [0, 0, -1.0], 0.30, 0.0, np.deg2rad(60.0))
 SEEDS = range(5)
+RIGID = IdentifierConfig(estimate_compliance=False)  # the poses as measured, no stiffness
+DRAWER = make_truth("prismatic", [1.0, 0.2, 0.0], travel=0.3)
 
 
 def test_wrench_moved_to_tcp_by_the_lever_arm() -> None:
@@ -108,7 +110,7 @@ def test_grasp_config_uses_the_wrist_description() -> None:
 def test_door_tilting_with_its_angle_is_revolute_with_the_correction(seed: int) -> None:
     """The failure case: the tool tilts by dn/k_r as the moment grows along the arc."""
     demo = compliant_demonstration(DOOR, K, SLOPE, np.random.default_rng(seed))
-    raw = identify(demo.poses, demo.wrenches)
+    raw = identify(demo.poses, demo.wrenches, RIGID)
     assert raw.kind is ConstraintKind.HELICAL  # the tilt really looks like a pitch ...
     assert raw.evidence.pitch_fit is not None and abs(raw.evidence.pitch_fit) > 0.7e-3
     est = identify(demo.poses, demo.wrenches, IdentifierConfig(grasp_stiffness=K))
@@ -142,6 +144,74 @@ def test_floor_covers_a_misstated_stiffness(factor: float) -> None:
     bare = identify(demo.poses, demo.wrenches,
                     IdentifierConfig(grasp_stiffness=stated, grasp_stiffness_uncertainty=0.0))
     assert bare.kind is ConstraintKind.HELICAL
+
+
+# --- no stated stiffness: the compliance regressed from the data -------------------------
+
+
+@pytest.mark.parametrize("slope", [SLOPE, 2.0 * SLOPE])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_door_without_stated_stiffness_is_revolute(seed: int, slope: float) -> None:
+    """No stiffness given: the deviation from the fitted motion regressed on the wrench gives
+    the grasp's compliance, the correction removes the fake pitch, the rest is below the
+    floor the compliance's uncertainty leaves."""
+    demo = compliant_demonstration(DOOR, K, slope, np.random.default_rng(seed))
+    assert identify(demo.poses, demo.wrenches, RIGID).kind is ConstraintKind.HELICAL
+    est = identify(demo.poses, demo.wrenches)
+    assert est.kind is ConstraintKind.REVOLUTE, est.evidence.reason
+    c = est.evidence.grasp_compliance
+    assert c is not None
+    # measured: the regressed stiffness within 17 % of the grasp's (seeds 0-4)
+    assert 1.0 / c[0] == pytest.approx(K[0], rel=0.3) and 1.0 / c[1] == pytest.approx(
+        K[1], rel=0.3), c
+    assert est.evidence.pitch_removed_by_compliance is not None
+    assert abs(est.evidence.pitch_removed_by_compliance) > 0.7e-3 * slope / SLOPE
+    assert est.base.radius is not None and abs(est.base.radius - 0.30) < 0.5e-3
+    assert "grasp compliance from the data" in est.evidence.reason
+
+
+@pytest.mark.parametrize("slope", [0.0, SLOPE])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_true_helix_without_stated_stiffness_stays_helical(seed: int, slope: float) -> None:
+    """A real 1 mm/rad helix through the same compliant grasp, with and without the moment
+    trend: the correction takes out the tilt only, the true pitch stays and is resolved."""
+    helix = make_truth("helical", [0, 0, -1.0], 0.30, 1.0e-3, np.deg2rad(60.0))
+    demo = compliant_demonstration(helix, K, slope, np.random.default_rng(seed))
+    est = identify(demo.poses, demo.wrenches)
+    assert est.kind is ConstraintKind.HELICAL, est.evidence.reason
+    assert est.evidence.pitch_fit is not None and abs(est.evidence.pitch_fit - 1.0e-3) < 0.2e-3
+    assert est.evidence.pitch_floor is not None and est.evidence.pitch_floor < 0.5e-3
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_drawer_tilting_with_its_travel_stays_prismatic(seed: int) -> None:
+    """A drawer pushed with a moment that grows with the travel (20 N m per m): the tool
+    tilts 1.1 deg over 0.3 m, so the poses as measured rotate along the line; with the
+    compliance regressed from the data the rotation is gone."""
+    demo = compliant_demonstration(DRAWER, K, 20.0, np.random.default_rng(seed))
+    assert identify(demo.poses, demo.wrenches, RIGID).kind is not ConstraintKind.PRISMATIC
+    est = identify(demo.poses, demo.wrenches)
+    assert est.kind is ConstraintKind.PRISMATIC, est.evidence.reason
+    assert est.evidence.line_rotation < np.deg2rad(0.3)
+
+
+def test_rigid_grasp_regresses_no_compliance() -> None:
+    """A grasp that does not deflect (the poses are the object's): no compliance is
+    significant, nothing is corrected, the helix keeps its pitch."""
+    helix = make_truth("helical", [0, 0, -1.0], 0.30, 1.0e-3, np.deg2rad(60.0))
+    demo = compliant_demonstration(helix, (1e12, 1e12), SLOPE, np.random.default_rng(11))
+    est = identify(demo.poses, demo.wrenches)
+    assert est.evidence.grasp_compliance == (0.0, 0.0)
+    assert est.kind is ConstraintKind.HELICAL, est.evidence.reason
+    bare = identify(demo.poses, demo.wrenches, RIGID)
+    assert est.evidence.pitch_fit == pytest.approx(bare.evidence.pitch_fit, rel=1e-9)
+
+
+def test_compliance_estimate_needs_a_varying_wrench() -> None:
+    """Zero wrench columns (a tracker without F/T): nothing to regress on."""
+    demo = compliant_demonstration(DOOR, K, 0.0, np.random.default_rng(1))
+    est = identify(demo.poses, np.zeros_like(demo.wrenches))
+    assert est.evidence.grasp_compliance is None
 
 
 def test_online_identifier_corrects_the_grasp() -> None:
