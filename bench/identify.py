@@ -21,6 +21,9 @@ Tracked data (config.tracked_config, the `screwrail identify` default):
 - `noisy`: synthetic.tracked_truths / tracked_demonstration (open-and-close with a pause,
   AR(1) noise, 2 % flips of 16-45 deg, systematic error at half the tracker prior) at three
   noise levels: type accuracy per class, axis, radius and pitch errors.
+- `agreement`: doors of the same generator at the same levels: the estimate's radius and
+  axis against a plain circle fit on the positions (the position-only fit of the same
+  demonstration), and each, and the se(3) line's own geometry, against the truth.
 - `cli`: wall time of `python -m services.identifier.cli identify door.txt --json` and of
   `screwrail identify` against `python -c "import numpy, scipy, pinocchio"`, alternating in
   the same run (min of --cli-repeats), and the heavy modules each one imports.
@@ -334,7 +337,75 @@ def cli(repeats: int) -> dict[str, object]:
     return out
 
 
-SECTIONS = ("accuracy", "timing", "real", "noisy", "cli")
+def _axis_gap(point_a: np.ndarray, axis_a: np.ndarray, point_b: np.ndarray,
+              axis_b: np.ndarray, at: np.ndarray) -> float:
+    """[m] distance between two axis lines where the arc is: the distance, at the foot of
+    `at` (the positions' mean) on line a, from line a to line b."""
+    foot = point_a + ((at - point_a) @ axis_a) * axis_a
+    rel = foot - point_b
+    return float(np.linalg.norm(rel - (rel @ axis_b) * axis_b))
+
+
+def agreement(seeds: int) -> dict[str, object]:
+    """Doors of the tracked generator (synthetic.tracked_truths, tracked_demonstration) at
+    the issue's noise levels: the estimate's radius and axis (full poses, tracked_config)
+    against a plain circle fit on the positions (the position-only fit of the same file),
+    and each of them, and the se(3) line's own geometry (position_geometry off), against the
+    truth. Per level: median / p95 / max [mm] and the share within 10 mm."""
+    from dataclasses import replace as _replace
+
+    from services.identifier.config import tracked_config
+    from services.identifier.synthetic import (
+        TrackerNoise,
+        tracked_demonstration,
+        tracked_truths,
+    )
+
+    cfg = tracked_config()
+    line_cfg = _replace(cfg, position_geometry=False)
+    out: dict[str, object] = {}
+    for sigma_p, sigma_deg in NOISE_LEVELS:
+        noise = TrackerNoise(position=sigma_p, orientation=float(np.deg2rad(sigma_deg)))
+        vals: dict[str, list[float]] = {}
+        sources: dict[str, int] = {}
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            truth = tracked_truths(rng)[1]  # the door (revolute, r 0.3-0.8 m, 60-90 deg)
+            demo = tracked_demonstration(truth, noise, rng)
+            e = identify(demo.poses, None, cfg)
+            c = identify(demo.poses, None, cfg, has_orientation=False)
+            g = identify(demo.poses, None, line_cfg)
+            if any(x.base.radius is None or x.base.point is None for x in (e, c, g)):
+                vals.setdefault("not_rotating", []).append(1.0)
+                continue
+            assert truth.point is not None and truth.radius is not None
+            at = demo.true_poses[:, :3, 3].mean(axis=0)
+            src = next((k for k in ("positions on angles", "positions (the angles disagree)")
+                        if f"from the {k}" in e.evidence.reason), "positions")
+            sources[src] = sources.get(src, 0) + 1
+            for name, x in (("estimate", e), ("circle_of_positions", c), ("se3_line", g)):
+                assert x.base.radius is not None and x.base.point is not None
+                vals.setdefault(f"{name}_vs_truth_radius_mm", []).append(
+                    abs(x.base.radius - truth.radius) * 1e3)
+                vals.setdefault(f"{name}_vs_truth_axis_mm", []).append(_axis_gap(
+                    x.base.point, x.base.axis, truth.point, truth.axis, at) * 1e3)
+            assert e.base.radius is not None and c.base.radius is not None
+            assert e.base.point is not None and c.base.point is not None
+            vals.setdefault("estimate_vs_circle_radius_mm", []).append(
+                abs(e.base.radius - c.base.radius) * 1e3)
+            vals.setdefault("estimate_vs_circle_axis_mm", []).append(_axis_gap(
+                e.base.point, e.base.axis, c.base.point, c.base.axis, at) * 1e3)
+        level: dict[str, object] = {"doors": seeds, "geometry_source": sources}
+        for key, v in vals.items():
+            a = np.asarray(v)
+            level[key] = len(a) if key == "not_rotating" else {
+                "median": float(np.median(a)), "p95": float(np.percentile(a, 95)),
+                "max": float(a.max()), "within_10mm": f"{int(np.sum(a <= 10.0))}/{len(a)}"}
+        out[f"{sigma_p * 1e3:.0f}mm_{sigma_deg:.0f}deg"] = level
+    return out
+
+
+SECTIONS = ("accuracy", "timing", "real", "noisy", "agreement", "cli")
 
 
 def main() -> None:
@@ -372,6 +443,8 @@ def main() -> None:
         out["real"] = real()
     if "noisy" in sections:
         out["noisy"] = noisy(args.noisy_seeds)
+    if "agreement" in sections:
+        out["agreement"] = agreement(args.noisy_seeds)
     if "cli" in sections:
         out["cli"] = cli(args.cli_repeats)
     sys.stdout.write(json.dumps(out, indent=1) + "\n")

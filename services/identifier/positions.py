@@ -128,14 +128,17 @@ def circle_arm(circle: Circle, reference: Array) -> LeverArm:
 
 def best_arc(
     positions: Array, angles: Array, axis: Array, with_pitch: bool, reference: Array,
-    blocks: int = 10,
+    blocks: int = 10, z: float = 1.96,
 ) -> tuple[LeverArm, str, float, float]:
     """The better determined of two estimates of a rotating joint's arc about `axis`:
     the circle of the positions alone (`circle_about_axis`) and the lever arm on the angles
     the orientations measure (`lever_arm_fit_at`). Better determined = the smaller
     delete-one-block jackknife standard error of the radius (`blocks` contiguous blocks):
     precise positions make it the circle (a tracker's compressed rotations then do not bias
-    the radius); noisy positions on a short arc make it the lever arm.
+    the radius); noisy positions on a short arc make it the lever arm. But the lever arm
+    is only as right as the measured angles: when its radius differs from the circle's by
+    more than `z` combined standard errors (z = 1.96, 95 %), the orientations are
+    inconsistent with the positions (a compressed or scaled rotation) and the circle wins.
     Returns (arc, "positions" | "positions on angles", sigma_circle, sigma_lever) [m]."""
     p = np.asarray(positions, dtype=np.float64)
     th = np.asarray(angles, dtype=np.float64)
@@ -154,9 +157,13 @@ def best_arc(
         return float(np.sqrt((g - 1.0) / g * np.sum((v - v.mean()) ** 2)))
 
     s_c, s_l = jk_sigma(r_c), jk_sigma(r_l)
+    circle = circle_arm(circle_about_axis(p, axis), reference)
     if s_c <= s_l:
-        return circle_arm(circle_about_axis(p, axis), reference), "positions", s_c, s_l
-    return lever_arm_fit_at(p, th, axis, with_pitch), "positions on angles", s_c, s_l
+        return circle, "positions", s_c, s_l
+    lever = lever_arm_fit_at(p, th, axis, with_pitch)
+    if abs(lever.radius - circle.radius) > z * float(np.hypot(s_c, s_l)):
+        return circle, "positions (the angles disagree)", s_c, s_l
+    return lever, "positions on angles", s_c, s_l
 
 
 def lever_arm_fit_at(

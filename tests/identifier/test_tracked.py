@@ -77,6 +77,53 @@ def test_radius_follows_precise_positions_when_orientation_is_compressed() -> No
     assert max(off) < 0.01, off
 
 
+def _axis_gap(a, b, at: np.ndarray) -> float:  # type: ignore[no-untyped-def]
+    """[m] distance from axis line a (at the foot of `at`) to axis line b (ScrewParameters)."""
+    foot = a.point + ((at - a.point) @ a.axis) * a.axis
+    rel = foot - b.point
+    return float(np.linalg.norm(rel - (rel @ b.axis) * b.axis))
+
+
+def test_geometry_agrees_with_the_circle_of_the_positions_at_1_mm() -> None:
+    """Doors of the tracked generator at 1 mm / 2 deg (AR(1), flips, depth scale, drift and
+    95 % compression): radius and axis within 1 cm of the position-only circle fit of the
+    same demonstration (bench/identify.py `agreement`: 40/40, max 1.6 / 1.8 mm), while the
+    se(3) line's own radius is off by centimetres (the compressed rotations)."""
+    noise = TrackerNoise(position=0.001, orientation=np.deg2rad(2.0))
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        door = tracked_truths(rng)[1]
+        demo = tracked_demonstration(door, noise, rng)
+        e = identify(demo.poses, None, tracked_config())
+        c = identify(demo.poses, None, tracked_config(), has_orientation=False)
+        assert e.kind is ConstraintKind.REVOLUTE and c.kind is ConstraintKind.REVOLUTE
+        assert e.base.radius is not None and c.base.radius is not None
+        at = demo.true_poses[:, :3, 3].mean(axis=0)
+        assert abs(e.base.radius - c.base.radius) < 0.01, seed
+        assert _axis_gap(e.base, c.base, at) < 0.01, seed
+
+
+def test_angles_that_disagree_with_the_positions_lose() -> None:
+    """A lever arm on compressed angles (80 %) is biased by a fifth of the radius: when it
+    disagrees with the circle of the positions beyond their combined uncertainty, the circle
+    gives the geometry, even if the lever arm's jackknife error is the smaller."""
+    from services.identifier.positions import best_arc
+
+    rng = np.random.default_rng(5)
+    r, arc = 0.5, np.deg2rad(80.0)
+    th = np.linspace(0.0, arc, 300)
+    p = np.stack([r * np.cos(th), r * np.sin(th), np.zeros_like(th)], axis=1)
+    p += rng.normal(0.0, 0.004, p.shape)
+    axis = np.array([0.0, 0.0, 1.0])
+    arm, source, s_c, s_l = best_arc(p, 0.8 * th, axis, False, p[0])
+    assert s_l < s_c  # the lever arm looks better determined ...
+    assert source == "positions (the angles disagree)"  # ... but is inconsistent
+    assert abs(arm.radius - r) < 3 * s_c
+    # angles that are right: the lever arm wins on its smaller error
+    arm, source, _, _ = best_arc(p, th, axis, False, p[0])
+    assert source == "positions on angles" and abs(arm.radius - r) < 0.005
+
+
 @pytest.mark.parametrize(("kind", "axis", "radius", "pitch", "travel"), [
     ("prismatic", [1.0, 0.0, 0.0], None, None, 0.4),
     ("revolute", [0.0, 0.0, 1.0], 0.3, 0.0, np.deg2rad(70.0)),
