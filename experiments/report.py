@@ -190,7 +190,13 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
                " the revolute S_gt as +z; our door opens toward the robot, so ours is -z:"
                " the axis error is the angle between the oriented axes). h_gt ours = the"
                " realised pitch measured on the plant (commanded 4.77 / 23.87 mm/rad).", "",
-               table1.markdown(res.table1_rows), "", table1_findings(res.table1_rows), ""]
+               table1.markdown(res.table1_rows), "", table1_findings(res.table1_rows), "",
+               "### Table I with no grasp stiffness given", "",
+               "The same demonstrations fitted in one batch without the grasp's stiffness:"
+               " its compliance regressed from the data (deviation from the fitted motion on"
+               " the wrench), and the poses as measured; beside the corrected (stated"
+               " stiffness, online) result.", "",
+               table1.markdown_without_stiffness(res.table1_rows), ""]
     if res.free_rows and res.free_constraint is not None:
         fm = [res.runs[free_motion.label(c)] for c in ("N1", "N2", "N3", "N4")]
         f8 = fig8_paths(fm, free_motion.truth_line(s), res.free_constraint.identified,

@@ -6,6 +6,11 @@ performing the task (haptic warning at 30 N / 15 Nm: it stops, waits, resumes) a
 online identifier (Algorithm 1) fed while the operator's identify toggle is on. Identified
 S, r, h against the fixture's realised values and beside the paper's numbers.
 
+Without a stated stiffness: the same demonstration (the samples the online identifier was
+given: every `identifier_every`-th state while the operator's identify level was on) fitted
+in one batch with no grasp stiffness, the grasp's compliance regressed from the data
+(services/identifier/compliance.py), and, for contrast, with the poses as measured.
+
 Comparing h with the paper: the paper prints h in cm without a unit per angle. The scenes
 read it as the lead per revolution (services.simulator.scenes), so the paper's printed
 numbers are compared with our lead 2 pi h [cm/rev]; h itself is reported in mm/rad.
@@ -20,13 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.lockstep import EmulatedSource, RunSpec, Trajectory
+from experiments.lockstep import IDENTIFIER_EVERY, EmulatedSource, RunSpec, Trajectory
 from experiments.pool import Job
 from experiments.scenes import TASK_DURATION, as_scene, ground_truth, start_pose, task_for_scene
 from experiments.settings import IDENTIFICATION_CONTROLLER, Settings
 from screwrail.reference import PAPER_TABLE1_PATH
 from services.identifier.compliance import grasp_config
+from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
+from services.identifier.identify import IdentificationError, identify
 from services.simulator.fixtures import FixtureKind
 
 PAPER_TABLE1 = PAPER_TABLE1_PATH
@@ -77,6 +84,30 @@ def jobs(settings: Settings, out_dir: Path | None) -> list[Job]:
 
 
 @dataclass(frozen=True)
+class UnstatedStiffness:
+    """One constraint identified with no grasp stiffness given (batch fit of the same
+    samples): the compliance regressed from the data, and the poses as measured."""
+
+    kind_identified: str
+    axis_error_deg: float | None
+    r_identified_cm: float | None
+    r_error_cm: float | None
+    h_identified_mm_per_rad: float | None  # after the type rule (0 for revolute)
+    h_fit_mm_per_rad: float | None  # fitted pitch before snapping
+    h_error_mm_per_rad: float | None  # |h_identified - h_true|
+    pitch_floor_mm_per_rad: float | None  # smallest |h| the rule could call helical
+    stiffness_N_per_m: float | None  # regressed from the data (None: not significant)
+    stiffness_Nm_per_rad: float | None
+    kind_as_measured: str  # the same fit without the compliance (poses as measured)
+    h_fit_as_measured_mm_per_rad: float | None
+    kind_stated_batch: str  # the same batch fit with the stated stiffness (for comparison)
+    axis_error_stated_batch_deg: float | None
+    r_error_stated_batch_cm: float | None
+    h_error_stated_batch_mm_per_rad: float | None
+    samples: int
+
+
+@dataclass(frozen=True)
 class Table1Row:
     """One constraint: identified vs realised (ours) and the paper's row beside."""
 
@@ -113,6 +144,7 @@ class Table1Row:
     paper_r_gt_cm: float | None
     paper_h_id_cm: float | None
     paper_h_gt_cm: float | None
+    no_stiffness: UnstatedStiffness | None = None  # the same demonstration, no stiffness given
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -187,6 +219,71 @@ def analyse(traj: Trajectory, settings: Settings) -> Table1Row:
         paper_r_gt_cm=_num(paper.get("r_gt")),
         paper_h_id_cm=_num(paper.get("h_id")),
         paper_h_gt_cm=_num(paper.get("h_gt")),
+        no_stiffness=without_stiffness(traj, sc.fixture.kind, IDENTIFIER_EVERY, gt.axis,
+                                       gt.radius, h_true, settings.mismatch.attachment_stiffness),
+    )
+
+
+def demonstration_samples(traj: Trajectory, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """(poses, wrenches) the online identifier was given: state k while the identify level
+    of the last tick at or before it was on, every `every`-th state (experiments.lockstep)."""
+    m = np.searchsorted(traj.tick_t, traj.t, side="right") - 1
+    on = np.zeros(len(traj.t), dtype=bool)
+    ok = m >= 0
+    on[ok] = traj.identifying[m[ok]]
+    k = np.flatnonzero(on & (np.arange(len(traj.t)) % every == 0))
+    return traj.pose[k], traj.wrench[k]
+
+
+def _kind(est: ConstraintEstimate | None) -> str:
+    return "none" if est is None else str(est.kind)
+
+
+def without_stiffness(
+    traj: Trajectory, sc_kind: FixtureKind, every: int, axis_true: np.ndarray,
+    r_true: float | None, h_true: float | None, stiffness: tuple[float, float] | None,
+) -> UnstatedStiffness | None:
+    """The demonstration fitted with no grasp stiffness given (see the module docstring),
+    beside the same batch fit with the stated `stiffness`."""
+    poses, wrenches = demonstration_samples(traj, every)
+    try:
+        est = identify(poses, wrenches, grasp_config(None))
+        raw = identify(poses, wrenches, IdentifierConfig(estimate_compliance=False))
+        stated = identify(poses, wrenches, grasp_config(stiffness))
+    except IdentificationError:
+        return None
+    rot = sc_kind is not FixtureKind.PRISMATIC
+
+    def r_err(e: ConstraintEstimate) -> float | None:
+        r = e.base.radius
+        return None if not rot or r is None or r_true is None else abs(r - r_true) * 100
+
+    def h_err(e: ConstraintEstimate) -> float | None:
+        h = e.base.pitch
+        return None if not rot or h is None or h_true is None else abs(h - h_true) * 1e3
+
+    ev = est.evidence
+    c = ev.grasp_compliance
+    r_id = est.base.radius if rot else None
+    h_id = est.base.pitch if rot else None
+    return UnstatedStiffness(
+        kind_identified=_kind(est),
+        axis_error_deg=_angle_deg(est.base.axis, axis_true),
+        r_identified_cm=_opt(r_id, 100),
+        r_error_cm=r_err(est),
+        h_identified_mm_per_rad=_opt(h_id, 1000),
+        h_fit_mm_per_rad=_opt(ev.pitch_fit, 1000) if rot else None,
+        h_error_mm_per_rad=h_err(est),
+        pitch_floor_mm_per_rad=_opt(ev.pitch_floor, 1000),
+        stiffness_N_per_m=None if c is None or c[0] <= 0 else 1.0 / c[0],
+        stiffness_Nm_per_rad=None if c is None or c[1] <= 0 else 1.0 / c[1],
+        kind_as_measured=_kind(raw),
+        h_fit_as_measured_mm_per_rad=_opt(raw.evidence.pitch_fit, 1000) if rot else None,
+        kind_stated_batch=_kind(stated),
+        axis_error_stated_batch_deg=_angle_deg(stated.base.axis, axis_true),
+        r_error_stated_batch_cm=r_err(stated),
+        h_error_stated_batch_mm_per_rad=h_err(stated),
+        samples=len(poses),
     )
 
 
@@ -226,5 +323,41 @@ def markdown(rows: list[Table1Row]) -> str:
             f"| {_f(r.lead_identified_cm_per_rev)} / {_f(r.lead_true_cm_per_rev)} "
             f"| {_f(r.paper_h_id_cm)} / {_f(r.paper_h_gt_cm)} "
             f"| {r.haptic_warnings} / {r.protective_stops} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def _mm(cm: float | None) -> float | None:
+    return None if cm is None else cm * 10
+
+
+def markdown_without_stiffness(rows: list[Table1Row]) -> str:
+    """Table I with no grasp stiffness given, beside the corrected (stated-stiffness) one."""
+    head = (
+        "| # | constraint | type: stated k online / stated k batch / no k (compliance from "
+        "the data) / no k, as measured | axis err [deg] online / batch / no k "
+        "| r err [mm] online / batch / no k | h err [mm/rad] online / batch / no k "
+        "| h_id no k (gt) [mm/rad] | fitted h [mm/rad] no k / as measured "
+        "| pitch floor no k [mm/rad] | stiffness from the data [N/m, N m/rad] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        u = r.no_stiffness
+        if u is None:
+            lines.append(f"| {r.id} | {r.scene} | {r.kind_identified} / – / – / – | – | – | – "
+                         "| – | – | – | – |")
+            continue
+        lines.append(
+            f"| {r.id} | {r.scene} | {r.kind_identified} / {u.kind_stated_batch} / "
+            f"{u.kind_identified} / {u.kind_as_measured} | {_f(r.axis_error_deg, '.4f')} / "
+            f"{_f(u.axis_error_stated_batch_deg, '.4f')} / {_f(u.axis_error_deg, '.4f')} "
+            f"| {_f(_mm(r.r_error_cm), '.3f')} / {_f(_mm(u.r_error_stated_batch_cm), '.3f')} / "
+            f"{_f(_mm(u.r_error_cm), '.3f')} | {_f(r.h_error_mm_per_rad, '.3f')} / "
+            f"{_f(u.h_error_stated_batch_mm_per_rad, '.3f')} / {_f(u.h_error_mm_per_rad, '.3f')}"
+            f" | {_f(u.h_identified_mm_per_rad, '.3f')} ({_f(r.h_true_mm_per_rad, '.3f')}) "
+            f"| {_f(u.h_fit_mm_per_rad, '.3f')} / {_f(u.h_fit_as_measured_mm_per_rad, '.3f')} "
+            f"| {_f(u.pitch_floor_mm_per_rad, '.3f')} "
+            f"| {_f(u.stiffness_N_per_m, '.4g')}, {_f(u.stiffness_Nm_per_rad, '.4g')} |"
         )
     return head + "\n".join(lines) + "\n"
