@@ -23,8 +23,10 @@ Parsimony: the simplest model that the data do not reject, each test at level
    default 0.5) leaves up to eps |dh| of it. floor_C = eps |dh| is the smallest pitch the data
    can tell from compliance tilt: a tilt that grows with the angle (the moment through the
    grasp changing along a door's arc) looks like a pitch r x tilt rate, and its size is
-   measured by the moment trend through dh. Without a stated stiffness floor_C = 0 (nothing
-   to measure it with). A true helix with no moment trend has dh ~ 0 and keeps its pitch.
+   measured by the moment trend through dh. Without a stated stiffness, with wrenches, the
+   batch fit regresses the compliance from the data (compliance.estimate_compliance) and
+   floor_C is the pitch its uncertainty leaves undetermined; with neither, floor_C = 0.
+   A true helix with no moment trend has dh ~ 0 and keeps its pitch.
    Sensor prior (`sensor_prior` = (orientation drift d_R [rad/m], axial drift d_A [m/rad]),
    `prior_margin` m = 3): one demonstration cannot measure its sensor's systematic error, so
    it is stated. The richer model must explain more than m times what the prior allows: a

@@ -3,10 +3,11 @@
 Pipeline: lam_i = log(T0^-1 T_i) (unwrapped beyond 90 degrees, see unwrap.py), wrench
 weights (eq. 7), weighted mean (eq. 9), weighted SVD in rho-scaled coordinates (eq. 8),
 MED (eq. 13); with a stated grasp stiffness the poses are first corrected for the grasp's
-deflection under the measured wrench (compliance.py); then T0 is moved onto the fitted path
-(se3.ConstraintLine.reanchored) and the fit repeated (`refine_iterations`), so that noise
-on the first sample does not tilt the line; then screw parameters (eqs. 10-11) with their
-uncertainty and the type decision (classify.py).
+deflection under the measured wrench (compliance.py); without one, with wrenches, the
+compliance is regressed from the deviations of the first fit and the line refitted; then
+T0 is moved onto the fitted path (se3.ConstraintLine.reanchored) and the fit repeated
+(`refine_iterations`), so that noise on the first sample does not tilt the line; then screw
+parameters (eqs. 10-11) with their uncertainty and the type decision (classify.py).
 """
 
 from __future__ import annotations
