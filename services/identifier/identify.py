@@ -3,10 +3,11 @@
 Pipeline: lam_i = log(T0^-1 T_i) (unwrapped beyond 90 degrees, see unwrap.py), wrench
 weights (eq. 7), weighted mean (eq. 9), weighted SVD in rho-scaled coordinates (eq. 8),
 MED (eq. 13); with a stated grasp stiffness the poses are first corrected for the grasp's
-deflection under the measured wrench (compliance.py); then T0 is moved onto the fitted path
-(se3.ConstraintLine.reanchored) and the fit repeated (`refine_iterations`), so that noise
-on the first sample does not tilt the line; then screw parameters (eqs. 10-11) with their
-uncertainty and the type decision (classify.py).
+deflection under the measured wrench (compliance.py); without one, with wrenches, the
+compliance is regressed from the deviations of the first fit and the line refitted; then
+T0 is moved onto the fitted path (se3.ConstraintLine.reanchored) and the fit repeated
+(`refine_iterations`), so that noise on the first sample does not tilt the line; then screw
+parameters (eqs. 10-11) with their uncertainty and the type decision (classify.py).
 """
 
 from __future__ import annotations
@@ -26,7 +27,12 @@ from services.identifier.classify import (
     prior_rotation_floor,
     rotation_test,
 )
-from services.identifier.compliance import object_poses
+from services.identifier.compliance import (
+    ComplianceEstimate,
+    corrected_poses,
+    estimate_compliance,
+    object_poses,
+)
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import (
     ConstraintEstimate,
@@ -146,10 +152,13 @@ def estimate_from_fit(
     config: IdentifierConfig,
     t_last: float | None = None,
     pitch_removed: float | None = None,
+    compliance: ComplianceEstimate | None = None,
 ) -> ConstraintEstimate:
     """Screw parameters, uncertainty and type of a fitted line (classify.py's rule).
 
     pitch_removed: `removed_pitch` (grasp-compliance correction), for the pitch floor.
+    compliance: the compliance estimated from the data (no stated stiffness); its
+    undetermined pitch is the floor instead.
     """
     # Travel along the fitted line (projections, so bursts pushed off the path do not count).
     span = float(np.ptp(fit.alpha))
@@ -175,7 +184,8 @@ def estimate_from_fit(
         )
     else:
         assert screw.pitch is not None and screw.pitch_sigma is not None
-        floor = compliance_floor(pitch_removed, config)
+        floor = (compliance_floor(pitch_removed, config) if compliance is None
+                 else compliance.pitch_floor)
         pt = pitch_test(screw.pitch, screw.pitch_sigma, fit.dof, config, floor)
         kind = pt.kind
         reason = (
@@ -186,7 +196,9 @@ def estimate_from_fit(
             f"autocorrelation time {fit.correlation_time:.1f} samples); |h| "
             f"{'>' if abs(screw.pitch) > pt.floor else '<='} floor {pt.floor * 1e3:.3f} mm/rad"
         )
-        if pitch_removed is not None:
+        if compliance is not None:
+            reason += f" ({compliance.describe()})"
+        elif pitch_removed is not None:
             reason += (
                 f" (grasp compliance removed {pitch_removed * 1e3:.3f} mm/rad, stiffness known "
                 f"to {config.grasp_stiffness_uncertainty:.0%})"
@@ -224,6 +236,7 @@ def estimate_from_fit(
         pitch_z_critical=pitch_critical(fit.dof, config),
         pitch_floor=None if pt is None else pt.floor,
         pitch_removed_by_compliance=None if pt is None else pitch_removed,
+        grasp_compliance=None if compliance is None else compliance.applied,
     )
     line = fit.line if kind is ConstraintKind.UNKNOWN else _snap(fit.line, kind, config.rho)
     return ConstraintEstimate(
@@ -350,7 +363,20 @@ def identify(
             T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref)
         rejected = len(P) - len(idx)
     removed = removed_pitch(T_ref, P, F, plan, idx, fit, cfg) if corrected else None
-    e = estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed)
+    ce = None
+    if F is not None and not corrected and cfg.estimate_compliance:
+        ce = estimate_compliance(T_ref, Q, F, plan, idx, _weights(F, idx, cfg), cfg)
+        if ce is not None and max(ce.applied) > 0:
+            h_raw = fit.line[3:] @ fit.line[:3] / max(float(fit.line[3:] @ fit.line[3:]), 1e-300)
+            Q = corrected_poses(P, F, ce.applied, cfg.wrench_origin_in_tcp)
+            T_ref, fit, lam = fit_samples(T_start, Q, F, plan, idx, cfg, T_ref=T_ref)
+            h_new = fit.line[3:] @ fit.line[:3] / max(float(fit.line[3:] @ fit.line[3:]), 1e-300)
+            removed = float(h_raw - h_new)
+        elif ce is not None:
+            removed = 0.0
+        if ce is not None:
+            ce = replace(ce, pitch_removed=removed if removed is not None else 0.0)
+    e = estimate_from_fit(T_start, T_ref, fit, lam, cfg, t_last, removed, ce)
     e = replace(e, samples_rejected=rejected, noise_position=noise.position,
                 noise_orientation=noise.orientation)
     if cfg.position_geometry:
