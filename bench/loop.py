@@ -49,6 +49,7 @@ from screwrail.bus import ZenohBus, ZenohSettings
 from screwrail.runtime.enable import request_enable
 from screwrail.runtime.launcher import free_port
 from services.simulator.node import ON_TIME_S, RESYNC_AFTER_S
+from services.summary.core import realtime_loop
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = "indy7"
@@ -226,17 +227,9 @@ def run(seconds: float, split: bool, rt_priority: int, spin_us: float,
     stack: dict[str, Any] = {
         "topology": "split" if split else "co-located",
         "scenario": SCENARIO,
-        "realtime_loop": {
-            "periods": periods,
-            "on_time_fraction": on_time / periods if periods else float("nan"),
-            "missed_cycles": delta(s1, s0, "missed_cycles"),
-            "missed_fraction": delta(s1, s0, "missed_cycles") / periods if periods else 0.0,
-            "longest_stall_ms": max(stalls, default=float("nan")),
-            "watchdog_trips": delta(s1, s0, "watchdog_trips"),
-            "resyncs": delta(s1, s0, "resyncs"),
-            "catch_up_steps": delta(s1, s0, "catch_up_steps"),
-            "scheduling": f"SCHED_FIFO {rt_priority}" if s1.get("rt.fifo") else "normal",
-        },
+        "realtime_loop": realtime_loop(
+            s1, s0, longest_stall_ms=max(stalls, default=float("nan")),
+            scheduling=f"SCHED_FIFO {rt_priority}" if s1.get("rt.fifo") else "normal"),
         "protective_stops": delta(s1, s0, "protective_stops"),
         "setpoint_age_ms": {"p50": statistics.median(p50s) if p50s else float("nan"),
                             "p99": max(p99s, default=float("nan"))},

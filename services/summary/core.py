@@ -10,6 +10,7 @@ events, and the verdict: the door came out revolute, axis within 1 deg and axis 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,6 +46,35 @@ def deviation(est: ConstraintEstimate | None, part: Constrained) -> dict[str, An
     mm = path_deviation(constraint_line(est), np.asarray(part.positions)).distances_mm
     return {"n": int(mm.size), "median_mm": float(np.median(mm)),
             "p99_mm": float(np.percentile(mm, 99)), "max_mm": float(mm.max())}
+
+
+def realtime_loop(last: Mapping[str, int], first: Mapping[str, int] | None = None,
+                  longest_stall_ms: float | None = None,
+                  scheduling: str | None = None) -> dict[str, Any]:
+    """The real-time loop's figures from the simulator's NodeStats counters between two of
+    them (`first` None: since the start): the keys bench/loop.py reports as
+    ``stack.realtime_loop``. On-time: the torque applied within 0.5 ms of the deadline;
+    missed: periods applied without a fresh torque (a stall's periods on the wall-clock plant
+    included). `longest_stall_ms` default: the whole run's (``rt.longest_stall_us``)."""
+    base = first or {}
+
+    def delta(name: str) -> int:
+        return int(last.get(name, 0)) - int(base.get(name, 0))
+
+    periods = delta("rt.periods")
+    stall = (last.get("rt.longest_stall_us", 0) / 1e3 if longest_stall_ms is None
+             else longest_stall_ms)
+    return {
+        "periods": periods,
+        "on_time_fraction": delta("rt.on_time") / periods if periods else float("nan"),
+        "missed_cycles": delta("missed_cycles"),
+        "missed_fraction": delta("missed_cycles") / periods if periods else 0.0,
+        "longest_stall_ms": stall,
+        "watchdog_trips": delta("watchdog_trips"),
+        "resyncs": delta("resyncs"),
+        "catch_up_steps": delta("catch_up_steps"),
+        "scheduling": scheduling or ("SCHED_FIFO" if last.get("rt.fifo") else "normal"),
+    }
 
 
 def verdict(screw: dict[str, Any] | None, protective_stops: int) -> dict[str, Any]:
@@ -91,6 +121,8 @@ def build(*, scenario: str, description: str, clock: str, seed: int, wall_s: flo
             "uncertainty": estimate.uncertainty.model_dump(mode="json"),
         },
         "deviation_from_constraint": deviation(estimate, part),
+        "realtime_loop": (realtime_loop(data.stats.get("simulator", {}))
+                          if clock == "realtime" else None),
         "force_peak_N": phase["force_peak_N"],
         "force_peak_constrained_N": part.force_peak_N,
         "safety": {"protective_stops": phase["protective_stops"],
@@ -128,6 +160,13 @@ def text(s: dict[str, Any]) -> str:
     lines.append(f"  safety: {sa['protective_stops']} protective stops, {sa['watchdog_trips']} "
                  f"watchdog trips, {sa['faults']} faults, {sa['haptic_warnings']} haptic "
                  f"warnings, {sa['holds']} safe-hold steps")
+    rt = s.get("realtime_loop")
+    if rt:
+        lines.append(f"  real-time loop ({rt['scheduling']}): {rt['periods']} periods, on time "
+                     f"{100 * rt['on_time_fraction']:.1f} %, missed {rt['missed_cycles']} "
+                     f"({100 * rt['missed_fraction']:.1f} %), longest stall "
+                     f"{rt['longest_stall_ms']:.1f} ms, {rt['watchdog_trips']} watchdog trips, "
+                     f"{rt['resyncs']} resyncs")
     lines.append("  verdict: " + ("PASS" if v["passed"] else "FAIL: " + "; ".join(v["reasons"])))
     lines.append(f"  wrote {s['files']['summary']}")
     return "\n".join(lines)

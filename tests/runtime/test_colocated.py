@@ -50,6 +50,9 @@ def test_realtime_up_runs_the_whole_door_task_and_ends_by_itself(tmp_path: Path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["scenario"] == "door_task" and summary["ended"], summary
     assert res.returncode == (0 if summary["verdict"]["passed"] else 1), summary["verdict"]
+    loop = summary["realtime_loop"]  # the loop's own figures, as bench/loop.py names them
+    assert loop["periods"] >= 14_000 and 0.0 <= loop["on_time_fraction"] <= 1.0, loop
+    assert "real-time loop (" in log
     for service in ("router", "simulator", "reshaper", "identifier", "operator_bridge",
                     "emulated_operator"):
         assert re.search(rf"{service}\s+restarts 0, exit codes \[0\]", log), (service, log[-3000:])

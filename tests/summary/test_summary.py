@@ -11,7 +11,7 @@ from schemas import NodeStats
 from screwrail.bus import InMemoryBus
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, TaskSequence, get_scenario
 from screwrail.runtime.stack_end import END_COUNTER, end_key, is_end, watch_end
-from services.summary.core import Constrained, deviation, verdict
+from services.summary.core import Constrained, deviation, realtime_loop, verdict
 
 TICK_S = 0.02  # the operator's lock-step tick (SCREWRAIL_TICK_EVERY = 20 steps)
 
@@ -100,3 +100,21 @@ def test_verdict(screw: dict | None, stops: int, why: str | None) -> None:
 def test_no_estimate_no_deviation() -> None:
     d = deviation(None, Constrained(positions=[[0.0, 0.0, 0.0]]))
     assert d["n"] == 0 and d["max_mm"] is None
+
+
+def test_realtime_loop_figures_from_the_simulators_counters() -> None:
+    """Whole run (no first stats) and a window between two NodeStats: fractions of the
+    window's periods, the whole run's longest stall unless the caller gives one."""
+    first = {"rt.periods": 1000, "rt.on_time": 900, "missed_cycles": 10, "watchdog_trips": 0,
+             "resyncs": 1, "catch_up_steps": 5, "rt.longest_stall_us": 3000}
+    last = {"rt.periods": 3000, "rt.on_time": 2500, "missed_cycles": 110, "watchdog_trips": 2,
+            "resyncs": 4, "catch_up_steps": 45, "rt.longest_stall_us": 41000, "rt.fifo": 1}
+    whole = realtime_loop(last)
+    assert whole["periods"] == 3000 and whole["on_time_fraction"] == 2500 / 3000
+    assert whole["missed_fraction"] == 110 / 3000 and whole["longest_stall_ms"] == 41.0
+    assert whole["scheduling"] == "SCHED_FIFO" and whole["watchdog_trips"] == 2
+    window = realtime_loop(last, first, longest_stall_ms=7.5, scheduling="normal")
+    assert window == {"periods": 2000, "on_time_fraction": 0.8, "missed_cycles": 100,
+                      "missed_fraction": 0.05, "longest_stall_ms": 7.5, "watchdog_trips": 2,
+                      "resyncs": 3, "catch_up_steps": 40, "scheduling": "normal"}
+    assert math.isnan(realtime_loop({})["on_time_fraction"])
