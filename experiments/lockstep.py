@@ -58,7 +58,7 @@ from services.controller.configs import BOUND_C, CONFIGURATIONS, ControllerConfi
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.operator_bridge.mapping import BridgeCommand
-from services.reshaper import Reshaper
+from services.reshaper.stage import ReshaperStage
 from services.simulator.core import SimConfig, Simulator
 from services.simulator.fixtures import HINGE_JOINT, SLIDE_JOINT
 from services.simulator.mismatch import DEFAULT, ModelMismatch
@@ -255,7 +255,7 @@ def run(
     scene = as_scene(spec.scene)
     sim = Simulator(scene, spec.mismatch, SimConfig(seed=spec.seed, attached=spec.attached))
     ctl = make_controller(spec.controller, configs=_configs(spec.nric_bandwidth))
-    reshaper = Reshaper()
+    reshaper = ReshaperStage()
     source = make_source(spec.source)
     edges: Edges = WireEdges() if spec.wire else Edges()
     ident = _identifier(spec, edges)
@@ -291,7 +291,6 @@ def run(
     if spec.seed_reshaper:
         T_now, _ = ctl.evaluator.tcp_state(state.q, state.dq)
         reshaper.seed(T_now, 0.0)
-    reshaped = spec.seed_reshaper  # the reshaper has (or will have) an output
     setpoint: ControlSetpoint | None = None
     last_cmd: BridgeCommand | None = None
     prev_haptic = False
@@ -326,14 +325,11 @@ def run(
                 asked = cmd.constrained if spec.operator_constrains else projects
                 inp = edges.operator_input(cmd, asked)
             may_project = projects or spec.operator_constrains
-            # the reshaper node's hold rule (services/reshaper/node.py): a hold holds the
+            # the reshaper's stage (services/reshaper/stage.py): its hold rule holds the
             # measured TCP pose, also a hold before any setpoint
-            measured = edges.tcp_pose(T_meas)
-            if not reshaped and (inp is None or inp.stale or not inp.enable):
-                reshaper.seed(measured, t)
-            out = reshaper.update(t, inp, line if may_project else None, measured)
+            out = reshaper.reshape(t, inp, line if may_project else None,
+                                   edges.tcp_pose(T_meas))
             if out is not None:
-                reshaped = True
                 setpoint = edges.control_setpoint(out, t, line, vf)
             phase = source.phase()
             phases.append(phase)

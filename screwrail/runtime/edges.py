@@ -27,7 +27,7 @@ from services.identifier.estimate import ConstraintEstimate
 from services.identifier.node import estimate_msg
 from services.operator_bridge.mapping import BridgeCommand
 from services.reshaper import OperatorInput, ReshapedSetpoint
-from services.reshaper.node import operator_input, setpoint_msg
+from services.reshaper.stage import operator_input, setpoint_msg
 
 Array = NDArray[np.float64]
 
