@@ -327,6 +327,10 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
             bus.publish(key_for(type(msg), R), msg)
             if isinstance(msg, TcpState):  # on its own key: it may overtake or be overtaken
                 _wait(lambda m=msg: node.stage.latest_tcp == m, f"TcpState {msg.seq}")
+            elif isinstance(msg, OperatorCommand) and not answered:  # so is the estimate
+                n = stage.counters["commands_queued"]
+                _wait(lambda n=n: node.counter("commands_queued") == n,  # type: ignore[misc]
+                      f"command {msg.seq} queued")
             if answered:
                 n = len(want)
                 _wait(lambda n=n: len(got) >= n, f"setpoint {n}")  # type: ignore[misc]
@@ -345,3 +349,11 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
         assert c[name] == 1 == stage.counters[name], name
     assert c.get("measured_pose_unkeyed", 0) == 0 == stage.counters["measured_pose_unkeyed"]
     assert c["holding"] == stage.counters["holding"] > 0
+
+
+def test_the_registry_names_the_stage() -> None:
+    from services.stages import stage_class
+
+    assert stage_class("reshaper") is ReshaperStage and ReshaperStage.service == "reshaper"
+    with pytest.raises(ValueError, match="no stage named"):
+        stage_class("nothing")
