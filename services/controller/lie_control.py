@@ -120,10 +120,9 @@ class LieSetpointControl:
         operator's 50 Hz, a reshaper message) is projected (eq. 15) once, not every ms.
         Keyed by the setpoint object AND the bytes of its arrays (an in-place edit of the
         arrays is seen)."""
-        key = tuple(
-            a.tobytes() if a is not None else b""
-            for a in (setpoint.pose_des, setpoint.t0, setpoint.lambda_des)
-        )
+        t0, lam = setpoint.t0, setpoint.lambda_des
+        key = (setpoint.pose_des.tobytes(), b"" if t0 is None else t0.tobytes(),
+               b"" if lam is None else lam.tobytes())
         if setpoint is not self._target_sp or key != self._target_key or self._target is None:
             self._target = lie_target(setpoint, self.project)
             self._target_sp, self._target_key = setpoint, key

@@ -101,8 +101,8 @@ class VirtualFixture:
         t[3:] = R_rel @ tb[3:]
         p0, p1, p2 = p_rel.tolist()
         w0, w1, w2 = t[3:].tolist()
-        t[:3] = R_rel @ tb[:3]
-        t[:3] += (p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0)
+        v0, v1, v2 = (R_rel @ tb[:3]).tolist()
+        t[:3] = (v0 + (p1 * w2 - p2 * w1), v1 + (p2 * w0 - p0 * w2), v2 + (p0 * w1 - p1 * w0))
         w = line._w
         tw = float(t.dot(w * t))
         V = twist_tcp
