@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from services.controller.safety import HAPTIC_FORCE_N, HAPTIC_MOMENT_NM
+from services.simulator.safety import ProtectiveLimits
+
+_STOP = ProtectiveLimits()
+
 
 @dataclass(frozen=True)
 class TelemetryConfig:
@@ -28,6 +33,12 @@ class TelemetryConfig:
         chunk per counter every this many seconds of receive time [s] (and at close).
     event_dedupe: how many recent safety-event keys (key, source, seq, stamp) are kept to
         drop the copies a publisher's outbox re-publishes after a router outage.
+    haptic_force_N, haptic_moment_Nm: the controller's haptic-warning thresholds on |f| and
+        |n| (services.controller.safety), drawn beside the measured wrench.
+    stop_force_N, stop_moment_Nm: the protective-stop limits on |f| and |n| (the simulator's
+        services.simulator.safety.ProtectiveLimits; a driver with other limits: pass its).
+    threshold_period_s: the thresholds are logged with a wrench sample at most once per
+        this much sim_time [s] (a constant needs a few points to draw a line, not 100 Hz).
     """
 
     decimation: int = 10
@@ -41,6 +52,11 @@ class TelemetryConfig:
     flush_tick_s: float = 1.0
     counter_batch_s: float = 10.0
     event_dedupe: int = 1024
+    haptic_force_N: float = HAPTIC_FORCE_N
+    haptic_moment_Nm: float = HAPTIC_MOMENT_NM
+    stop_force_N: float = _STOP.force
+    stop_moment_Nm: float = _STOP.torque
+    threshold_period_s: float = 0.5
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
@@ -52,7 +68,8 @@ class TelemetryConfig:
         if self.event_dedupe < 1:
             raise ValueError(f"event_dedupe must be >= 1, got {self.event_dedupe}")
         for name in ("trail_s", "min_path_span", "axis_length_m", "deviation_half_width",
-                     "flush_tick_s", "counter_batch_s"):
+                     "flush_tick_s", "counter_batch_s", "haptic_force_N", "haptic_moment_Nm",
+                     "stop_force_N", "stop_moment_Nm", "threshold_period_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.path_margin < 0:

@@ -233,6 +233,7 @@ class Telemetry:
         self._state_rx = _AnswerClock(config.answer_window)
         self._command_rx = _AnswerClock(config.answer_window)
         self._peaks: dict[str, _Peak] = {}
+        self._thresholds_at: float | None = None  # sim_time of the last threshold row
         self._deviation: _Deviation | None = None
         self._counter_rows = _CounterRows()
         self._reference = (
@@ -342,6 +343,34 @@ class Telemetry:
         }
         for path, names in series.items():
             s.log(path, rr.SeriesLines(names=names), static=True)
+        c = self.config
+        thresholds = {
+            paths.FORCE_HAPTIC: (f"haptic warning {c.haptic_force_N:g} N", _ORANGE),
+            paths.FORCE_STOP: (f"protective stop {c.stop_force_N:g} N", _RED),
+            paths.MOMENT_HAPTIC: (f"haptic warning {c.haptic_moment_Nm:g} Nm", _ORANGE),
+            paths.MOMENT_STOP: (f"protective stop {c.stop_moment_Nm:g} Nm", _RED),
+        }
+        for path, (name, colour) in thresholds.items():
+            s.log(path, rr.SeriesLines(names=[name], colors=[colour], widths=[1.0]),
+                  static=True)
+        # one point per estimate (rare: refits, then the final one), so markers, not lines
+        dot, low, high = (rr.components.MarkerShape.Circle, rr.components.MarkerShape.Down,
+                          rr.components.MarkerShape.Up)
+        estimate: dict[str, tuple[list[str], list[tuple[int, int, int]],
+                                  list[rr.components.MarkerShape]]] = {
+            paths.IDENT_RADIUS_CM: (["r [cm]"], [_RED], [dot]),
+            paths.IDENT_RADIUS_95_CM: (["r - 95 %", "r + 95 %"], [_GREY, _GREY], [low, high]),
+            paths.IDENT_PITCH: (["h [mm/rad]"], [_RED], [dot]),
+            paths.IDENT_PITCH_95: (["h - 95 %", "h + 95 %"], [_GREY, _GREY], [low, high]),
+            paths.IDENT_AXIS: (["S x", "S y", "S z"], [_RED, _GREEN, _BLUE], [dot] * 3),
+            paths.IDENT_AXIS_95_DEG: (["axis 95 % bound [deg]"], [_ORANGE], [dot]),
+            paths.IDENT_SAMPLES: (["N samples"], [_GREY], [dot]),
+            paths.IDENT_MED: (["MED"], [_PURPLE], [dot]),
+            paths.IDENT_SV_RATIO: (["sigma2/sigma1"], [_CYAN], [dot]),
+        }
+        for path, (names, colours, markers) in estimate.items():
+            s.log(path, rr.SeriesPoints(names=names, colors=colours, markers=markers,
+                                        marker_sizes=[4.0] * len(names)), static=True)
 
     # ---- one log_<thing>() per stream --------------------------------------------------
 
@@ -373,7 +402,21 @@ class Telemetry:
         self._at(msg.stamp, receive_time)
         self._log_peak(paths.WRENCH_FORCE)
         self._log_peak(paths.WRENCH_TORQUE)
+        last = self._thresholds_at
+        if last is None or not 0 <= msg.stamp - last < self.config.threshold_period_s:
+            self._log_thresholds()
+            self._thresholds_at = msg.stamp
         self._logged[msg.type] += 1
+
+    def _log_thresholds(self) -> None:
+        """The haptic and protective-stop thresholds as rows beside the wrench norms (a
+        time-series view draws a constant as a line through its rows)."""
+        c = self.config
+        for path, value in ((paths.FORCE_HAPTIC, c.haptic_force_N),
+                            (paths.FORCE_STOP, c.stop_force_N),
+                            (paths.MOMENT_HAPTIC, c.haptic_moment_Nm),
+                            (paths.MOMENT_STOP, c.stop_moment_Nm)):
+            self.stream.log(path, rr.Scalars(value))
 
     def log_tcp_state(self, msg: TcpState, receive_time: float, key: str = "") -> None:
         """TCP trail point, frame and speed (decimated); deviation from the constraint path."""
@@ -471,7 +514,28 @@ class Telemetry:
             f"{msg.uncertainty.axis_deg:.2f} deg", level=rr.TextLogLevel.INFO))
         self.stream.log(paths.IDENT_MED, rr.Scalars(msg.med))
         self.stream.log(paths.IDENT_SV_RATIO, rr.Scalars(msg.singular_value_ratio))
+        self._log_estimate(msg)
         self._logged[msg.type] += 1
+
+    def _log_estimate(self, msg: ConstraintEstimate) -> None:
+        """The estimate and its 95 % intervals as points over time (one per estimate)."""
+        u = msg.uncertainty
+        s = self.stream
+        s.log(paths.IDENT_AXIS, rr.Scalars(list(msg.axis)))
+        s.log(paths.IDENT_AXIS_95_DEG, rr.Scalars(u.axis_deg))
+        s.log(paths.IDENT_SAMPLES, rr.Scalars(float(msg.samples_used)))
+        if msg.radius is not None:
+            r = 100.0 * msg.radius
+            s.log(paths.IDENT_RADIUS_CM, rr.Scalars(r))
+            if u.radius_m is not None:
+                s.log(paths.IDENT_RADIUS_95_CM, rr.Scalars([r - 100.0 * u.radius_m,
+                                                            r + 100.0 * u.radius_m]))
+        if msg.pitch is not None:
+            h = 1000.0 * msg.pitch
+            s.log(paths.IDENT_PITCH, rr.Scalars(h))
+            if u.pitch_m_per_rad is not None:
+                s.log(paths.IDENT_PITCH_95, rr.Scalars([h - 1000.0 * u.pitch_m_per_rad,
+                                                        h + 1000.0 * u.pitch_m_per_rad]))
 
     def log_mode(self, msg: ControllerMode, receive_time: float, key: str = "") -> None:
         """The control law in force (N1..N4, C1..C4, hold) and whether it is enabled."""

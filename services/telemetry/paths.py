@@ -21,6 +21,10 @@ JOINT_TAU_COMMAND = "robot/joints/tau_command_Nm"  # Scalars x6
 ROBOT_STATUS = "robot/status"  # TextLog, on change
 WRENCH_FORCE = "robot/wrench/force"  # Scalars |f| [N], peak over the decimation window
 WRENCH_TORQUE = "robot/wrench/torque"  # Scalars |n| [Nm], peak over the decimation window
+FORCE_HAPTIC = "robot/wrench/force_haptic_N"  # Scalars: the haptic-warning threshold on |f|
+FORCE_STOP = "robot/wrench/force_stop_N"  # Scalars: the protective-stop limit on |f|
+MOMENT_HAPTIC = "robot/wrench/torque_haptic_Nm"  # Scalars: the haptic-warning threshold on |n|
+MOMENT_STOP = "robot/wrench/torque_stop_Nm"  # Scalars: the protective-stop limit on |n|
 
 # operator and reshaper
 OPERATOR_COMMAND = "operator/command"  # Points3D (green = enabled and fresh, grey otherwise)
@@ -35,6 +39,14 @@ CONSTRAINT_PATH = "constraint/path"  # LineStrips3D: pose_at(alpha) positions (e
 CONSTRAINT_INFO = "constraint/info"  # TextLog: kind, r, h, MED, N
 IDENT_MED = "metrics/identification/med"  # Scalars (eq. 13, weighted metric)
 IDENT_SV_RATIO = "metrics/identification/sv_ratio"  # Scalars sigma2/sigma1
+# the estimate over time (one point per estimate: refits while identifying, then the final)
+IDENT_RADIUS_CM = "metrics/identification/radius_cm"  # Scalars r
+IDENT_RADIUS_95_CM = "metrics/identification/radius_95_cm"  # Scalars x2: r -/+ 95 % half-width
+IDENT_PITCH = "metrics/identification/pitch_mm_per_rad"  # Scalars h
+IDENT_PITCH_95 = "metrics/identification/pitch_95_mm_per_rad"  # Scalars x2: h -/+ 95 %
+IDENT_AXIS = "metrics/identification/axis"  # Scalars x3: S (x, y, z), base frame
+IDENT_AXIS_95_DEG = "metrics/identification/axis_95_deg"  # Scalars: 95 % bound on the angle
+IDENT_SAMPLES = "metrics/identification/samples"  # Scalars: N samples in the fit
 
 # metrics
 DEVIATION_MM = "metrics/deviation_mm"  # Scalars: TCP distance to the identified path [mm]

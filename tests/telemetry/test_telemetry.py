@@ -119,7 +119,8 @@ def test_recording_has_every_stream_and_timeline(recording: tuple[Path, Telemetr
     reader = rrc.RrdReader(path)
     layout = reader.store(store=reader.blueprints()[0]).schema().entity_paths()
     views = [p for p in layout if p.startswith("/view/") and p.count("/") == 2]
-    assert len(views) == 10  # 3-D, text log, 3 plots, 5 tabs (blueprint.default_blueprint)
+    # 3-D, text log, deviation, force, 3 estimate plots, 8 tabs (blueprint.default_blueprint)
+    assert len(views) == 15
     assert sum(p.endswith("/VisibleTimeRanges") for p in layout) == 1  # the 3-D trail window
     handled = telemetry.counts().handled
     assert sum(handled.values()) == len(messages)
@@ -470,3 +471,132 @@ def test_the_arm_is_drawn_where_the_robot_model_puts_it(recording: tuple[Path, T
             q = next(s.q for s in states if abs(s.stamp - t) < 1e-9)
             expected = model.fk(np.array(q), frame)[:3, 3]
             assert np.allclose(np.array(translation, dtype=float), expected, atol=F32), frame
+
+
+def blueprint_views(path: Path) -> dict[str, list[str]]:
+    """The stored blueprint's views: display name -> entity path filter lines."""
+    reader = rrc.RrdReader(path)
+    names: dict[str, list[str]] = {}
+    queries: dict[str, list[str]] = {}
+    into: dict[str, list[str]]
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        for component, into in (("ViewBlueprint:display_name", names),
+                                ("ViewContents:query", queries)):
+            if component in batch.schema.names:
+                view = chunk.entity_path.removesuffix("/ViewContents")
+                into[view] = batch.column(component).to_pylist()[-1]  # the latest row
+    return {name[0]: [q.removeprefix("+ ") for q in queries.get(view, [])]
+            for view, name in names.items()}
+
+
+def test_force_is_drawn_against_the_configured_thresholds(recording: tuple[
+        Path, Telemetry, list[tuple[str, Message, float]]]) -> None:
+    """The thresholds are the controller's haptic warning and the simulator's protective
+    stop, logged as rows beside the force from its first sample to its last (a line in the
+    time-series view), at most every `threshold_period_s` of sim_time."""
+    from services.controller.safety import HAPTIC_FORCE_N, HAPTIC_MOMENT_NM
+    from services.simulator.safety import ProtectiveLimits
+
+    path, _, _ = recording
+    _, chunks = read(path)
+    force = scalars(chunks, paths.WRENCH_FORCE)
+    period = TelemetryConfig().threshold_period_s
+    for entity, value in ((paths.FORCE_HAPTIC, HAPTIC_FORCE_N),
+                          (paths.FORCE_STOP, ProtectiveLimits().force),
+                          (paths.MOMENT_HAPTIC, HAPTIC_MOMENT_NM),
+                          (paths.MOMENT_STOP, ProtectiveLimits().torque)):
+        line = scalars(chunks, entity)
+        assert line.values == [value] * len(line.values), entity
+        assert line.times[0] == force.times[0]
+        assert force.times[-1] - line.times[-1] < period
+        gaps = np.diff(line.times)
+        assert np.all(gaps >= period - 1e-9) and np.all(gaps < period + 0.011), gaps
+        assert set(line.times) <= set(force.times)  # logged with a force sample
+    views = blueprint_views(path)
+    name = next(n for n in views if n.startswith("contact force"))
+    assert sorted(views[name]) == sorted(f"/{p}" for p in (
+        paths.WRENCH_FORCE, paths.FORCE_HAPTIC, paths.FORCE_STOP))
+    legend = [c.to_record_batch().column("SeriesLines:names").to_pylist() for c in chunks
+              if c.is_static and c.entity_path == f"/{paths.FORCE_STOP}"]
+    assert legend == [[[f"protective stop {ProtectiveLimits().force:g} N"]]]
+
+
+def test_thresholds_follow_the_config(tmp_path: Path) -> None:
+    config = TelemetryConfig(stop_force_N=80.0, haptic_force_N=25.0, threshold_period_s=0.2)
+    path, _, _ = record(tmp_path, DoorSession(duration_s=0.5), config)
+    _, chunks = read(path)
+    assert set(scalars(chunks, paths.FORCE_STOP).values) == {80.0}
+    haptic = scalars(chunks, paths.FORCE_HAPTIC)
+    assert set(haptic.values) == {25.0}
+    assert len(haptic.times) == 3  # 0, 0.2, 0.4 s of a 0.5 s session
+
+
+def test_the_identifiers_estimate_and_uncertainty_over_time(tmp_path: Path) -> None:
+    """The real identifier's refits of a synthetic helical demonstration (its wire messages,
+    as the identifier node publishes them) become points over sim_time: radius and pitch
+    with their 95 % intervals, the axis and its 95 % bound, N, MED, sigma2/sigma1."""
+    from services.identifier.identify import identify
+    from services.identifier.node import estimate_msg
+    from services.identifier.synthetic import NoiseModel, make_truth, synthesize
+
+    truth = make_truth("helical", (0.2, -0.3, 1.0), radius=0.12, pitch=0.01,
+                       travel=np.deg2rad(90.0))
+    demo = synthesize(truth, NoiseModel(excursion_fraction=0.0), np.random.default_rng(3))
+    key = key_for(ConstraintEstimate, "indy7")
+    estimates = [estimate_msg(identify(demo.poses[:k], demo.wrenches[:k]), seq,
+                              float(demo.t[k - 1]))
+                 for seq, k in enumerate((200, 400, 600))]
+    path = tmp_path / "estimates.rrd"
+    config = TelemetryConfig()
+    with Telemetry(open_recording(record=path, config=config), config) as telemetry:
+        for msg in estimates:
+            telemetry.handle(key, msg, msg.stamp)
+    assert telemetry.counts().logged["constraint_estimate"] == 3
+    _, chunks = read(path)
+    stamps = [e.stamp for e in estimates]
+    assert all(e.radius is not None and e.pitch is not None for e in estimates)
+    radius = scalars(chunks, paths.IDENT_RADIUS_CM)
+    assert radius.times.tolist() == pytest.approx(stamps)
+    assert radius.values == pytest.approx([100 * e.radius for e in estimates])  # type: ignore[operator]
+    bounds = scalars(chunks, paths.IDENT_RADIUS_95_CM)
+    for (lo, hi), e in zip(bounds.values, estimates, strict=True):
+        assert e.uncertainty.radius_m is not None and e.radius is not None
+        assert (lo, hi) == pytest.approx((100 * (e.radius - e.uncertainty.radius_m),
+                                          100 * (e.radius + e.uncertainty.radius_m)))
+    pitch = scalars(chunks, paths.IDENT_PITCH)
+    assert pitch.values == pytest.approx([1000 * e.pitch for e in estimates])  # type: ignore[operator]
+    pitch95 = scalars(chunks, paths.IDENT_PITCH_95)
+    for (lo, hi), e in zip(pitch95.values, estimates, strict=True):
+        assert e.uncertainty.pitch_m_per_rad is not None and e.pitch is not None
+        assert hi - lo == pytest.approx(2000 * e.uncertainty.pitch_m_per_rad)
+        assert (lo + hi) / 2 == pytest.approx(1000 * e.pitch)
+    axis95 = scalars(chunks, paths.IDENT_AXIS_95_DEG)
+    assert axis95.values == pytest.approx([e.uncertainty.axis_deg for e in estimates])
+    axis = scalars(chunks, paths.IDENT_AXIS)
+    assert np.allclose(np.array(axis.values), [e.axis for e in estimates])
+    assert scalars(chunks, paths.IDENT_SAMPLES).values == [float(e.samples_used)
+                                                           for e in estimates]
+    assert scalars(chunks, paths.IDENT_MED).values == pytest.approx([e.med for e in estimates])
+    # the estimate converges on the truth with travel, and its interval covers it at the end
+    assert abs(radius.values[-1] - 12.0) < bounds.values[-1][1] - radius.values[-1]
+    views = blueprint_views(path)
+    estimate_views = {n: q for n, q in views.items() if n.startswith(("identified", "axis 95"))}
+    assert sorted(sum(estimate_views.values(), [])) == sorted(f"/{p}" for p in (
+        paths.IDENT_RADIUS_CM, paths.IDENT_RADIUS_95_CM, paths.IDENT_PITCH,
+        paths.IDENT_PITCH_95, paths.IDENT_AXIS_95_DEG))
+
+
+def test_a_prismatic_estimate_has_no_radius_or_pitch_points(tmp_path: Path) -> None:
+    door = next(m for _, m, _ in door_messages(SESSION) if isinstance(m, ConstraintEstimate))
+    slide = door.model_copy(update={
+        "kind": "prismatic", "point": None, "pitch": None, "radius": None,
+        "uncertainty": Uncertainty(axis_deg=0.4, radius_m=None, pitch_m_per_rad=None)})
+    path = tmp_path / "slide.rrd"
+    with Telemetry(open_recording(record=path)) as telemetry:
+        telemetry.handle(key_for(ConstraintEstimate, "indy7"), slide, slide.stamp)
+    _, chunks = read(path)
+    assert scalars(chunks, paths.IDENT_AXIS_95_DEG).values == [0.4]
+    for entity in (paths.IDENT_RADIUS_CM, paths.IDENT_RADIUS_95_CM, paths.IDENT_PITCH,
+                   paths.IDENT_PITCH_95):
+        assert scalars(chunks, entity).values == [], entity
