@@ -14,6 +14,10 @@ pointing every endpoint at loopback on free ports:
     the launcher writes the same files itself, per run, into a private temporary folder (mode
     0700, removed at exit); SCREWRAIL_ACCESS_CONTROL=off writes them open, with a warning.
 
+Progress (`screwrail.runtime.progress`): the task's phase, simulated against wall time and
+steps/s, from the bus (the run's supervisor identity, listening only); one line redrawn in
+place when stderr is a terminal, else a plain line every ``--progress-every`` seconds.
+
 A ``screwrail ...`` command runs as ``<this python> -P -m screwrail.cli ...`` (the entry
 point the console script calls), so a development checkout needs no installed script. Every
 process runs in the caller's working folder (relative paths mean the same to all of them)
@@ -33,6 +37,7 @@ import site
 import socket
 import sys
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -45,8 +50,14 @@ from screwrail.runtime.access_control import (
     write_open_deployment,
 )
 from screwrail.runtime.compose import COMPOSE_FILE, REALTIME_OVERRIDE, ServiceSpec, services
-from screwrail.runtime.config import CLOCK_MODES
+from screwrail.runtime.config import CLOCK_MODES, DEFAULT_ROBOT, env
 from screwrail.runtime.node import stop_on_signals
+from screwrail.runtime.progress import (
+    DEFAULT_EVERY_S,
+    ProgressDisplay,
+    ProgressState,
+    ProgressWatcher,
+)
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, SCENARIOS, get_scenario
 from screwrail.runtime.scheduling import RT_PRIORITY_VARIABLE
 from screwrail.runtime.supervisor import ENDED, ProcessSpec, Supervisor, SupervisorReport
@@ -129,6 +140,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "loop (docker-compose.realtime.yml)")
     parser.add_argument("--without", action="append", default=[],
                         help="do not start this service (repeatable), e.g. emulated_operator")
+    parser.add_argument("--progress-every", type=float, default=DEFAULT_EVERY_S, metavar="S",
+                        help="progress (phase, simulated vs wall time, steps/s): redrawn in "
+                        "place when stderr is a terminal, else a line every S seconds "
+                        "(default %(default)s; 0 = none)")
     parser.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100),
                         metavar="N",
                         help="run the motion path (router, simulator, controller) at "
@@ -258,10 +273,14 @@ def run(args: argparse.Namespace) -> int:
              variables["ZENOH_CONFIG_SUPERVISOR"])
     viewer = start_viewer(args)
     sup = Supervisor(procs, exit_with=("simulator",) if args.steps else ())
+    progress = start_progress(args, variables)
     try:
         with stop_on_signals(lambda: sup.stop("signal")):
             report = sup.run(duration=args.duration)
     finally:
+        if progress is not None:
+            for part in progress:
+                part.stop()
         if viewer is not None:
             viewer.stop()
     _log_report(report)
@@ -271,6 +290,22 @@ def run(args: argparse.Namespace) -> int:
     summary = report.exit_codes.get(SUMMARY, [])
     ended = report.stopped_by == ENDED and get_scenario(args.scenario).end_s > 0
     return summary[-1] if ended and summary and summary[-1] > 0 else 0
+
+
+def start_progress(args: argparse.Namespace, variables: Mapping[str, str]
+                   ) -> tuple[ProgressDisplay, ProgressWatcher] | None:
+    """The progress display on stderr, fed from the bus (screwrail.runtime.progress)."""
+    every = getattr(args, "progress_every", DEFAULT_EVERY_S)
+    if not every or every <= 0:
+        return None
+    follow_up = get_scenario(args.scenario).follow_up
+    state = ProgressState(time.monotonic(), follow_up.mode if follow_up is not None else None)
+    watcher = ProgressWatcher(variables["ZENOH_CONNECT"], variables.get("ZENOH_CONFIG_SUPERVISOR"),
+                              env("ROBOT_ID", DEFAULT_ROBOT), state)
+    display = ProgressDisplay(watcher.snapshot, sys.stderr, every_s=every)
+    watcher.start()
+    display.start()
+    return display, watcher
 
 
 def start_viewer(args: argparse.Namespace) -> ViewerProcess | None:
