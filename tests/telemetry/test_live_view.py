@@ -10,11 +10,13 @@ CI=true it fails.
 
 from __future__ import annotations
 
+import base64
 import io
 import os
 import re
 import shutil
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -25,7 +27,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
+# the bounds below add up to ~570 s (URL, first frame, watching, reading the UI tree)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 CHROMIUM = os.environ.get("SCREWRAIL_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -44,6 +47,30 @@ DRAWN_COLOURS = 1500
 screens have about 300-960 (measured on screenshots of both), the panels with data 3000+."""
 SCENE = (slice(60, 560), slice(0, 880))
 """[px] The 3-D view's region of a 1600 x 1000 page (rows, columns) in the default layout."""
+TEXT_TIMEOUT_S = 90.0
+"""[s] For the blueprint's names and entity paths to appear in the page's UI tree."""
+FRAME_WAIT_S = 20.0
+"""[s] Longest wait for one reply of the UI tree (the viewer answers at its next frame)."""
+ENTITY_VIEWS = ("contact force", "contact moment")
+"""Views (name prefixes) whose entity tree is opened in the blueprint panel and checked: their
+entities exist from the first wrench on (the estimate's only once the identifier published)."""
+GET_TREE = bytes([0xA7]) + b"GetTree"
+"""The egui inspection request "GetTree" (MessagePack, unit variant as its name): the page's
+AccessKit tree, i.e. every text and widget the viewer draws into its canvas."""
+# The viewer's page keeps its WebHandle in window._handle; `inspect` answers an egui
+# inspection request (egui_inspection's protocol, MessagePack) with the AccessKit tree of the
+# current frame (it waits for the next frame: none within the bound -> null). The reply goes
+# back to Python as base64.
+TREE_JS = """async ([request, timeout_ms]) => {
+  const t = await Promise.race([window._handle.inspect(new Uint8Array(request)),
+                                new Promise((done) => setTimeout(() => done(null), timeout_ms))]);
+  if (t === null) return null;
+  let s = "";
+  for (let i = 0; i < t.length; i += 8192) {
+    s += String.fromCharCode(...t.subarray(i, i + 8192));
+  }
+  return btoa(s);
+}"""
 
 
 def _missing_browser() -> str | None:
@@ -84,6 +111,115 @@ def _shot(page: Any) -> bytes | None:
 
 def _colours(img: np.ndarray) -> int:
     return len(np.unique(img.reshape(-1, 3), axis=0))
+
+
+def _unpack(data: bytes, i: int = 0) -> tuple[Any, int]:
+    """One MessagePack value from data[i:] (the types egui's inspection replies use)."""
+    t = data[i]
+    i += 1
+    if t <= 0x7F or t >= 0xE0:
+        return (t if t <= 0x7F else t - 0x100), i
+    if 0xA0 <= t <= 0xBF:
+        return data[i:i + (t & 0x1F)].decode(), i + (t & 0x1F)
+    if 0x80 <= t <= 0x9F:
+        n, t = t & 0x0F, (0xDE if t <= 0x8F else 0xDC)
+    elif t in (0xDC, 0xDD, 0xDE, 0xDF, 0xD9, 0xDA, 0xDB, 0xC4, 0xC5, 0xC6):
+        fmt = {0xD9: ">B", 0xC4: ">B", 0xDA: ">H", 0xC5: ">H", 0xDC: ">H", 0xDE: ">H"}.get(t, ">I")
+        n = struct.unpack_from(fmt, data, i)[0]
+        i += struct.calcsize(fmt)
+        if t in (0xD9, 0xDA, 0xDB):
+            return data[i:i + n].decode(), i + n
+        if t in (0xC4, 0xC5, 0xC6):
+            return bytes(data[i:i + n]), i + n
+    else:
+        simple = {0xC0: None, 0xC2: False, 0xC3: True}
+        if t in simple:
+            return simple[t], i
+        fmt = {0xCA: ">f", 0xCB: ">d", 0xCC: ">B", 0xCD: ">H", 0xCE: ">I", 0xCF: ">Q",
+               0xD0: ">b", 0xD1: ">h", 0xD2: ">i", 0xD3: ">q"}[t]
+        return struct.unpack_from(fmt, data, i)[0], i + struct.calcsize(fmt)
+    if t in (0xDC, 0xDD):
+        out = []
+        for _ in range(n):
+            v, i = _unpack(data, i)
+            out.append(v)
+        return out, i
+    items: dict[Any, Any] = {}
+    for _ in range(n):
+        k, i = _unpack(data, i)
+        items[k if not isinstance(k, list) else tuple(k)], i = _unpack(data, i)
+    return items, i
+
+
+def _ui(page: Any) -> list[tuple[str, str, tuple[float, ...]]]:
+    """The page's UI as the viewer draws it: (role, text, bounds [px]) of every AccessKit node
+    with a label or a value (buttons, tab and view titles, tree rows, text-log cells)."""
+    encoded = page.evaluate(TREE_JS, [list(GET_TREE), int(1000 * FRAME_WAIT_S)])
+    if encoded is None:  # the viewer drew no frame within the bound (busy ingesting)
+        return []
+    reply, _ = _unpack(base64.b64decode(encoded))
+    update = reply["Tree"][2]  # [step, pixels_per_point, TreeUpdate | None]
+    out = []
+    for _, node in (update[0] if update else []):
+        role, props = node[0], node[-1] if isinstance(node[-1], dict) else {}
+        text = props.get("label") or props.get("value")
+        if isinstance(text, str):
+            out.append((role, text, tuple(props.get("bounds") or (0.0, 0.0, 0.0, 0.0))))
+    return out
+
+
+def _blueprint_views() -> dict[str, list[str]]:
+    """The default blueprint's views: name -> entity paths (its contents, without '+ ')."""
+    from services.telemetry.blueprint import default_blueprint
+
+    views: dict[str, list[str]] = {}
+    todo: list[Any] = [default_blueprint().root_container]
+    while todo:
+        item = todo.pop()
+        if hasattr(item, "class_identifier"):
+            views[item.name] = [c.removeprefix("+ ") for c in item.contents or []]
+        else:
+            todo += list(item.contents)
+    return views
+
+
+def _open_entity_trees(page: Any, views: dict[str, list[str]], deadline: float
+                       ) -> tuple[dict[str, set[str]], list[str]]:
+    """Open the blueprint panel and, row by row, the entity trees of the `ENTITY_VIEWS` in
+    it (clicking their disclosure triangles, the lowest first so the rows above stay put),
+    until each shows its entities' names or the deadline. (view -> names shown, all texts)."""
+    page.evaluate("() => window._handle.override_panel_state('blueprint', 'expanded')")
+    targets = {name: {p.rsplit("/", 1)[1] for p in paths} for name, paths in views.items()
+               if name.startswith(ENTITY_VIEWS)}
+    shown: dict[str, set[str]] = {name: set() for name in targets}
+    texts: list[str] = []
+    while time.monotonic() < deadline:
+        nodes = _ui(page)
+        texts = [t for _, t, _ in nodes]
+        pane = next((b for r, t, b in nodes if r == "pane" and t == "Blueprint panel"), None)
+        if pane is None:
+            time.sleep(1.0)
+            continue
+        rows = sorted((b[1], r, t, b) for r, t, b in nodes
+                      if pane[0] <= b[0] and b[2] <= pane[2] and pane[1] <= b[1] < pane[3])
+        heads = [y for y, r, t, _ in rows if r == "button" and (t in views or "container" in t)]
+        clicks = []
+        for name in targets:
+            y0 = next((y for y, r, t, _ in rows if r == "button" and t == name), None)
+            if y0 is None:
+                continue
+            y1 = min([y for y in heads if y > y0] or [pane[3]])
+            below = [(y, r, t, b) for y, r, t, b in rows if y0 <= y < y1]
+            shown[name] = {t for _, r, t, _ in below if r == "button"} & targets[name]
+            if shown[name] != targets[name]:
+                clicks += [b for _, r, t, b in below if r == "disclosureTriangle"
+                           and t == "Expand"]
+        if all(shown[n] == targets[n] for n in targets):
+            break
+        for b in sorted(clicks, key=lambda b: -b[1]):
+            page.mouse.click((b[0] + b[2]) / 2, (b[1] + b[3]) / 2)
+        time.sleep(1.0)
+    return shown, texts
 
 
 @pytest.fixture
@@ -174,6 +310,18 @@ def test_the_live_view_draws_the_moving_arm(
             changed += int(np.mean(np.any(cur != prev, axis=2)) > 1e-3)
             prev = cur
         (shots / "moving.png").write_bytes(_shot(page) or b"")
+        # the blueprint's text, read from the page's UI tree: every view's name; the text
+        # log's entity path column; the entity names in the blueprint panel's view trees
+        views = _blueprint_views()
+        deadline = time.monotonic() + TEXT_TIMEOUT_S
+        texts: list[str] = []
+        while time.monotonic() < deadline:
+            texts = [t for _, t, _ in _ui(page)]
+            if set(views) <= set(texts) and "/robot/status" in texts:
+                break
+            time.sleep(2.0)
+        shown, tree_texts = _open_entity_trees(page, views, deadline)
+        (shots / "entities.png").write_bytes(_shot(page) or b"")
         browser.close()
     keep = os.environ.get("SCREWRAIL_SCREENSHOTS")  # e.g. docs/images, for the docs
     if keep:
@@ -181,4 +329,13 @@ def test_the_live_view_draws_the_moving_arm(
             shutil.copy(shot, Path(keep) / f"live_view_{shot.name}")
     assert compared >= 3, f"the stack ended before the scene could be watched ({compared})"
     assert changed >= 1, f"the 3-D scene never changed in {compared} screenshots 2 s apart"
+    missing = sorted(set(views) - set(texts))
+    assert not missing, f"views of the blueprint not in the page: {missing}; page: {texts}"
+    events = next(paths for name, paths in views.items() if name == "events")
+    logged = [t for t in texts if t.startswith("/") and t in events]
+    assert "/robot/status" in logged, f"the events view shows no entity paths: {texts}"
+    for name, names in shown.items():
+        want = {p.rsplit("/", 1)[1] for p in views[name]}
+        assert names == want, (f"view {name!r} shows {sorted(names)} of {sorted(want)} in "
+                               f"the blueprint panel; page: {tree_texts}")
 
