@@ -56,7 +56,7 @@ class TelemetryConfig:
     haptic_moment_Nm: float = HAPTIC_MOMENT_NM
     stop_force_N: float = _STOP.force
     stop_moment_Nm: float = _STOP.torque
-    threshold_period_s: float = 0.5
+    threshold_period_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
