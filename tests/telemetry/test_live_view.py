@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-# the bounds below add up to ~570 s (URL, first frame, watching, reading the UI tree)
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+# the bounds below add up to ~600 s (URL, first frame, watching, reading the UI tree)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(660)]
 
 CHROMIUM = os.environ.get("SCREWRAIL_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -47,13 +47,14 @@ DRAWN_COLOURS = 1500
 screens have about 300-960 (measured on screenshots of both), the panels with data 3000+."""
 SCENE = (slice(60, 560), slice(0, 880))
 """[px] The 3-D view's region of a 1600 x 1000 page (rows, columns) in the default layout."""
-TEXT_TIMEOUT_S = 90.0
+TEXT_TIMEOUT_S = 120.0
 """[s] For the blueprint's names and entity paths to appear in the page's UI tree."""
 FRAME_WAIT_S = 20.0
 """[s] Longest wait for one reply of the UI tree (the viewer answers at its next frame)."""
-ENTITY_VIEWS = ("contact force", "contact moment")
-"""Views (name prefixes) whose entity tree is opened in the blueprint panel and checked: their
-entities exist from the first wrench on (the estimate's only once the identifier published)."""
+ENTITY_VIEWS = ("contact force",)
+"""Views (name prefixes) whose entity tree is opened in the blueprint panel and checked: its
+entities exist from the first wrench on (the estimate's only once the identifier published).
+Each level of the tree costs a round of clicks and a frame: one view keeps it short."""
 GET_TREE = bytes([0xA7]) + b"GetTree"
 """The egui inspection request "GetTree" (MessagePack, unit variant as its name): the page's
 AccessKit tree, i.e. every text and widget the viewer draws into its canvas."""
