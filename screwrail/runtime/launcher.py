@@ -50,7 +50,7 @@ from screwrail.runtime.access_control import (
     write_open_deployment,
 )
 from screwrail.runtime.compose import COMPOSE_FILE, REALTIME_OVERRIDE, ServiceSpec, services
-from screwrail.runtime.config import CLOCK_MODES, DEFAULT_ROBOT, env
+from screwrail.runtime.config import CLOCK_MODES, env
 from screwrail.runtime.node import stop_on_signals
 from screwrail.runtime.progress import (
     DEFAULT_EVERY_S,
@@ -301,7 +301,7 @@ def start_progress(args: argparse.Namespace, variables: Mapping[str, str]
     follow_up = get_scenario(args.scenario).follow_up
     state = ProgressState(time.monotonic(), follow_up.mode if follow_up is not None else None)
     watcher = ProgressWatcher(variables["ZENOH_CONNECT"], variables.get("ZENOH_CONFIG_SUPERVISOR"),
-                              env("ROBOT_ID", DEFAULT_ROBOT), state)
+                              env("ROBOT_ID"), state)
     display = ProgressDisplay(watcher.snapshot, sys.stderr, every_s=every)
     watcher.start()
     display.start()
