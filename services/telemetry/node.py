@@ -123,11 +123,21 @@ def run(args: argparse.Namespace) -> int:
     config = TelemetryConfig(decimation=args.decimation)
     core = Telemetry(open_recording(record=args.record, spawn=args.spawn, connect=args.viewer,
                                     config=config), config)
+    nodes: list[TelemetryNode] = []
+
+    def make(cfg: NodeConfig, bus: Bus) -> TelemetryNode:
+        nodes.append(TelemetryNode(cfg, bus, core, duration_s=args.duration))
+        return nodes[-1]
+
     try:
-        code = serve(node_config(SERVICE, args),
-                     lambda cfg, bus: TelemetryNode(cfg, bus, core, duration_s=args.duration))
+        code = serve(node_config(SERVICE, args), make)
     finally:
-        core.close()
+        # under the node's lock: a bus callback or the stats thread may still be adding rows
+        # (the bus's threads outlive `serve` by a little), which raised in the flush before
+        if nodes:
+            nodes[-1].close_recording()
+        else:
+            core.close()
     counts = core.counts()
     log.info("telemetry: handled %s; logged %s; rejected %s", dict(counts.handled),
              dict(counts.logged), dict(counts.rejected))
