@@ -13,7 +13,7 @@ surprise stop. With the tcp LOCAL Jacobian of the Indy7 model: w = 0.072 at HOME
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
@@ -26,7 +26,8 @@ DEFAULT_W0 = 0.005  # manipulability below which damping starts
 DEFAULT_MU_MAX = 0.1  # damping at the singularity [same units as J's singular values]
 
 
-class DampedInverse(NamedTuple):
+@dataclass(frozen=True)
+class DampedInverse:
     """Result of :func:`damped_solve`."""
 
     x: Array  # (6,) J⁺ b
