@@ -348,7 +348,7 @@ def _axis_gap(point_a: np.ndarray, axis_a: np.ndarray, point_b: np.ndarray,
 
 def agreement(seeds: int) -> dict[str, object]:
     """Doors of the tracked generator (synthetic.tracked_truths, tracked_demonstration) at
-    the issue's noise levels: the estimate's radius and axis (full poses, tracked_config)
+    the tracker noise levels: the estimate's radius and axis (full poses, tracked_config)
     against a plain circle fit on the positions (the position-only fit of the same file),
     and each of them, and the se(3) line's own geometry (position_geometry off), against the
     truth. Per level: median / p95 / max [mm] and the share within 10 mm."""
