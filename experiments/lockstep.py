@@ -2,14 +2,16 @@
 
 The one in-process composition: the experiments run it with direct edges, the parity
 reference of the distributed stack (`screwrail.runtime.inprocess`) with the wire's edge
-conversions (`RunSpec.wire`, screwrail/runtime/edges.py) and the nodes' rules.
+conversions (`RunSpec.wire`, screwrail/runtime/edges.py). The reshaper is its stage
+(services/reshaper/stage.py) and the operator's frames go through the operator bridge's
+device stage (services/operator_bridge/stage.py), the code the services run.
 
 Per simulator step k (dt = 1 ms, t_k = k dt):
 
 1. at a tick (k % tick_every == 0, 50 Hz): the command source gets the TCP pose of state k
    (the controller's nominal-model FK on the REAL joint state) and returns an operator
-   command (an emulated operator through the operator bridge's frame/validation/mapping
-   cores, or a replayed command stream); the reshaper turns it into a setpoint with the
+   command (an emulated operator through the operator bridge's frame encoding and device
+   stage, or a replayed command stream); the reshaper turns it into a setpoint with the
    constraint in force (none, a fixed line, or the identifier's estimate); the setpoint
    applies from step k on;
 2. the controller steps on (state k, the last measured wrench, the setpoint) -> torque;
@@ -58,7 +60,7 @@ from services.controller.configs import BOUND_C, CONFIGURATIONS, ControllerConfi
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.operator_bridge.mapping import BridgeCommand
-from services.reshaper import Reshaper
+from services.reshaper.stage import ReshaperStage
 from services.simulator.core import SimConfig, Simulator
 from services.simulator.fixtures import HINGE_JOINT, SLIDE_JOINT
 from services.simulator.mismatch import DEFAULT, ModelMismatch
@@ -98,8 +100,8 @@ class RunSpec:
 
     constrain: whether operator commands are projected on the constraint (the reshaper's
         constrained mode); None = the controller configuration's `project` flag (N3, N4, C4).
-    operator_constrains: the operator's constrain latch decides instead (the reshaper node's
-        rule; `constrain` is then ignored).
+    operator_constrains: the operator's constrain latch decides instead (the reshaper
+        service's rule; `constrain` is then ignored).
     virtual_fixture_line: the line the VF (N2, C2) pulls toward, default = the constraint.
     identify: run the identifier while the command stream's `identifying` level is on
         (identify=True and always_identify=True: on every sample from t = 0).
@@ -107,7 +109,7 @@ class RunSpec:
     tick_every: simulator steps per operator tick; 0 = no operator chain (the controller
         holds the pose it was seeded at).
     seed_reshaper: the reshaper starts holding at the start pose (the first command blends
-        in); False: it starts unseeded and takes the first command as it is (the node's).
+        in); False: it starts unseeded and takes the first command as it is (the service's).
     wire: every edge between cores as on the wire of the distributed stack
         (screwrail.runtime.edges.WireEdges); False: the cores' values directly.
     nric_bandwidth: the NRIC inner-loop bandwidth ω [rad/s] of every configuration
@@ -255,7 +257,7 @@ def run(
     scene = as_scene(spec.scene)
     sim = Simulator(scene, spec.mismatch, SimConfig(seed=spec.seed, attached=spec.attached))
     ctl = make_controller(spec.controller, configs=_configs(spec.nric_bandwidth))
-    reshaper = Reshaper()
+    reshaper = ReshaperStage()
     source = make_source(spec.source)
     edges: Edges = WireEdges() if spec.wire else Edges()
     ident = _identifier(spec, edges)
@@ -291,7 +293,6 @@ def run(
     if spec.seed_reshaper:
         T_now, _ = ctl.evaluator.tcp_state(state.q, state.dq)
         reshaper.seed(T_now, 0.0)
-    reshaped = spec.seed_reshaper  # the reshaper has (or will have) an output
     setpoint: ControlSetpoint | None = None
     last_cmd: BridgeCommand | None = None
     prev_haptic = False
@@ -326,14 +327,11 @@ def run(
                 asked = cmd.constrained if spec.operator_constrains else projects
                 inp = edges.operator_input(cmd, asked)
             may_project = projects or spec.operator_constrains
-            # the reshaper node's hold rule (services/reshaper/node.py): a hold holds the
+            # the reshaper's stage (services/reshaper/stage.py): its hold rule holds the
             # measured TCP pose, also a hold before any setpoint
-            measured = edges.tcp_pose(T_meas)
-            if not reshaped and (inp is None or inp.stale or not inp.enable):
-                reshaper.seed(measured, t)
-            out = reshaper.update(t, inp, line if may_project else None, measured)
+            out = reshaper.reshape(t, inp, line if may_project else None,
+                                   edges.tcp_pose(T_meas))
             if out is not None:
-                reshaped = True
                 setpoint = edges.control_setpoint(out, t, line, vf)
             phase = source.phase()
             phases.append(phase)

@@ -10,7 +10,8 @@ with the operator bridge's command (or None before the first one):
 
 The emulated ones go through exactly what the distributed stack does, minus the socket: the
 operator answers the tick's clock line with its device frame (seq = tick, t_device = t), the
-frame is encoded as a protocol line, validated and mapped by the bridge's cores.
+frame is encoded as a protocol line, validated and mapped by the device side of the bridge's
+stage (services/operator_bridge/stage.py), as the bridge's TCP server does.
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ from services.operator_bridge.emulated_operator import (
 from services.operator_bridge.mapping import Anchor, BridgeCommand, ClutchMapper
 from services.operator_bridge.protocol import encode_frame
 from services.operator_bridge.recording import CommandPlayer
+from services.operator_bridge.stage import DeviceStage
 from services.operator_bridge.tasks import TaskParams
-from services.operator_bridge.validation import FrameValidator, Rejection
+from services.operator_bridge.validation import Rejection
 
 Array = NDArray[np.float64]
 
@@ -85,30 +87,29 @@ class CommandSource(Protocol):
 
 
 class _Operator:
-    """An operator core answering clock ticks through the bridge's frame, validation and
-    clutch-mapping cores (screwrail.runtime.emulated_operator.clocked_frame, inline: the
-    sample's phase is recorded too)."""
+    """An operator core answering clock ticks through the bridge's frame encoding and its
+    device stage (screwrail.runtime.emulated_operator.clocked_frame, inline: the sample's
+    phase is recorded too)."""
 
     def __init__(self, operator: OperatorCore, anchor: Anchor) -> None:
         self.operator = operator
         self.anchor = anchor
-        self.mapper = ClutchMapper(EMULATOR_MAPPING)
-        self.validator = FrameValidator()
+        self.device = DeviceStage(ClutchMapper(EMULATOR_MAPPING))
         self.delivered = 0
         self.last_sample: OperatorSample | None = None
         self._tick = 0
 
     def command(self, t: float, T_measured: Array) -> BridgeCommand | None:
-        self.mapper.update_tcp_pose(T_measured, t)
+        self.device.tcp_pose(T_measured, t)
         sample = self.operator.step(t)
         self.last_sample = sample
         frame = device_frame_for(sample, self._tick, self.anchor, EMULATOR_MAPPING, t_device=t)
         self._tick += 1
-        checked = self.validator.check(encode_frame(frame).rstrip(b"\n"))
-        if isinstance(checked, Rejection):  # cannot happen for our own frames; never hide it
-            raise RuntimeError(f"emulated frame rejected at t = {t}: {checked.reason} "
-                               f"({checked.detail})")
-        return self.mapper.on_frame(checked, t)
+        checked = self.device.line(encode_frame(frame).rstrip(b"\n"), t)
+        if isinstance(checked.frame, Rejection):  # cannot happen for our frames; never hide it
+            raise RuntimeError(f"emulated frame rejected at t = {t}: {checked.frame.reason} "
+                               f"({checked.frame.detail})")
+        return checked.command
 
     def on_haptic(self, t: float) -> None:
         self.operator.on_haptic(t, 1.0, "wrench_warning")

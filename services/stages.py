@@ -1,4 +1,6 @@
-"""The stages a driver's loop can host, by name: one registry above the runtime.
+"""The stages, by name, and those a driver's loop can host: one registry above the runtime.
+
+`stage_class(name)`: the stage of each service (docs/runtime.md, "Stages").
 
 A hosted stage runs inside the driver's period (ros2_control's controller manager calls its
 controllers' ``update(time, period)`` in the hardware loop the same way): the driver hands it
@@ -57,3 +59,24 @@ def hosted_controller(scenario: str, mode: str | None = None,
 
 HOSTABLE: dict[str, Callable[..., HostedStage]] = {"controller": hosted_controller}
 """Stage name -> factory(scenario, mode=None, setpoint_max_age_s=0.2, dt=1e-3)."""
+
+
+STAGES: dict[str, str] = {
+    "controller": "services.controller.stage:ControllerStage",
+    "reshaper": "services.reshaper.stage:ReshaperStage",
+    "operator_bridge": "services.operator_bridge.stage:BridgeStage",
+}
+"""Service name -> its stage class (module:class, imported on demand)."""
+
+
+def stage_class(name: str) -> type:
+    """The stage class of service `name` (ValueError for a service without one)."""
+    import importlib
+
+    try:
+        module, cls = STAGES[name].split(":")
+    except KeyError:
+        raise ValueError(f"no stage named {name!r}; stages: {sorted(STAGES)}") from None
+    out = getattr(importlib.import_module(module), cls)
+    assert isinstance(out, type)
+    return out

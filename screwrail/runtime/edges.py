@@ -5,7 +5,7 @@ sends a message between two services, the composition calls one method of an `Ed
 
 - `Edges` (direct): the cores' own values are handed on (experiments);
 - `WireEdges`: each value is turned into the message the sending node publishes and back
-  into what the receiving node gives its core, through the nodes' own functions (pose <->
+  into what the receiving node gives its core, through the stages' own functions (pose <->
   quaternion, float tuples, the identifier's 1e-12 rounding of estimates; the controller
   rebuilds its setpoint from the Setpoint message and the constraint it received itself).
   Every float crosses the wire as repr-precision JSON (exact, tests/runtime/test_bus.py),
@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from schemas import Buttons, OperatorCommand
 from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from se3 import ConstraintLine
 from services.controller.node import control_setpoint
@@ -26,8 +25,9 @@ from services.controller.records import ControlSetpoint
 from services.identifier.estimate import ConstraintEstimate
 from services.identifier.node import estimate_msg
 from services.operator_bridge.mapping import BridgeCommand
+from services.operator_bridge.stage import command_msg
 from services.reshaper import OperatorInput, ReshapedSetpoint
-from services.reshaper.node import operator_input, setpoint_msg
+from services.reshaper.stage import operator_input, setpoint_msg
 
 Array = NDArray[np.float64]
 
@@ -87,16 +87,13 @@ class WireEdges(Edges):
         return pose_matrix(pose_msg(T))
 
     def operator_input(self, cmd: BridgeCommand, constrained: bool) -> OperatorInput:
-        """As `screwrail run operator_bridge` publishes it and the reshaper node reads it;
-        the projection request is the caller's (for the stack: the command's latch)."""
-        b = cmd.buttons
-        msg = OperatorCommand(
-            seq=self._cmd_seq, stamp=cmd.t, pose=pose_msg(cmd.T_base_tcp),
-            buttons=Buttons(enable=b.enable, clutch=b.clutch, identify=cmd.identifying,
-                            constrained=constrained),
-            stale=cmd.stale, device_seq=cmd.device_seq or 0,
-        )
+        """As the bridge's stage publishes it and the reshaper's stage reads it; the
+        projection request is the caller's (for the stack: the command's latch)."""
+        msg = command_msg(cmd, self._cmd_seq)
         self._cmd_seq += 1
+        if msg.buttons.constrained != constrained:
+            buttons = msg.buttons.model_copy(update={"constrained": constrained})
+            msg = msg.model_copy(update={"buttons": buttons})
         return operator_input(msg)
 
     def control_setpoint(

@@ -2,10 +2,11 @@
 
 The composition is the experiments' (`experiments.lockstep.run`); this picks what the
 distributed lock-step stack does: the wire's edge conversions (screwrail/runtime/edges.py),
-the scenario's emulated operator answering the bridge's clock ticks, the reshaper node's
-rules (unseeded; the operator's constrain latch decides the projection), the identifier
-node's keyed fit of each demonstration (with the simulated grasp's stated stiffness, as
-docker-compose.yml gives the identifier node), no automatic re-enable. A run of `steps` steps
+the scenario's emulated operator answering the bridge's clock ticks through the bridge's
+device stage, the reshaper's stage (unseeded; the operator's constrain latch decides the
+projection), the identifier node's keyed fit of each demonstration (with the simulated
+grasp's stated stiffness, as docker-compose.yml gives the identifier node), no automatic
+re-enable. A run of `steps` steps
 equals `screwrail up` / `tests/runtime/test_parity.py`'s stack bit for bit.
 """
 

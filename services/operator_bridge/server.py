@@ -2,9 +2,11 @@
 
 One client at a time. A second client is refused with a `refusal` line while the first is
 live; if the first has sent nothing for `takeover_after` seconds (a half-open connection,
-a crashed streamer) the newcomer takes over and the old socket is closed. Lines are
-validated (`validation.FrameValidator`), mapped (`mapping.ClutchMapper`), and every command
-is handed to `on_command`; the transport that publishes it (Zenoh) is not known here.
+a crashed streamer) the newcomer takes over and the old socket is closed. Every line, the
+staleness timer and a disconnect go to the device side of the bridge's stage
+(`stage.DeviceStage`: validation, clutch mapping, staleness, rate-limited reject notices),
+which holds every rule; each command it returns is handed to `on_command`; the transport
+that publishes it (Zenoh) is not known here.
 """
 
 from __future__ import annotations
@@ -29,11 +31,11 @@ from services.operator_bridge.protocol import (
     HapticFrame,
     Hello,
     Refusal,
-    RejectNotice,
     ServerMessage,
     encode_server_message,
 )
-from services.operator_bridge.validation import FrameLimits, FrameValidator, Rejection
+from services.operator_bridge.stage import DeviceStage
+from services.operator_bridge.validation import FrameLimits, Rejection
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +117,9 @@ class BridgeServer:
 
     `on_command` runs on a server thread with the server lock held (so commands arrive in
     order); it must be quick. It may call `send_haptic` and `update_tcp_pose`.
+
+    `device`: the device side of a bridge stage that others drive too (the node's); it must
+    hold `mapper`. Every call into it is made with `lock` held.
     """
 
     def __init__(
@@ -125,21 +130,29 @@ class BridgeServer:
         *,
         clock: Callable[[], float] = time.monotonic,
         recorder: DeviceRecorder | None = None,
+        device: DeviceStage | None = None,
     ) -> None:
-        self.mapper = mapper
+        if device is None:
+            device = DeviceStage(mapper, config.limits, config.notice_interval)
+        elif device.mapper is not mapper:
+            raise ValueError("the device stage must hold the server's mapper")
+        self.device = device
         self.config = config
         self._on_command = on_command
         self._recorder = recorder
         self._clock = clock
-        self._validator = FrameValidator(config.limits)
         self._lock = threading.RLock()
+        self.lock = self._lock
+        """Held by every call into `device` (re-entrant: `on_command` runs with it held)."""
         self._stop = threading.Event()
         self._listener: socket.socket | None = None
         self._client: _Client | None = None
         self._threads: list[threading.Thread] = []
-        self._last_notice: dict[str, float] = {}
-        self._haptic_seq = 0
         self._c: Counter[str] = Counter()
+
+    @property
+    def mapper(self) -> ClutchMapper:
+        return self.device.mapper
 
     # ---- lifecycle -------------------------------------------------------------------
     def start(self) -> BridgeServer:
@@ -199,25 +212,30 @@ class BridgeServer:
         """Measured TCP pose (base frame); t defaults to the server clock."""
         with self._lock:
             t = self._clock() if t is None else t
-            self.mapper.update_tcp_pose(T_base_tcp, t)
+            self.device.tcp_pose(T_base_tcp, t)
             if self._recorder is not None:
                 self._recorder.on_tcp_pose(t, T_base_tcp)
 
     def drop_clutch(self) -> None:
         """The robot tripped: the mapper disengages until re-enabled (`ClutchMapper`)."""
         with self._lock:
-            self.mapper.drop_clutch()
+            self.device.drop_clutch()
 
     def resume_after_trip(self) -> None:
         """The robot was re-enabled: the next engaged frame clutches in afresh."""
         with self._lock:
-            self.mapper.resume_after_trip()
+            self.device.resume_after_trip()
 
     def send_haptic(self, strength: float, duration: float, reason: str) -> bool:
         """Forward a vibration request to the client. False if no client or send failed."""
         with self._lock:
-            self._haptic_seq += 1
-            frame = HapticFrame(strength, duration, reason, seq=self._haptic_seq)
+            frame = self.device.haptic(strength, duration, reason)
+        return self.send_haptic_frame(frame)
+
+    def send_haptic_frame(self, frame: HapticFrame) -> bool:
+        """Send a haptic frame (its seq given by the device stage). False if no client or
+        the send failed."""
+        with self._lock:
             client = self._client
         ok = client is not None and self._send(client, frame)
         with self._lock:
@@ -227,17 +245,18 @@ class BridgeServer:
     def counters(self) -> BridgeCounters:
         """Snapshot of all counters."""
         with self._lock:
-            c = self._c
+            c, d = self._c, self.device.counters
+            validator = self.device.validator
             return BridgeCounters(
-                connections=c["connections"],
+                connections=d["connections"],
                 refusals=c["refusals"],
                 takeovers=c["takeovers"],
-                disconnects=c["disconnects"],
-                frames_accepted=self._validator.accepted,
-                rejected=dict(self._validator.rejected),
-                seq_gaps=self._validator.seq_gaps,
-                commands=c["commands"],
-                stale_commands=c["stale_commands"],
+                disconnects=d["disconnects"],
+                frames_accepted=validator.accepted,
+                rejected=dict(validator.rejected),
+                seq_gaps=validator.seq_gaps,
+                commands=d["commands"],
+                stale_commands=d["stale_commands"],
                 haptics_sent=c["haptics_sent"],
                 haptics_dropped=c["haptics_dropped"],
                 callback_errors=c["callback_errors"],
@@ -293,8 +312,7 @@ class BridgeServer:
         client = _Client(sock, addr, self._clock())
         with self._lock:
             self._client = client
-            self._validator.reset()
-            self._c["connections"] += 1
+            self.device.connect(self._clock())
         log.info("operator client %s connected", client.name())
         self._send(client, Hello(stale_after=self.mapper.config.stale_after))
         client.thread = threading.Thread(
@@ -324,7 +342,11 @@ class BridgeServer:
                         if len(buf) > max_len + 1:  # +1: a trailing '\r' is allowed
                             if not discarding:
                                 with self._lock:
-                                    self._reject(client, self._validator.reject_oversized(len(buf)))
+                                    notice = self.device.oversized(len(buf), self._clock())
+                                    if notice is not None:
+                                        log.warning("rejected an oversized line from %s "
+                                                    "(%d so far)", client.name(), notice.count)
+                                        self._send(client, notice)
                             discarding = True
                             buf.clear()
                         break
@@ -343,25 +365,25 @@ class BridgeServer:
         with self._lock:
             t = self._clock()
             client.last_rx = t
-            result = self._validator.check(line)
+            result = self.device.line(line, t)
             if self._recorder is not None:
-                self._recorder.on_line(t, line, result)
-            if isinstance(result, Rejection):
-                self._reject(client, result)
-                return
-            cmd = self.mapper.on_frame(result, t)
-            if cmd is not None:
-                self._emit(cmd)
+                self._recorder.on_line(t, line, result.frame)
+            if result.notice is not None:
+                assert isinstance(result.frame, Rejection)
+                log.warning("rejected frame from %s: %s (%s); %d so far", client.name(),
+                            result.frame.reason, result.frame.detail, result.notice.count)
+                self._send(client, result.notice)
+            if result.command is not None:
+                self._emit(result.command)
 
     def _drop(self, client: _Client) -> None:
         with self._lock:
             if self._client is client:
                 self._client = None
-                self._c["disconnects"] += 1
                 t = self._clock()
                 if self._recorder is not None:
                     self._recorder.on_disconnect(t)
-                cmd = self.mapper.disconnect(t)
+                cmd = self.device.disconnect(t)
                 if cmd is not None:
                     self._emit(cmd)
         client.sock.close()
@@ -370,37 +392,17 @@ class BridgeServer:
     def _tick_loop(self) -> None:
         while not self._stop.wait(self.config.tick_period):
             with self._lock:
-                cmd = self.mapper.poll(self._clock())
+                cmd = self.device.poll(self._clock())
                 if cmd is not None:
                     self._emit(cmd)
 
     # ---- helpers ---------------------------------------------------------------------
     def _emit(self, cmd: BridgeCommand) -> None:
-        self._c["commands"] += 1
-        if cmd.stale:
-            self._c["stale_commands"] += 1
         try:
             self._on_command(cmd)
         except Exception:
             self._c["callback_errors"] += 1
             log.exception("on_command callback failed for command seq %d", cmd.seq)
-
-    def _reject(self, client: _Client, rej: Rejection) -> None:
-        now = self._clock()
-        last = self._last_notice.get(rej.reason)
-        if last is not None and now - last < self.config.notice_interval:
-            log.debug("rejected frame from %s: %s (%s)", client.name(), rej.reason, rej.detail)
-            return
-        self._last_notice[rej.reason] = now
-        count = self._validator.rejected[rej.reason]
-        log.warning(
-            "rejected frame from %s: %s (%s); %d so far",
-            client.name(),
-            rej.reason,
-            rej.detail,
-            count,
-        )
-        self._send(client, RejectNotice(rej.reason, rej.seq, count))
 
     def _send(self, client: _Client, msg: ServerMessage) -> bool:
         data = encode_server_message(msg)
