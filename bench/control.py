@@ -1,11 +1,14 @@
 """µs per controller step for every mode (p50, p99, max; wall and thread CPU time) in a
 closed loop with the simulator core, with same-run baselines (one pin.computeAllTerms call,
-one se3.dexp_dot call), as JSON. With ``--validate-seconds S`` it also runs every mode for
-S seconds of random jumping commands (the 60 s-per-mode robustness check) and reports NaNs,
-torque, velocity and workspace violations.
+one se3.dexp_dot call), as JSON. With ``--runs N`` the whole measurement is repeated N times
+(each run with its own baselines) and ``min_over_runs`` gives, per mode, the smallest
+thread-CPU p99 and the smallest ratio of that p99 to the same run's computeAllTerms p50 (on a
+shared machine the ratio is what compares across loads). With ``--validate-seconds S`` it
+also runs every mode for S seconds of random jumping commands (the 60 s-per-mode robustness
+check) and reports NaNs, torque, velocity and workspace violations.
 
-Run: .venv/bin/python -m bench.control [--steps 3000] [--validate-seconds 60] [--modes N1 C4]
-     [--setpoint-period 20]
+Run: .venv/bin/python -m bench.control [--steps 3000] [--runs 3] [--validate-seconds 60]
+     [--modes N1 C4] [--setpoint-period 20]
 """
 
 from __future__ import annotations
@@ -125,6 +128,49 @@ def run_mode(
     }
 
 
+AIM_P99_US = 100.0  # thread-CPU p99 per mode, the smallest of 3 runs
+
+
+def _timed_run(modes: list[str], steps: int, setpoint_period: int | None) -> dict[str, object]:
+    """One measurement: the baselines, then every mode's closed loop."""
+    model = indy7.pinocchio_model()
+    data = model.createData()
+    q, v = indy7.HOME_Q.copy(), np.full(6, 0.1)
+    cat = time_call(lambda: pin.computeAllTerms(model, data, q, v))
+    out: dict[str, object] = {
+        "load_average_1min": os.getloadavg()[0],
+        "baseline_computeAllTerms": cat,
+        "baseline_se3_dexp_dot": time_call(
+            lambda: se3.dexp_dot(np.full(6, 0.2), np.full(6, 0.1))
+        ),
+        "aim_p99_us": AIM_P99_US,
+        "setpoint_period": setpoint_period,
+    }
+    per_mode = {m: run_mode(m, steps, setpoint_period=setpoint_period) for m in modes}
+    for r in per_mode.values():
+        cpu = r["step_cpu_us"]
+        assert isinstance(cpu, dict)
+        cpu["p99_over_computeAllTerms_p50"] = cpu["p99_us"] / cat["p50_us"]
+    out["modes"] = per_mode
+    return out
+
+
+def _min_over_runs(runs: list[dict[str, object]]) -> dict[str, dict[str, float]]:
+    """Per mode: the smallest thread-CPU p99 [µs] and p99 / computeAllTerms p50 of the runs."""
+    out: dict[str, dict[str, float]] = {}
+    for run in runs:
+        modes = run["modes"]
+        assert isinstance(modes, dict)
+        for m, r in modes.items():
+            cpu = r["step_cpu_us"]
+            best = out.setdefault(m, {"p99_us": float("inf"),
+                                      "p99_over_computeAllTerms_p50": float("inf")})
+            best["p99_us"] = min(best["p99_us"], cpu["p99_us"])
+            best["p99_over_computeAllTerms_p50"] = min(best["p99_over_computeAllTerms_p50"],
+                                                       cpu["p99_over_computeAllTerms_p50"])
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=3000, help="timed steps per mode")
@@ -134,21 +180,14 @@ def main() -> None:
                     help="steps between setpoints (20 = 50 Hz; default random 200-1000)")
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES,
                     help="modes to run (default: all)")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="repeat the timed runs (each with its baselines); min_over_runs")
     args = ap.parse_args()
-    model = indy7.pinocchio_model()
-    data = model.createData()
-    q, v = indy7.HOME_Q.copy(), np.full(6, 0.1)
-    results: dict[str, object] = {
-        "load_average_1min": os.getloadavg()[0],
-        "baseline_computeAllTerms": time_call(lambda: pin.computeAllTerms(model, data, q, v)),
-        "baseline_se3_dexp_dot": time_call(
-            lambda: se3.dexp_dot(np.full(6, 0.2), np.full(6, 0.1))
-        ),
-        "aim_p99_us": 150.0,
-        "setpoint_period": args.setpoint_period,
-        "modes": {m: run_mode(m, args.steps, setpoint_period=args.setpoint_period)
-                  for m in args.modes},
-    }
+    runs = [_timed_run(args.modes, args.steps, args.setpoint_period) for _ in range(args.runs)]
+    results: dict[str, object] = dict(runs[0])
+    if args.runs > 1:
+        results["runs"] = runs
+        results["min_over_runs"] = _min_over_runs(runs)
     if args.validate_seconds > 0:
         n = int(args.validate_seconds * 1000)
         results["validation"] = {m: run_mode(m, n, seed=1) for m in args.modes}

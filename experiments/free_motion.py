@@ -90,6 +90,7 @@ class DeviationRow:
     force_rms_N: float = float("nan")
     max_tau_a_over_c: float = float("nan")
     oscillation: float = float("nan")  # [N]
+    lie_error_clipped_steps: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,9 +131,10 @@ def analyse(
     return rows, series
 
 
-def _metrics(tr: Trajectory) -> tuple[float, float, float, float]:
+def _metrics(tr: Trajectory) -> tuple[float, float, float, float, int]:
     rm = run_metrics(tr)
-    return rm.force_peak_N, rm.force_rms_N, rm.max_tau_a_over_c, rm.oscillation
+    return (rm.force_peak_N, rm.force_rms_N, rm.max_tau_a_over_c, rm.oscillation,
+            rm.lie_error_clipped_steps)
 
 
 def _f(x: float | None) -> str:

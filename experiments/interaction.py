@@ -85,6 +85,7 @@ class ContactRow:
     bound_active_steps: int = 0  # = energy_flow_clipped_steps (one name in both experiments)
     max_tau_a_over_c: float = float("nan")  # experiments.run_metrics
     oscillation: float = float("nan")  # [N] experiments.run_metrics
+    lie_error_clipped_steps: int = 0  # experiments.run_metrics
 
 
 def analyse(runs: list[Trajectory]) -> list[ContactRow]:
@@ -100,6 +101,7 @@ def analyse(runs: list[Trajectory]) -> list[ContactRow]:
             s.moment_rms_Nm, tr.counters.protective_stops, tr.counters.haptic_warnings,
             tr.counters.energy_flow_clipped_steps, tr.counters.safe_hold_steps * 1e-3, reached,
             rm.bound_active_steps, rm.max_tau_a_over_c, rm.oscillation,
+            rm.lie_error_clipped_steps,
         ))
     return rows
 

@@ -191,6 +191,7 @@ class RunCounters:
     identifier_samples: int
     identifier_fits: int
     identifier_accepted: int
+    lie_error_clipped_steps: int = 0  # steps whose Lie-law error clip acted (eq. 21)
 
 
 @dataclass(frozen=True, eq=False)
@@ -300,6 +301,7 @@ def run(
     haptic_edges = 0
     re_enables = 0
     ef_clipped = 0
+    lie_clipped = 0
     tau_a_over_c = 0.0
     inv_c = 1.0 / BOUND_C
     mode = spec.controller
@@ -373,6 +375,8 @@ def run(
         tau = edges.vector(result.tau)
         if result.status.energy_flow_clipped:
             ef_clipped += 1
+        if result.status.lie_error_clipped:
+            lie_clipped += 1
         tau_a_over_c = max(tau_a_over_c, float(np.max(np.abs(result.tau_a) * inv_c)))
         if result.haptic_warning and not prev_haptic:
             haptic_edges += 1
@@ -426,6 +430,7 @@ def run(
         identifier_samples=0 if ident is None else ident.samples,
         identifier_fits=0 if ident is None else ident.fits,
         identifier_accepted=0 if ident is None else ident.accepted,
+        lie_error_clipped_steps=lie_clipped,
     )
     if ident is not None:
         for est in ident.end(was_identifying):

@@ -9,7 +9,10 @@ Declared in docs/experiments.md before the sensitivity grid was run:
   also for the unbounded configurations (how far they are from the bound);
 - ``oscillation``: RMS [N] of |f| after a second-order Butterworth high-pass at 5 Hz,
   zero-phase, over the whole run (the operator moves below 2 Hz); a run oscillates when it
-  is above ``OSCILLATION_THRESHOLD_N``.
+  is above ``OSCILLATION_THRESHOLD_N``;
+- ``lie_error_clipped_steps``: steps in which the Lie law's error clip acted (the error
+  |λ_des − λ_cur| of eq. 21 scaled down to its maximum; not in the paper, so it is counted
+  and flagged in the controller's status on every step it acts). 0 for the task-PD laws.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ class RunMetrics:
     bound_active_steps: int
     max_tau_a_over_c: float
     oscillation: float
+    lie_error_clipped_steps: int = 0
 
     @property
     def oscillates(self) -> bool:
@@ -61,4 +65,5 @@ def run_metrics(tr: Trajectory) -> RunMetrics:
         bound_active_steps=tr.counters.energy_flow_clipped_steps,
         max_tau_a_over_c=tr.max_tau_a_over_c,
         oscillation=oscillation(tr.wrench),
+        lie_error_clipped_steps=tr.counters.lie_error_clipped_steps,
     )

@@ -87,9 +87,9 @@ def exp(xi: ArrayLike) -> Array:
     """exp: se(3) -> SE(3); R = exp(w), p = dexp_w v (eq. 16 with eq. 2)."""
     xi = np.asarray(xi, dtype=np.float64)
     if _single_real(xi, (6,)):
-        return pin.exp6(pin.Motion(xi)).homogeneous
+        return pin.exp6(xi).homogeneous
     if xi.ndim == 2 and xi.shape[0] <= PIN_LOOP_MAX_STACK and xi.shape[1] == 6:
-        return np.array([pin.exp6(pin.Motion(x)).homogeneous for x in xi]).reshape(-1, 4, 4)
+        return np.array([pin.exp6(x).homogeneous for x in xi]).reshape(-1, 4, 4)
     T = np.zeros(xi.shape[:-1] + (4, 4))
     T[..., :3, :3] = so3_exp(xi[..., 3:])
     T[..., :3, 3] = np.einsum("...ij,...j->...i", so3_dexp(xi[..., 3:]), xi[..., :3])
@@ -155,7 +155,7 @@ def dexp(xi: ArrayLike) -> Array:
     xi = np.asarray(xi)
     xi = xi.astype(np.result_type(xi, np.float64))
     if _single_real(xi, (6,)) and np.linalg.norm(xi[3:]) >= PIN_JACOBIAN_MIN_ANGLE:
-        return np.array(pin.Jexp6(pin.Motion(-xi)))  # Jexp6(x) = dexp_{-x}
+        return pin.Jexp6(-xi)  # Jexp6(x) = dexp_{-x}
     J = so3_dexp(xi[..., 3:])
     out = np.zeros(xi.shape[:-1] + (6, 6), dtype=J.dtype)
     out[..., :3, :3] = J
@@ -169,7 +169,7 @@ def dexp_inv(xi: ArrayLike) -> Array:
     xi = np.asarray(xi, dtype=np.float64)
     angle = float(np.linalg.norm(xi[3:])) if xi.shape == (6,) else 0.0
     if _single_real(xi, (6,)) and PIN_JACOBIAN_MIN_ANGLE <= angle < PIN_LOG_MAX_ANGLE:
-        return np.array(pin.Jlog6(pin.exp6(pin.Motion(-xi))))  # Jlog6(exp x) = dexp_{-x}^-1
+        return pin.Jlog6(pin.exp6(-xi))  # Jlog6(exp x) = dexp_{-x}^-1
     Jinv = so3_dexp_inv(xi[..., 3:])
     out = np.zeros(xi.shape[:-1] + (6, 6))
     out[..., :3, :3] = Jinv
@@ -189,8 +189,8 @@ def dexp_dot(xi: ArrayLike, xi_dot: ArrayLike) -> Array:
     xi_dot = np.asarray(xi_dot, dtype=np.float64)
     if xi.shape == (6,) and np.linalg.norm(xi[3:]) >= PIN_DEXP_DOT_MIN_ANGLE:
         h = DEXP_DOT_STEP / max(1.0, float(np.linalg.norm(xi_dot)))
-        plus = pin.Jexp6(pin.Motion(-(xi + h * xi_dot)))
-        minus = pin.Jexp6(pin.Motion(-(xi - h * xi_dot)))
+        plus = pin.Jexp6(-(xi + h * xi_dot))
+        minus = pin.Jexp6(-(xi - h * xi_dot))
         return np.asarray((plus - minus) / (2 * h))
     return np.imag(dexp(xi + 1j * COMPLEX_STEP * xi_dot)) / COMPLEX_STEP
 

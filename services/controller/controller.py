@@ -61,8 +61,14 @@ class _Mode:
             self.fixture.reset()
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _vector(x: object, name: str) -> Array:
-    a = np.asarray(x, dtype=np.float64)
+    if type(x) is np.ndarray and x.dtype is _FLOAT64 and x.shape == (6,):
+        a: Array = x  # the per-step case: no conversion
+    else:
+        a = np.asarray(x, dtype=np.float64)
     if a.shape != (6,) or not all_finite(a):
         raise ControllerError(f"{name} must be 6 finite numbers, got {a!r}")
     return a
@@ -181,6 +187,7 @@ class Controller:
         return self._output(
             tau, q, dq, wrench, tau_c, flow.tau_a, flow.tau_fb, saturated, blending,
             law.singular_damping_active, slowdown, flow.any_clipped, law.manipulability,
+            law.error_clipped,
         )
 
     def _hold(self, q: Array, dq: Array, wrench: Array, dt: float) -> ControllerOutput:
@@ -193,7 +200,7 @@ class Controller:
         zero = np.zeros(6)
         return self._output(
             tau, q, dq, wrench, zero, zero, zero, saturated, blending, False, False, False,
-            float("nan"),
+            float("nan"), False,
         )
 
     def _output(
@@ -211,23 +218,27 @@ class Controller:
         slowdown: bool,
         clipped: bool,
         manipulability: float,
+        lie_error_clipped: bool,
     ) -> ControllerOutput:
         T, V = self.evaluator.tcp_state(q, dq)
         haptic = haptic_warning(wrench)
+        # positional (NamedTuple field order): keywords cost more than the record itself
         status = ControllerStatus(
-            mode=self.mode,
-            singular_damping_active=singular,
-            torque_saturated=saturated,
-            joint_limit_slowdown=slowdown,
-            energy_flow_clipped=clipped,
-            mode_blending=blending,
-            manipulability=manipulability,
-            haptic_warning=haptic,
+            self.mode,  # mode
+            singular,  # singular_damping_active
+            saturated,  # torque_saturated
+            slowdown,  # joint_limit_slowdown
+            clipped,  # energy_flow_clipped
+            blending,  # mode_blending
+            manipulability,  # manipulability
+            haptic,  # haptic_warning
+            lie_error_clipped,  # lie_error_clipped
         )
+        # tau, status, T_base_tcp, twist_tcp, haptic_warning, tau_c, tau_a, tau_fb,
+        # q_nominal, dq_nominal
         return ControllerOutput(
-            tau=tau, status=status, T_base_tcp=T, twist_tcp=V, haptic_warning=haptic,
-            tau_c=tau_c, tau_a=tau_a, tau_fb=tau_fb,
-            q_nominal=self.nominal.q.copy(), dq_nominal=self.nominal.dq.copy(),
+            tau, status, T, V, haptic, tau_c, tau_a, tau_fb,
+            self.nominal.q.copy(), self.nominal.dq.copy(),
         )
 
 

@@ -63,6 +63,8 @@ import numpy as np
 from services.controller.records import Array, EnergyFlowOutput
 
 MAX_ACTIVE_SET_ITERATIONS = 50
+_NONE_CLIPPED = np.zeros(6, dtype=bool)  # the unclipped steps' mask (shared, read-only)
+_NONE_CLIPPED.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,8 @@ class NricEnergyFlow:
             tau_a = B * v_free + a
         e_next = q_n + dt * v_free - q
         self.integral = self.integral + dt * e_next
-        return EnergyFlowOutput(tau_a, tau_a, np.zeros(6), v_free, np.zeros(6, dtype=bool), 0.0, 0)
+        # tau_a, tau_a_applied, tau_fb, dq_nominal_next, clipped, residual, iterations
+        return EnergyFlowOutput(tau_a, tau_a, np.zeros(6), v_free, _NONE_CLIPPED, 0.0, 0)
 
     def _bounded(
         self, M: Array, q: Array, q_n: Array, v_free: Array, B: Array, a: Array, dt: float

@@ -59,17 +59,17 @@ class ModelEvaluator:
         flat = M.reshape(-1)
         flat[self._lower_flat] = flat[self._upper_flat]
         J = pin.getFrameJacobian(m, d, self.tcp_id, _LOCAL)  # a new array
-        return ModelTerms(
-            q=q,
-            dq=dq,
-            T_base_tcp=T,
-            J_tcp=J,
-            Jdot_dq_tcp=pin.getFrameAcceleration(m, d, self.tcp_id, _LOCAL).vector.copy(),
-            J_ft=pin.getFrameJacobian(m, d, self.ft_id, _LOCAL),
-            M=M,
-            nle=d.nle.copy(),
-            g=d.g.copy(),
-            twist_tcp=J.dot(dq),
+        return ModelTerms(  # positional, in field order (cheaper than keywords)
+            q,  # q
+            dq,  # dq
+            T,  # T_base_tcp
+            J,  # J_tcp
+            pin.getFrameAcceleration(m, d, self.tcp_id, _LOCAL).vector.copy(),  # Jdot_dq_tcp
+            pin.getFrameJacobian(m, d, self.ft_id, _LOCAL),  # J_ft
+            M,  # M
+            d.nle.copy(),  # nle
+            d.g.copy(),  # g
+            J.dot(dq),  # twist_tcp
         )
 
     def tcp_state(self, q: Array, dq: Array) -> tuple[Array, Array]:

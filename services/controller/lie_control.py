@@ -17,8 +17,10 @@ damped, q̈_ref −= K_null (I − J⁺J) q̇, so it cannot drift.
 Differences from the paper, stated: (1) the error λ_des − λ_cur is clipped to a maximum
 norm in the ρ metric, scaling the vector (direction kept), so a jumping command along the
 line gives a bounded acceleration that still points along the line (a clipped error of two
-points of the line is still along the line); (2) T_cur is the NOMINAL robot's tcp pose (the
-law runs on the nominal robot of the admittance structure, docs/architecture.md).
+points of the line is still along the line); every step in which the clip acts is flagged
+(`LawOutput.error_clipped`, the controller's status ``lie_error_clipped``); (2) T_cur is
+the NOMINAL robot's tcp pose (the law runs on the nominal robot of the admittance
+structure, docs/architecture.md).
 Setpoint source: λ_des from the setpoint; if the configuration projects and the setpoint
 carries a constraint that is not yet applied, λ_des = P λ_cmd + (I − P) λ̄ (eq. 15) via the
 one path function; with no T0 at all, T0 = T_des and λ_des = 0.
@@ -29,8 +31,10 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 import se3
 from services.controller.lie_maps import body_acceleration, lambda_rate
@@ -46,8 +50,7 @@ def _metric(rho: float) -> Array:
     return se3.metric(rho)
 
 
-@dataclass(frozen=True)
-class LieReference:
+class LieReference(NamedTuple):
     """The Lie-algebra quantities of one evaluation (exposed for tests and telemetry)."""
 
     lambda_cur: Array  # (6,) eq. 17
@@ -55,6 +58,7 @@ class LieReference:
     lambda_dot_cur: Array  # (6,) eq. 19
     lambda_ddot_ref: Array  # (6,) eq. 21
     Vdot_ref: Array  # (6,) eq. 22, body frame
+    error_clipped: bool = False  # |λ_des − λ_cur|_W > max_error: the error was scaled down
 
 
 def lie_target(setpoint: ControlSetpoint, project: bool) -> tuple[Array, Array]:
@@ -80,17 +84,18 @@ def lie_reference(
     rho: float = se3.DEFAULT_RHO,
 ) -> LieReference:
     """Reference body acceleration V̇_ref (eqs. 17, 19, 21, 22); ``T0_inv`` = T0⁻¹."""
-    lam = se3.log(T0_inv @ T_cur)  # eq. 17
+    lam = np.array(pin.log6(T0_inv.dot(T_cur)).vector)  # eq. 17: se3.log(T0⁻¹ T_cur)
     lam_dot = lambda_rate(lam, V_cur)  # eq. 19: se3.dexp_inv(-lam) @ V_cur
     err = lambda_des - lam
     w = _metric(rho)
     norm = math.sqrt(float(err.dot(w * err)))
-    if norm > max_error:
+    clipped = norm > max_error  # the error clip (module docstring, difference 1)
+    if clipped:
         err = err * (max_error / norm)
     lam_ddot = Kp * err - Kv * lam_dot  # eq. 21 (λ̇_des = 0, eq. 20)
     # eq. 22: se3.dexp(-lam) @ lam_ddot + se3.dexp_dot(-lam, -lam_dot) @ lam_dot
     Vdot = body_acceleration(lam, lam_dot, lam_ddot)
-    return LieReference(lam, lambda_des, lam_dot, lam_ddot, Vdot)
+    return LieReference(lam, lambda_des, lam_dot, lam_ddot, Vdot, clipped)
 
 
 @dataclass
@@ -115,10 +120,9 @@ class LieSetpointControl:
         operator's 50 Hz, a reshaper message) is projected (eq. 15) once, not every ms.
         Keyed by the setpoint object AND the bytes of its arrays (an in-place edit of the
         arrays is seen)."""
-        key = tuple(
-            a.tobytes() if a is not None else b""
-            for a in (setpoint.pose_des, setpoint.t0, setpoint.lambda_des)
-        )
+        t0, lam = setpoint.t0, setpoint.lambda_des
+        key = (setpoint.pose_des.tobytes(), b"" if t0 is None else t0.tobytes(),
+               b"" if lam is None else lam.tobytes())
         if setpoint is not self._target_sp or key != self._target_key or self._target is None:
             self._target = lie_target(setpoint, self.project)
             self._target_sp, self._target_key = setpoint, key
@@ -143,8 +147,8 @@ class LieSetpointControl:
         qdd = inv.x
         if inv.null_projector is not None:
             qdd = qdd - self.null_damping * (inv.null_projector @ terms.dq)
-        tau = terms.M @ qdd + terms.nle
-        return LawOutput(tau, inv.damped, inv.manipulability)
+        tau = terms.M.dot(qdd) + terms.nle
+        return LawOutput(tau, inv.damped, inv.manipulability, ref.error_clipped)
 
     def reset(self) -> None:
         """Forget the cached T0⁻¹ and target."""

@@ -146,7 +146,7 @@ def dexp_apply(x: Array, y: Array) -> Array:
     """dexp_x y (eqs. 19, 22); = se3.dexp(x) @ y up to rounding (Pinocchio's Jexp6 at
     rotations ≥ 0.05 rad as se3, the closed form below)."""
     if _angle(x) >= PIN_JACOBIAN_MIN_ANGLE:
-        return np.array(pin.Jexp6(pin.Motion(-x))) @ y  # Jexp6(−x) = dexp_x, as se3.dexp
+        return pin.Jexp6(-x).dot(y)  # Jexp6(−x) = dexp_x, as se3.dexp
     return np.array(_dexp_closed(x.tolist(), y.tolist()))
 
 
@@ -154,7 +154,7 @@ def lambda_rate(lam: Array, V: Array) -> Array:
     """λ̇ = dexp_{−λ}⁻¹ V (eq. 19); = se3.dexp_inv(-lam) @ V up to rounding."""
     angle = _angle(lam)
     if PIN_JACOBIAN_MIN_ANGLE <= angle < PIN_LOG_MAX_ANGLE:
-        return np.array(pin.Jlog6(pin.exp6(pin.Motion(lam)))) @ V  # as se3.dexp_inv
+        return pin.Jlog6(pin.exp6(lam)).dot(V)  # as se3.dexp_inv
     x = [-a for a in lam.tolist()]
     return np.array(_dexp_inv_closed(x, V.tolist()))
 
@@ -164,16 +164,15 @@ def body_acceleration(lam: Array, lam_dot: Array, lam_ddot: Array) -> Array:
     angle = _angle(lam)
     if angle >= PIN_DEXP_DOT_MIN_ANGLE:  # se3: Pinocchio for both (angle > 0.05 too)
         h = DEXP_DOT_STEP / max(1.0, float(np.linalg.norm(lam_dot)))
-        plus = pin.Jexp6(pin.Motion(lam + h * lam_dot))
-        minus = pin.Jexp6(pin.Motion(lam - h * lam_dot))
-        dexp = np.array(pin.Jexp6(pin.Motion(lam)))
-        return np.asarray(dexp @ lam_ddot + ((plus - minus) / (2 * h)) @ lam_dot)
+        plus = pin.Jexp6(lam + h * lam_dot)
+        minus = pin.Jexp6(lam - h * lam_dot)
+        return np.asarray(pin.Jexp6(lam).dot(lam_ddot) + ((plus - minus) / (2 * h)).dot(lam_dot))
     x, xd = lam.tolist(), lam_dot.tolist()
     hs = COMPLEX_STEP
     if angle >= PIN_JACOBIAN_MIN_ANGLE:  # se3: dexp by Pinocchio, dexp_dot by complex step
         xc = [complex(-a, -hs * b) for a, b in zip(x, xd, strict=True)]
         dot = _dexp_closed(xc, xd)
-        first = np.array(pin.Jexp6(pin.Motion(lam))) @ lam_ddot
+        first = pin.Jexp6(lam).dot(lam_ddot)
         return np.asarray(first + np.array([z.imag for z in dot]) / hs)
     # both closed forms: one complex evaluation of t -> dexp_{−λ − tλ̇}(λ̇ + tλ̈) at t = ih,
     # whose imaginary part / h is dexp_dot(−λ, −λ̇) λ̇ + dexp_{−λ} λ̈ (exact to round-off)

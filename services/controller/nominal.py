@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from services.controller.kinematics import ModelEvaluator
 from services.controller.records import Array, ControllerError, ModelTerms
@@ -75,7 +76,9 @@ class NominalRobot:
 
     def free_velocity(self, tau: Array, dt: float) -> Array:
         """q̇_n + dt ABA(q_n, q̇_n, τ): the velocity after the step without τ_fb."""
-        return self.dq + dt * self.evaluator.forward_dynamics(self.q, self.dq, tau)
+        ev = self.evaluator
+        # pin.aba returns a view of the data's q̈, used at once here (no copy)
+        return self.dq + dt * pin.aba(ev.model, ev.data, self.q, self.dq, tau)
 
     def advance(self, dq_next: Array, dt: float) -> None:
         """Semi-implicit Euler position update with the solved velocity."""

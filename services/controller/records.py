@@ -1,11 +1,16 @@
 """Typed records of the controller core: inputs, model terms, outputs (SI units).
 
 Twists (v, ω) and wrenches (f, n) are linear first; poses are 4x4 homogeneous transforms.
+
+The records made every control step are immutable ``NamedTuple``s: one is built in a
+fraction of a microsecond, where a frozen dataclass of ten fields costs several (it sets
+each field through ``object.__setattr__``), and a step makes about six of them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,8 +24,7 @@ class ControllerError(ValueError):
     """Root exception of the controller core (bad input, unknown mode, bad configuration)."""
 
 
-@dataclass(frozen=True)
-class RobotSample:
+class RobotSample(NamedTuple):
     """One 1 kHz sample of the REAL robot."""
 
     q: Array  # (6,) [rad] joint positions
@@ -45,8 +49,7 @@ class ControlSetpoint:
     constrained: bool = False  # True when lambda_des is already projected (eq. 15)
 
 
-@dataclass(frozen=True)
-class ModelTerms:
+class ModelTerms(NamedTuple):
     """Nominal-model quantities at one joint state (q, dq), computed once per step."""
 
     q: Array  # (6,) [rad]
@@ -61,17 +64,16 @@ class ModelTerms:
     twist_tcp: Array  # (6,) [m/s, rad/s] body twist V = J_tcp q̇ of the TCP (computed once)
 
 
-@dataclass(frozen=True)
-class LawOutput:
+class LawOutput(NamedTuple):
     """A law's joint torque and what it had to do to stay bounded."""
 
     tau: Array  # (6,) [Nm]
     singular_damping_active: bool = False
     manipulability: float = float("nan")  # |det J| of the tcp LOCAL Jacobian, when computed
+    error_clipped: bool = False  # the Lie law's error clip acted (lie_control.py)
 
 
-@dataclass(frozen=True)
-class EnergyFlowOutput:
+class EnergyFlowOutput(NamedTuple):
     """NRIC auxiliary torque (eq. 5) and its bounded split (eq. 6) for one step."""
 
     tau_a: Array  # (6,) [Nm] auxiliary torque τ_a (eq. 5), at the implicit solution
@@ -84,8 +86,7 @@ class EnergyFlowOutput:
     any_clipped: bool = False  # clipped.any()
 
 
-@dataclass(frozen=True)
-class ControllerStatus:
+class ControllerStatus(NamedTuple):
     """Published with every torque command: what the controller is doing and why."""
 
     mode: str
@@ -96,10 +97,12 @@ class ControllerStatus:
     mode_blending: bool  # a mode switch is being rate-limited
     manipulability: float  # |det J_tcp| on the nominal state (nan when not computed)
     haptic_warning: bool
+    # the Lie law's error |λ_des − λ_cur|_W was clipped to its maximum (eq. 21; not in the
+    # paper: a deviation, flagged on every step it acts)
+    lie_error_clipped: bool = False
 
 
-@dataclass(frozen=True)
-class ControllerOutput:
+class ControllerOutput(NamedTuple):
     """One control step's result."""
 
     tau: Array  # (6,) [Nm] full joint torque command, gravity included

@@ -13,7 +13,7 @@ surprise stop. With the tcp LOCAL Jacobian of the Indy7 model: w = 0.072 at HOME
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import lapack
@@ -26,8 +26,7 @@ DEFAULT_W0 = 0.005  # manipulability below which damping starts
 DEFAULT_MU_MAX = 0.1  # damping at the singularity [same units as J's singular values]
 
 
-@dataclass(frozen=True)
-class DampedInverse:
+class DampedInverse(NamedTuple):
     """Result of :func:`damped_solve`."""
 
     x: Array  # (6,) J⁺ b

@@ -30,6 +30,10 @@ core in ``hold`` (requested, or after a core error), a stale-setpoint latch — 
 laws see starts at the measured TCP pose and moves toward the requested one at most 0.25 m/s
 and 0.5 rad/s until it has caught up. Counted: ``return_engagements``,
 ``return_limited_steps``.
+
+``lie_error_clipped_steps`` counts the steps in which the Lie law clipped its error (eq. 21;
+the core flags each in ``ControllerStatus.lie_error_clipped``): not in the paper, so never
+silent.
 """
 
 from __future__ import annotations
@@ -192,6 +196,7 @@ class ControllerStage:
         out["return_engagements"] = self._return.engagements
         out["return_limited_steps"] = self._return.limited_steps
         out.setdefault("setpoint_stale_holds", 0)
+        out.setdefault("lie_error_clipped_steps", 0)
         return out
 
     # ---- inputs ------------------------------------------------------------------------
@@ -428,6 +433,8 @@ class ControllerStage:
         self._last_answer = cmd
         self._last_tau = res.tau
         self.count("commands")
+        if res.status.lie_error_clipped:  # a deviation from the paper: counted when it acts
+            self.count("lie_error_clipped_steps")
         out: list[Message] = [cmd]
         if res.haptic_warning and not self._haptic:
             out += self._warn(st, wrench)

@@ -23,10 +23,10 @@ from services.controller.records import Array, ControlSetpoint, LawOutput, Model
 
 def pose_error_body(T_cur: Array, T_des: Array) -> Array:
     """e = (R_curᵀ (p_des − p_cur), log(R_curᵀ R_des)) (6,) in the current body frame (eq. 4)."""
-    R = T_cur[:3, :3]
+    Rt = T_cur[:3, :3].T
     e = np.empty(6)
-    e[:3] = R.T @ (T_des[:3, 3] - T_cur[:3, 3])
-    e[3:] = pin.log3(R.T @ T_des[:3, :3])  # principal log (= se3.so3_log, 40x faster)
+    e[:3] = Rt @ (T_des[:3, 3] - T_cur[:3, 3])  # (`@`: .dot sums a 3x3 view in another order)
+    e[3:] = pin.log3(Rt.dot(T_des[:3, :3]))  # principal log (= se3.so3_log, 40x faster)
     return e
 
 
@@ -42,10 +42,10 @@ class TaskSpacePD:
         """τ_c = Jᵀ(K e − D ṗ_n) + g (eq. 4)."""
         e = pose_error_body(terms.T_base_tcp, setpoint.pose_des)
         wrench = self.K * e - self.D * terms.twist_tcp
-        tau = terms.J_tcp.T @ wrench
+        tau = terms.J_tcp.T.dot(wrench)
         if self.gravity:
             tau = tau + terms.g
-        return LawOutput(tau=tau)
+        return LawOutput(tau)
 
     def reset(self) -> None:
         """Stateless."""

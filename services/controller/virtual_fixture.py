@@ -19,6 +19,7 @@ constraint changes, and every `search_period` steps.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -32,8 +33,7 @@ FIRST_HALF_WIDTH = 2.0  # α bracket of the first search (ρ-metric units)
 TRACK_HALF_WIDTH = 0.25  # α bracket of the periodic searches around the tracked α
 
 
-@dataclass(frozen=True)
-class FixturePoint:
+class FixturePoint(NamedTuple):
     """The path point the fixture pulls toward."""
 
     alpha: float
@@ -43,10 +43,11 @@ class FixturePoint:
 
 def path_point(line: se3.ConstraintLine, alpha: float) -> FixturePoint:
     """Pose and body tangent dexp_{−λ(α)} l of the path at α (eq. 16, eq. 19)."""
-    lam = line.lambda_at(np.float64(alpha))
+    lam = line.lambda_perp + alpha * line.line  # = line.lambda_at(α), bit for bit
     # T0 exp(λ(α)) is line.pose_at(α) bit for bit (tested) without evaluating λ(α) twice;
     # dexp_apply(−λ, l) = se3.dexp(−λ) @ l (lie_maps: no 6x6 numpy closed form per step)
-    return FixturePoint(alpha, line.T0 @ se3.exp(lam), dexp_apply(-lam, line.line))
+    return FixturePoint(alpha, line.T0.dot(pin.exp6(lam).homogeneous),
+                        dexp_apply(-lam, line.line))
 
 
 @dataclass
@@ -90,7 +91,7 @@ class VirtualFixture:
         # T_rel = T_tcp⁻¹ T_path once, for both the error (= pose_error_body(T_tcp, T_path))
         # and the tangent in tcp axes Ad(T_rel) t = (R_rel t_v + p_rel × R_rel t_ω, R_rel t_ω)
         Rt = T_base_tcp[:3, :3].T
-        R_rel = Rt @ pt.T_base_path[:3, :3]
+        R_rel = Rt.dot(pt.T_base_path[:3, :3])
         p_rel = Rt @ (pt.T_base_path[:3, 3] - T_base_tcp[:3, 3])
         e = np.empty(6)
         e[:3] = p_rel
@@ -100,8 +101,8 @@ class VirtualFixture:
         t[3:] = R_rel @ tb[3:]
         p0, p1, p2 = p_rel.tolist()
         w0, w1, w2 = t[3:].tolist()
-        t[:3] = R_rel @ tb[:3]
-        t[:3] += (p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0)
+        v0, v1, v2 = (R_rel @ tb[:3]).tolist()
+        t[:3] = (v0 + (p1 * w2 - p2 * w1), v1 + (p2 * w0 - p0 * w2), v2 + (p0 * w1 - p1 * w0))
         w = line._w
         tw = float(t.dot(w * t))
         V = twist_tcp
@@ -113,7 +114,7 @@ class VirtualFixture:
         line = setpoint.constraint
         if line is None:
             return LawOutput(np.zeros(6))
-        return LawOutput(terms.J_tcp.T @ self.wrench(line, terms.T_base_tcp, terms.twist_tcp))
+        return LawOutput(terms.J_tcp.T.dot(self.wrench(line, terms.T_base_tcp, terms.twist_tcp)))
 
     def reset(self) -> None:
         """Forget the tracked α (the next step searches the wide bracket)."""
