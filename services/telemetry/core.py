@@ -524,18 +524,22 @@ class Telemetry:
         s.log(paths.IDENT_AXIS, rr.Scalars(list(msg.axis)))
         s.log(paths.IDENT_AXIS_95_DEG, rr.Scalars(u.axis_deg))
         s.log(paths.IDENT_SAMPLES, rr.Scalars(float(msg.samples_used)))
-        if msg.radius is not None:
-            r = 100.0 * msg.radius
-            s.log(paths.IDENT_RADIUS_CM, rr.Scalars(r))
-            if u.radius_m is not None:
-                s.log(paths.IDENT_RADIUS_95_CM, rr.Scalars([r - 100.0 * u.radius_m,
-                                                            r + 100.0 * u.radius_m]))
-        if msg.pitch is not None:
-            h = 1000.0 * msg.pitch
-            s.log(paths.IDENT_PITCH, rr.Scalars(h))
-            if u.pitch_m_per_rad is not None:
-                s.log(paths.IDENT_PITCH_95, rr.Scalars([h - 1000.0 * u.pitch_m_per_rad,
-                                                        h + 1000.0 * u.pitch_m_per_rad]))
+        self._log_with_interval(paths.IDENT_RADIUS_CM, paths.IDENT_RADIUS_95_CM, 100.0,
+                                msg.radius, u.radius_m)
+        self._log_with_interval(paths.IDENT_PITCH, paths.IDENT_PITCH_95, 1000.0,
+                                msg.pitch, u.pitch_m_per_rad)
+
+    def _log_with_interval(self, path: str, interval_path: str, scale: float,
+                           value: float | None, half_width: float | None) -> None:
+        """`value` * `scale` at `path`, and value -+ half_width (scaled) at `interval_path`
+        when both are known (None: not logged)."""
+        if value is None:
+            return
+        v = scale * value
+        self.stream.log(path, rr.Scalars(v))
+        if half_width is not None:
+            self.stream.log(interval_path, rr.Scalars([v - scale * half_width,
+                                                       v + scale * half_width]))
 
     def log_mode(self, msg: ControllerMode, receive_time: float, key: str = "") -> None:
         """The control law in force (N1..N4, C1..C4, hold) and whether it is enabled."""
