@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TypeVar
 
 from screwrail.runtime.budgets import TICK_EVERY
+
+T = TypeVar("T", int, float)
 
 
 @dataclass(frozen=True)
@@ -100,24 +103,26 @@ def env(name: str, environ: Mapping[str, str] = os.environ) -> str:
     return value if value else BY_NAME[name].default
 
 
-def env_int(name: str, environ: Mapping[str, str] = os.environ) -> int:
-    """`env(name)` as an integer; another value is an `SettingError` naming it."""
+def _parsed(name: str, environ: Mapping[str, str], parse: Callable[[str], T], what: str,
+            empty: T | None) -> T:
     text = env(name, environ).strip()
-    if not text:
-        return 0
+    if not text and empty is not None:
+        return empty
     try:
-        return int(text)
+        return parse(text)
     except ValueError:
-        raise SettingError(f"{name}={text!r}: expected an integer") from None
+        raise SettingError(f"{name}={text!r}: expected {what}") from None
+
+
+def env_int(name: str, environ: Mapping[str, str] = os.environ) -> int:
+    """`env(name)` as an integer (empty: 0); another value is an `SettingError` naming it."""
+    return _parsed(name, environ, int, "an integer", empty=0)
 
 
 def env_float(name: str, environ: Mapping[str, str] = os.environ) -> float:
-    """`env(name)` as a number; another value is an `SettingError` naming it."""
-    text = env(name, environ).strip()
-    try:
-        return float(text)
-    except ValueError:
-        raise SettingError(f"{name}={text!r}: expected a number") from None
+    """`env(name)` as a number (empty is an error: a number has no neutral value here);
+    another value is an `SettingError` naming it."""
+    return _parsed(name, environ, float, "a number", empty=None)
 
 
 def markdown(compose_defaults: Mapping[str, str]) -> str:
