@@ -175,8 +175,12 @@ def test_a_wrench_warning_reaches_the_device_as_a_haptic_line(stack: Stack) -> N
         assert time.monotonic() < deadline, "no HapticFeedback reached the bridge"
         stack.step(0.0)
         stack.step(ABOVE_N)
-    assert bridge.counter("haptics_forwarded") == 0
+    # every warning of the loop above reaches the bridge (dropped) before a device connects:
+    # one still in flight would be forwarded to it
     warned_before = ctl.counter("haptic_warnings")
+    _wait(lambda: bridge.counter("haptics_dropped") >= warned_before,
+          "every warning so far dropped by the bridge")
+    assert bridge.counter("haptics_forwarded") == 0
     assert warned_before >= 1
 
     # 2. A device connects (TCP, handshake); three rising edges -> three haptic lines.

@@ -130,6 +130,20 @@ def _first_engaged_after_release(rows: list[PoseRow]) -> PoseRow:
     return next(r for r in rows[released:] if r.enable and not r.stale)
 
 
+def _profile(rows: list[StateRow], every: int = 100) -> str:
+    """Every `every`-th state: (steps since the first, status, max joint motion since it)."""
+    return "motion by step " + ", ".join(
+        f"{r.seq - rows[0].seq}:{r.status}:{max_abs(r.q, rows[0].q):.4f}" for r in rows[::every])
+
+
+def _setpoint_path(obs: Observer, since: int, step0: int, n: int = 12) -> str:
+    """The first n setpoints from log index `since`: (step after step0, position [mm])."""
+    with obs.cond:
+        rows = obs.setpoint_log[since:since + n]
+    return ", ".join(f"{r.step - step0}:" + "/".join(f"{1e3 * x:.1f}" for x in r.position)
+                     for r in rows)
+
+
 def _at_arm(obs: Observer, row: PoseRow) -> float:
     """[m] from a command's position to the TCP measured at the step it was seen."""
     return distance(row.position, tcp_position(obs.state_at(row.step).q))
@@ -249,7 +263,10 @@ def test_operator_chain_outage_holds_and_resumes(chain: Chain, victim: str) -> N
     obs.wait_steps(1500, 60, "steps without the " + victim)
     missing = obs.states_since(kill_step)
     drift = max(max_abs(row.q, missing[0].q) for row in missing)
-    assert drift < MISSING_DRIFT, f"moved {drift} rad while the {victim} was missing"
+    assert drift < MISSING_DRIFT, (
+        f"moved {drift} rad while the {victim} was missing (hold reported "
+        f"{hold_from - kill_step} steps after the kill); {_profile(missing)}; "
+        f"setpoints after the kill {_setpoint_path(obs, n_sp, kill_step)}")
     held = obs.states_since(hold_from)
     late_drift = max(max_abs(row.q, held[0].q) for row in held)
     assert late_drift < HOLD_DRIFT, f"still moving {late_drift} rad without the {victim}"
@@ -293,4 +310,5 @@ def test_operator_chain_outage_holds_and_resumes(chain: Chain, victim: str) -> N
           f"{late_drift:.5f} rad, hold pose from the arm {hold_gap}, first command after "
           f"the return from the arm {return_gap}, peak joint speed after the return "
           f"{peak:.3f} rad/s, watchdog trips (stalls) {obs.n_events('watchdog_trip')}")
-    assert peak <= JUMP_SPEED, f"{peak:.2f} rad/s after the {victim} returned"
+    assert peak <= JUMP_SPEED, (f"{peak:.2f} rad/s after the {victim} returned; "
+                                f"{_profile(back)}")
