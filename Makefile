@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast check lint types venv sync-data clean images ci-deps
+.PHONY: demo test test-fast check lint types imports venv sync-data clean images ci-deps
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (set PYTHON=...)"; exit 1; }
@@ -18,13 +18,17 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/screwrail demo --out out
 
-check: lint types
+check: lint types imports
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
 types: $(STAMP)
 	$(BIN)/mypy
+
+# the import layers (docs/architecture.md, "Layers"): no upward import, no cycle
+imports: $(STAMP)
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_layers.py
 
 # everything: pure tests, process/real-time/router tests (slow), Docker tests (containers)
 test: $(STAMP) check

@@ -64,7 +64,7 @@ INSTRUMENT: dict[str, tuple[str, ...]] = {
     "codec": ("schemas",),
     "frame": ("services.operator_bridge",),
     "demonstration": ("services.identifier", "se3", "schemas"),
-    "operator_stream": ("services.operator_bridge", "screwrail.runtime.convert", "schemas"),
+    "operator_stream": ("services.operator_bridge", "schemas.convert", "schemas"),
     "compose": ("screwrail.runtime.compose", "yaml"),
     "zenoh_config": ("screwrail.bus", "screwrail.runtime.config"),
 }
@@ -184,7 +184,7 @@ def make_operator_stream() -> Callable[[bytes], None]:
     import numpy as np
 
     from schemas import Buttons, OperatorCommand, encode
-    from screwrail.runtime.convert import pose_msg
+    from schemas.convert import pose_msg
     from services.operator_bridge.mapping import BridgeCommand, ClutchMapper, MappingConfig
     from services.operator_bridge.server import BridgeServer, ServerConfig, _Client
 

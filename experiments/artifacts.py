@@ -26,8 +26,8 @@ from schemas import (
     TcpState,
     Wrench,
 )
+from schemas.convert import floats
 from schemas.supervision import SafetyEventKind
-from screwrail.runtime.convert import floats
 from services.identifier.node import estimate_msg
 from services.operator_bridge.recording import CommandWriter
 from services.telemetry.core import Telemetry

@@ -10,12 +10,16 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from experiments import free_motion, interaction, table1
+from experiments.jsonio import write_json
 from experiments.plots import fig8_paths, fig9_deviation, fig10_contact
 from experiments.settings import DOOR_IDENTIFICATION_SCENE, Settings
-from experiments.suite import SuiteResult, write_json
 from services.operator_bridge.emulated_operator import OperatorProfile
+
+if TYPE_CHECKING:
+    from experiments.suite import SuiteResult
 
 PAPER_FREE = ("N1 deviates significantly; N2 adheres better but does not fully restrict the "
               "motion; N3 and N4 deviate far less than N1 and N2; N4 slightly more than N3.")

@@ -26,6 +26,7 @@ import numpy as np
 
 import se3
 from experiments import free_motion, interaction
+from experiments.jsonio import write_json
 from experiments.lockstep import Trajectory
 from experiments.pool import Job, Runner, Task
 from experiments.progress import ProgressBar
@@ -36,7 +37,6 @@ from experiments.settings import (
     INTERACTION_SCENES,
     Settings,
 )
-from experiments.suite import write_json
 from experiments.teleoperation import truth_line
 from services.metrics import path_deviation
 from services.simulator.mismatch import (

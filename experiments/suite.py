@@ -9,15 +9,11 @@ processes (critical path first); each run is deterministic on its own.
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, is_dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 import se3
 from experiments import free_motion, interaction, table1
@@ -208,28 +204,3 @@ def _interaction_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> 
     return tasks
 
 
-def to_jsonable(x: Any) -> Any:
-    """Dataclasses, numpy arrays and scalars, paths -> JSON-compatible values."""
-    if is_dataclass(x) and not isinstance(x, type):
-        return {k: to_jsonable(v) for k, v in asdict(x).items()}
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, np.floating | float):
-        v = float(x)
-        return v if np.isfinite(v) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
-def write_json(obj: Any, path: Path) -> Path:
-    path.write_text(json.dumps(to_jsonable(obj), indent=1, allow_nan=False) + "\n")
-    return path

@@ -9,7 +9,7 @@ value outside its quantity's range can neither be built nor received.
 These are envelopes of what any torque-controlled arm, its sensor and its clocks can mean,
 not a robot's limits: a value beyond them is a unit error, an encoding error or an attack.
 The robot-specific envelopes (an Indy7's reach, its F/T range) are narrower and are checked
-at the node edge by `screwrail.runtime.limits`. Besides meaning, the table bounds arithmetic:
+at the node edge by `schemas.robot_limits`. Besides meaning, the table bounds arithmetic:
 a square or product of any two bounded values is finite, so no rule computed on a decoded
 message can overflow.
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
+from schemas.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from se3 import ConstraintLine
 from services.controller.node import control_setpoint
 from services.controller.records import ControlSetpoint

@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TypeVar
 
-from screwrail.runtime.budgets import TICK_EVERY
+from schemas.budgets import TICK_EVERY
 
 T = TypeVar("T", int, float)
 

@@ -1,5 +1,5 @@
-"""Safety events survive a router outage: a bounded outbox (publishers), a bounded dedupe
-(receivers), and the thin router-link poll that drives the outbox.
+"""Safety events survive a router outage: a bounded outbox (publishers), and the thin
+router-link poll that drives it; receivers de-duplicate with `schemas.dedupe.EventDedupe`.
 
 `events/safety` has no history on the bus: an event published while this client has no
 router (the router was restarted, the link was cut) reaches nobody. The outbox keeps the
@@ -14,13 +14,13 @@ schedule, a second or two apart). Events raised after the reconnection and befor
 replay are included (a receiver may not be back yet).
 
 Re-published events are the same messages: same ``seq`` (the events key's counter of this
-publisher), ``stamp``, kind and values. A receiver that must not double-count keeps an
-`EventDedupe`: key (bus key, ``source``, ``seq``, ``stamp``) — the stamp is part of it because
-a restarted publisher starts ``seq`` at 0 again. A receiver that only tracks "the latest
-event" (the operator bridge's re-enable flag) ends in the right state because replays are in
-order and end with the newest event.
+publisher), ``stamp``, kind and values. A receiver that must not double-count keeps a
+`schemas.dedupe.EventDedupe`: key (bus key, ``source``, ``seq``, ``stamp``) — the stamp is
+part of it because a restarted publisher starts ``seq`` at 0 again. A receiver that only
+tracks "the latest event" (the operator bridge's re-enable flag) ends in the right state
+because replays are in order and end with the newest event.
 
-`EventOutbox` and `EventDedupe` are pure (no clock, no I/O: the node passes the time and
+`EventOutbox` and the dedupe are pure (no clock, no I/O: the node passes the time and
 does the publishing); `watch_router_link` is the node-side loop (Zenoh session info).
 Used by the simulator and the controller (services/*/node.py).
 """
@@ -98,41 +98,6 @@ class EventOutbox:
         out = [m for tp, m in self._kept if tp > since]
         self.republished += len(out)
         return out
-
-
-EventKey = tuple[str, str, int, float]
-
-
-class EventDedupe:
-    """Receiver side: remembers the last `capacity` event keys (bus key, source, seq, stamp)
-    and tells a first arrival from a re-published copy. Bounded: a key older than the last
-    `capacity` distinct events is forgotten (a replay that old would count again; the
-    outbox replays at most its own capacity, 64 by default, so keep this larger)."""
-
-    def __init__(self, capacity: int = 1024) -> None:
-        if capacity < 1:
-            raise ValueError(f"dedupe capacity must be >= 1, got {capacity}")
-        self.capacity = capacity
-        self._order: deque[EventKey] = deque()
-        self._seen: set[EventKey] = set()
-        self.duplicates = 0
-
-    @staticmethod
-    def key_of(key: str, msg: SafetyEvent) -> EventKey:
-        return (key, msg.source, msg.seq, msg.stamp)
-
-    def first(self, key: str, msg: SafetyEvent) -> bool:
-        """True the first time this event (received on bus key `key`) is seen; False for a
-        copy (counted in `duplicates`)."""
-        k = self.key_of(key, msg)
-        if k in self._seen:
-            self.duplicates += 1
-            return False
-        self._seen.add(k)
-        self._order.append(k)
-        if len(self._order) > self.capacity:
-            self._seen.discard(self._order.popleft())
-        return True
 
 
 def watch_router_link(

@@ -41,7 +41,6 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-import screwrail
 from screwrail.runtime.access_control import (
     OFF_WARNING,
     access_control_enabled,
@@ -83,7 +82,7 @@ def cli_module() -> str:
 
 def import_root() -> Path:
     """The folder this process imports the screwrail packages from."""
-    return Path(screwrail.__file__).resolve().parents[1]
+    return Path(__file__).resolve().parents[2]  # <root>/screwrail/runtime/launcher.py
 
 
 def import_path_env(environ: Mapping[str, str] = os.environ) -> dict[str, str]:

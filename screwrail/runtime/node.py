@@ -66,7 +66,7 @@ class Node:
         check: Callable[[M], str | None] | None = None,
     ) -> None:
         """Call `handler` with every valid `cls` message for this robot; `check` (e.g. a
-        screwrail.runtime.limits function) names why a decoded message is still rejected."""
+        schemas.robot_limits function) names why a decoded message is still rejected."""
 
         def cb(key: str, msg: Message) -> None:
             if check is not None:

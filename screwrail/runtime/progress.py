@@ -25,9 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import IO, Any
 
-from schemas import ConstraintEstimate, Message, NodeStats, SafetyEvent, key_for
+from schemas import ConstraintEstimate, Message, NodeStats, SafetyEvent, budgets, key_for
 from screwrail.bus import Bus, ZenohBus, ZenohSettings
-from screwrail.runtime import budgets
 
 log = logging.getLogger(__name__)
 

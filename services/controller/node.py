@@ -31,16 +31,16 @@ from schemas import (
     Setpoint,
     Wrench,
 )
-from screwrail.bus import Bus
-from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
-from screwrail.runtime.environment import env, env_int
-from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
-from screwrail.runtime.limits import (
+from schemas.robot_limits import (
     check_constraint,
     check_joint_state,
     check_setpoint,
     check_wrench,
 )
+from screwrail.bus import Bus
+from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
+from screwrail.runtime.environment import env, env_int
+from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.controller import Controller

@@ -59,10 +59,10 @@ from schemas import (
     TcpState,
     TorqueCommand,
     Wrench,
+    budgets,
 )
-from screwrail.runtime import budgets
-from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg, vec
-from screwrail.runtime.limits import check_constraint, check_setpoint
+from schemas.convert import constraint_line, floats, pose_matrix, pose_msg, vec
+from schemas.robot_limits import check_constraint, check_setpoint
 from se3 import ConstraintLine
 from services.controller.configs import HOLD
 from services.controller.controller import Controller, make_controller

@@ -46,16 +46,16 @@ from schemas import (
     TcpState,
     Uncertainty,
     Wrench,
+    budgets,
     decode_as,
     encode,
 )
+from schemas.convert import floats, pose_matrix, pose_msg, vec
 from schemas.errors import SchemaError
+from schemas.robot_limits import check_tcp, check_wrench
 from screwrail.bus import Bus
-from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
-from screwrail.runtime.convert import floats, pose_matrix, pose_msg, vec
 from screwrail.runtime.environment import env
-from screwrail.runtime.limits import check_tcp, check_wrench
 from screwrail.runtime.node import Node, serve
 from services.identifier.compliance import grasp_config
 from services.identifier.config import IdentifierConfig

@@ -31,10 +31,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from schemas import ControllerMode, HapticFeedback, Message, SafetyEvent, TcpState
+from schemas.robot_limits import check_tcp
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
 from screwrail.runtime.environment import env, env_int
-from screwrail.runtime.limits import check_tcp
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.scenarios import get_scenario
 from screwrail.runtime.shutdown import enable_deadline, exit_process, stop_requested

@@ -51,10 +51,10 @@ from schemas import (
     OperatorCommand,
     SafetyEvent,
     TcpState,
+    budgets,
 )
+from schemas.convert import pose_matrix, pose_msg
 from schemas.supervision import ModeName
-from screwrail.runtime import budgets
-from screwrail.runtime.convert import pose_matrix, pose_msg
 from services.operator_bridge.mapping import BridgeCommand, ClutchMapper, MappingConfig
 from services.operator_bridge.protocol import (
     PROTOCOL_VERSION,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from screwrail.runtime import budgets
+from schemas import budgets
 
 DEFAULT_STALE_AFTER = budgets.OPERATOR_STALE_S  # [s] older operator commands: hold
 DEFAULT_REANCHOR_ANGLE = math.pi / 2  # [rad] re-anchor T0 when the path rotation passes this

@@ -15,9 +15,9 @@ import time
 from collections.abc import Callable, Sequence
 
 from schemas import ConstraintEstimate, Message, OperatorCommand, TcpState
+from schemas.robot_limits import check_constraint, check_operator_command, check_tcp
 from screwrail.bus import Bus
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
-from screwrail.runtime.limits import check_constraint, check_operator_command, check_tcp
 from screwrail.runtime.node import Node, serve
 from services.reshaper import Reshaper
 from services.reshaper.stage import (

@@ -42,9 +42,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from schemas import ConstraintEstimate, Message, OperatorCommand, Setpoint, TcpState
-from screwrail.runtime import budgets
-from screwrail.runtime.convert import constraint_line, floats, pose_matrix, pose_msg
+from schemas import ConstraintEstimate, Message, OperatorCommand, Setpoint, TcpState, budgets
+from schemas.convert import constraint_line, floats, pose_matrix, pose_msg
 from se3 import ConstraintLine
 from services.reshaper.config import ReshaperConfig
 from services.reshaper.core import OperatorInput, ReshapedSetpoint, Reshaper, ReshaperError

@@ -35,7 +35,7 @@ router link comes back after an outage (`screwrail.runtime.event_outbox`; receiv
 Driver contract (docs/driver-contract.md):
 - Start-up: until the first command is applied the robot is held; its joint states report
   ``safe_hold`` (``ok`` means following commands), with no fault and no event.
-- Torques: the edge (`screwrail.runtime.limits.check_torque`) rejects only non-finite values
+- Torques: the edge (`schemas.robot_limits.check_torque`) rejects only non-finite values
   and magnitudes beyond ``TORQUE_REJECT_FACTOR`` x the limit; the core clips the rest to the
   joint limits and counts ``torque_clipped_steps``.
 - Protective stop: latched in the core; a re-enable request releases it when the measured
@@ -67,14 +67,14 @@ from schemas import (
     SimGroundTruth,
     TorqueCommand,
     Wrench,
+    budgets,
 )
+from schemas.convert import floats, pose_msg, vec
+from schemas.robot_limits import check_torque
 from screwrail.bus import Bus
-from screwrail.runtime import budgets
 from screwrail.runtime.config import NodeConfig, add_common_arguments, node_config
-from screwrail.runtime.convert import floats, pose_msg, vec
 from screwrail.runtime.environment import env, env_float, env_int
 from screwrail.runtime.event_outbox import EventOutbox, OutboxSettings, watch_router_link
-from screwrail.runtime.limits import check_torque
 from screwrail.runtime.node import Node, serve
 from screwrail.runtime.publisher import QueuedPublisher
 from screwrail.runtime.scenarios import DEFAULT_SCENARIO, get_scenario

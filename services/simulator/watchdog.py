@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-from screwrail.runtime import budgets
+from schemas import budgets
 from services.simulator.safety import EventKind, SafetyEventRecord
 
 DEFAULT_LIMIT_STEPS = budgets.WATCHDOG_PERIODS

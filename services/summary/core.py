@@ -18,6 +18,7 @@ import numpy as np
 
 from experiments.scenes import GroundTruth
 from schemas import ConstraintEstimate
+from schemas.convert import constraint_line
 from screwrail.demo.observer import PhaseData
 from screwrail.demo.summary import (
     AXIS_TOLERANCE_DEG,
@@ -25,7 +26,6 @@ from screwrail.demo.summary import (
     phase_summary,
     screw_comparison,
 )
-from screwrail.runtime.convert import constraint_line
 from services.metrics.path import path_deviation
 
 FORMAT = "screwrail.summary"

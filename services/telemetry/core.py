@@ -36,7 +36,7 @@ from schemas import (
     TorqueCommand,
     Wrench,
 )
-from screwrail.runtime.event_outbox import EventDedupe
+from schemas.dedupe import EventDedupe
 from services.metrics import track_closest_alphas
 from services.telemetry import paths
 from services.telemetry.arm import ArmDrawing

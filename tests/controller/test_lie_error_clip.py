@@ -16,7 +16,7 @@ from experiments.scenes import task_for_scene
 from experiments.sources import EmulatedSource
 from robots import indy7
 from schemas import Setpoint
-from screwrail.runtime.convert import pose_msg
+from schemas.convert import pose_msg
 from services.controller import ControlSetpoint, RobotSample, make_controller
 from services.controller.lie_control import DEFAULT_MAX_ERROR, lie_reference
 from services.controller.stage import ControllerStage, ControllerStageConfig

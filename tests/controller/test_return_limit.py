@@ -8,9 +8,9 @@ import pytest
 
 import se3
 from schemas import JointState, Setpoint, TcpState, TorqueCommand, Wrench, key_for
+from schemas.convert import pose_matrix, pose_msg
 from screwrail.bus import InMemoryBus
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.convert import pose_matrix, pose_msg
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.controller import make_controller
 from services.controller.node import ControllerNode, ControllerNodeConfig

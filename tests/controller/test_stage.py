@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from schemas import JointState, Setpoint, TorqueCommand, Wrench
-from screwrail.runtime.convert import floats, pose_msg
+from schemas.convert import floats, pose_msg
 from services.controller.stage import ControllerStage, ControllerStageConfig, age_counters
 from services.simulator.core import Simulator
 from services.simulator.scenes import door_free_scene

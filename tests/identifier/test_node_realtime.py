@@ -31,9 +31,9 @@ from schemas import (
     Wrench,
     key_for,
 )
+from schemas.convert import pose_msg
 from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.convert import pose_msg
 from services.identifier.node import IdentifierNode
 from services.identifier.synthetic import Demonstration, NoiseModel, make_truth, synthesize
 

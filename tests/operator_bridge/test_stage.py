@@ -23,9 +23,9 @@ from schemas import (
     TcpState,
     key_for,
 )
+from schemas.convert import pose_matrix, pose_msg
 from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.convert import pose_matrix, pose_msg
 from services.operator_bridge.client import ProtocolClient
 from services.operator_bridge.mapping import BridgeCommand, ClutchMapper, MappingConfig
 from services.operator_bridge.protocol import Buttons, DeviceFrame, encode_frame

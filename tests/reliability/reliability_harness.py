@@ -31,11 +31,11 @@ from schemas import (
     TorqueCommand,
     Wrench,
 )
+from schemas.dedupe import EventDedupe
 from schemas.keys import KEYS
 from schemas.keys import SERVICES as SERVICE_ROLES
 from screwrail.bus import ZenohBus, ZenohSettings
 from screwrail.runtime.enable import request_enable
-from screwrail.runtime.event_outbox import EventDedupe
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT = "indy7"

@@ -134,7 +134,7 @@ def test_huge_finite_values_move_nothing(held: Held) -> None:
     keys, one
     kind at a time, while the stack holds the arm (lock-step; the controller applies every
     setpoint at once): nothing moves, no process dies, the loop keeps stepping (the edges'
-    magnitude checks, screwrail/runtime/limits.py)."""
+    magnitude checks, schemas/robot_limits.py)."""
     obs, procs = held.obs, held.procs
     findings: list[str] = []
     with client_bus(held.endpoint) as attacker:

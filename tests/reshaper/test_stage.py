@@ -22,9 +22,9 @@ from schemas import (
     Uncertainty,
     key_for,
 )
+from schemas.convert import pose_msg
 from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.convert import pose_msg
 from screwrail.runtime.scenarios import get_scenario
 from services.metrics import constraint_line_from_screw
 from services.reshaper.stage import ReshaperStage, ReshaperStageConfig

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from schemas import TcpState, key_for
+from schemas.convert import pose_msg
 from screwrail.bus import ZenohBus
-from screwrail.runtime.convert import pose_msg
 from services.operator_bridge.client import ProtocolClient
 
 GRACE_S = 10.0  # screwrail.runtime.supervisor: SIGTERM, 10 s, SIGKILL

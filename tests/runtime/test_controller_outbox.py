@@ -16,9 +16,10 @@ import time
 from collections.abc import Callable
 
 from schemas import JointState, Message, SafetyEvent, TorqueCommand, Wrench, key_for
+from schemas.dedupe import EventDedupe
 from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.event_outbox import EventDedupe, OutboxSettings
+from screwrail.runtime.event_outbox import OutboxSettings
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.node import ControllerNode, ControllerNodeConfig
 

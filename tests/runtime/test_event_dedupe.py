@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from schemas import ControllerMode, SafetyEvent, key_for
+from schemas.dedupe import EventDedupe
 from screwrail.bus import ZenohBus, open_router
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.event_outbox import EventDedupe
 from services.telemetry import Telemetry, open_recording
 from services.telemetry.node import SERVICE, TelemetryNode
 

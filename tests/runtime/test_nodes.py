@@ -15,9 +15,9 @@ from schemas import (
     encode,
     key_for,
 )
+from schemas.convert import pose_msg
 from screwrail.bus import InMemoryBus
 from screwrail.runtime.config import NodeConfig
-from screwrail.runtime.convert import pose_msg
 from screwrail.runtime.inprocess import run_inprocess
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.node import ControllerNode, ControllerNodeConfig

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from schemas import ConstraintEstimate, JointState, Message, Setpoint
+from schemas.convert import constraint_line
 from screwrail.bus import ZenohBus
 from screwrail.runtime.compose import services
-from screwrail.runtime.convert import constraint_line
 from screwrail.runtime.inprocess import run_inprocess
 
 SEED = 3
