@@ -28,7 +28,7 @@ from schemas import (
 )
 from schemas.convert import floats
 from schemas.supervision import SafetyEventKind
-from services.identifier.node import estimate_msg
+from services.identifier.stage import estimate_msg
 from services.operator_bridge.recording import CommandWriter
 from services.telemetry.core import Telemetry
 from services.telemetry.sinks import open_recording

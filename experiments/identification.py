@@ -5,7 +5,7 @@ Two rules:
 - `OnlineStage`: the online identifier (Algorithm 1, services.identifier.online) gets
   every `every`-th sample while the operator identifies, and fits once more on all of them
   when the demonstration ends (or the run ends during one); each accepted estimate counts;
-- `DemonstrationStage`: the identifier node's rule (services/identifier/node.py): every
+- `DemonstrationStage`: the identifier stage's rule (services/identifier/stage.py): every
   `every`-th state is sampled (TCP pose as on TcpState, wrench, the state's stamp); a
   demonstration is the samples whose stamps lie between the ticks whose identify level rose
   and fell; it is fitted once when it ends, and the estimate (through the edges: on the wire,
@@ -25,8 +25,8 @@ from screwrail.runtime.edges import Edges
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate
 from services.identifier.identify import IdentificationError
-from services.identifier.node import DemoRecorder, Sample, fit
 from services.identifier.online import OnlineIdentifier
+from services.identifier.stage import DemoRecorder, Sample, fit
 
 log = logging.getLogger(__name__)
 

@@ -65,6 +65,7 @@ STAGES: dict[str, str] = {
     "controller": "services.controller.stage:ControllerStage",
     "reshaper": "services.reshaper.stage:ReshaperStage",
     "operator_bridge": "services.operator_bridge.stage:BridgeStage",
+    "identifier": "services.identifier.stage:IdentifierStage",
 }
 """Service name -> its stage class (module:class, imported on demand)."""
 

@@ -30,9 +30,6 @@ KNOWN_UPWARD = {
     ("screwrail.runtime.edges", "services.controller.node"):
         "the lock-step edges reuse the controller node's message rules until one composer "
         "runs every stage",
-    ("screwrail.runtime.edges", "services.identifier.node"):
-        "the lock-step edges reuse the identifier node's estimate message until one composer "
-        "runs every stage",
     ("screwrail.runtime.inprocess", "services.controller.node"):
         "the in-process stack builds the controller node's core until one composer runs "
         "every stage",

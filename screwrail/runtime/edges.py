@@ -23,7 +23,7 @@ from se3 import ConstraintLine
 from services.controller.node import control_setpoint
 from services.controller.records import ControlSetpoint
 from services.identifier.estimate import ConstraintEstimate
-from services.identifier.node import estimate_msg
+from services.identifier.stage import estimate_msg
 from services.operator_bridge.mapping import BridgeCommand
 from services.operator_bridge.stage import command_msg
 from services.reshaper import OperatorInput, ReshapedSetpoint

@@ -1,5 +1,9 @@
 """Identifier node: TCP state + wrench during a demonstration -> constraint estimate.
 
+Every rule below lives in the identifier's stage (services/identifier/stage.py); the node
+subscribes, hands each message to the stage from one worker thread and publishes what it
+returns.
+
 Inputs ``state/tcp`` and ``state/wrench`` (joined by state seq, every ``--sample-every``-th
 state kept), ``operator/command`` (its ``buttons.identify`` level: rising edge starts a
 demonstration, falling edge ends it). Output ``identifier/constraint``: a batch fit of the
@@ -27,11 +31,10 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import queue
 import threading
 import time
-from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -46,11 +49,9 @@ from schemas import (
     TcpState,
     Uncertainty,
     Wrench,
-    budgets,
     decode_as,
     encode,
 )
-from schemas.convert import floats, pose_matrix, pose_msg, vec
 from schemas.errors import SchemaError
 from schemas.robot_limits import check_tcp, check_wrench
 from screwrail.bus import Bus
@@ -59,144 +60,18 @@ from screwrail.runtime.environment import env
 from screwrail.runtime.node import Node, serve
 from services.identifier.compliance import grasp_config
 from services.identifier.config import IdentifierConfig
-from services.identifier.estimate import ConstraintEstimate as CoreEstimate
-from services.identifier.identify import IdentificationError, identify
+from services.identifier.stage import (
+    PRESET_CONSUMERS,
+    PRESET_TIMEOUT_S,
+    IdentifierStage,
+    IdentifierStageConfig,
+)
 
 log = logging.getLogger(__name__)
 
 SERVICE = "identifier"
-WRENCH_BUFFER = 256
-DT = budgets.PERIOD_S
-PRESET_CONSUMERS = ("reshaper", "controller")
-PRESET_TIMEOUT_S = 30.0  # [s] longest wait for the consumers to count a preset estimate
-PRESET_REPEAT_S = 2.0  # [s] re-publish a preset estimate not counted after this long
-
-
-WIRE_DECIMALS = 12
-"""The estimate's T0, line and lambda_bar are rounded to 1e-12 on the wire. The fit's last
-bit depends on memory alignment inside OpenBLAS (the same samples refitted in one process can
-differ by 1 ulp), which would make lock-step runs with identification differ at 1e-16 and
-drift apart; 1e-12 (m, rad, unit vector components) is far below any physical meaning and
-makes the published estimate, and every run after it, repeatable."""
-
-
-def _q(values: Any) -> tuple[float, ...]:
-    return floats(np.round(np.asarray(values, dtype=np.float64), WIRE_DECIMALS))
-
-
-def estimate_msg(est: CoreEstimate, seq: int, stamp: float) -> ConstraintEstimate:
-    """The core's estimate -> wire ConstraintEstimate (base-frame screw parameters)."""
-    b, u = est.base, est.uncertainty
-    T0 = np.array(est.T0, dtype=np.float64)
-    T0[:3, 3] = np.round(T0[:3, 3], WIRE_DECIMALS)
-    p0 = pose_msg(T0)
-    t0 = Pose(position=p0.position, quaternion_xyzw=_q(p0.quaternion_xyzw))
-    return ConstraintEstimate(
-        seq=seq,
-        stamp=stamp,
-        t0=t0,
-        line=_q(est.line),
-        lambda_bar=_q(est.lambda_bar),
-        rho=float(est.rho),
-        kind=est.kind.value,  # type: ignore[arg-type]
-        axis=floats(b.axis),
-        point=None if b.point is None else floats(b.point),
-        pitch=None if b.pitch is None else float(b.pitch),
-        radius=None if b.radius is None else float(b.radius),
-        uncertainty=Uncertainty(
-            axis_deg=float(u.axis_deg),
-            radius_m=None if u.radius_m is None else float(u.radius_m),
-            pitch_m_per_rad=None if u.pitch_m_per_rad is None else float(u.pitch_m_per_rad),
-        ),
-        med=float(est.med),
-        samples_used=int(est.samples_used),
-        singular_value_ratio=float(est.singular_value_ratio),
-    )
-
-
-def _trim(buf: dict[int, Any]) -> None:
-    while len(buf) > WRENCH_BUFFER:
-        del buf[min(buf)]
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One identification sample: TCP pose and wrench of one simulator state."""
-
-    k: int  # state seq
-    stamp: float  # state time [s] (simulator clock)
-    T: np.ndarray  # (4, 4) T_base_tcp
-    wrench: np.ndarray  # (6,) (f, n)
-
-
-class DemoRecorder:
-    """Which samples belong to a demonstration (node-side bookkeeping, no math).
-
-    Keyed (lock-step): the demonstration is every sample with t_start <= stamp <= t_end, the
-    stamps of the commands whose identify level rose and fell; a short history is kept so
-    samples that arrived just before the start command still count. Unkeyed (real time, where
-    command and state clocks differ): every sample that arrives while recording.
-    """
-
-    def __init__(self, history: int = 500, max_samples: int = 20000) -> None:
-        self.history: deque[Sample] = deque(maxlen=history)
-        self.max_samples = max_samples
-        self.demo: list[Sample] | None = None
-        self.t_start: float | None = None
-        self.dropped = 0
-        self.latest_k = -1
-        self._seen: set[int] = set()
-
-    def add(self, s: Sample) -> bool:
-        """Add a sample; False for a state already sampled (a re-published TcpState)."""
-        if s.k in self._seen:
-            return False
-        self._seen.add(s.k)
-        if len(self._seen) > 4 * (self.history.maxlen or 1):
-            self._seen = {k for k in self._seen if k > s.k - 2 * (self.history.maxlen or 1)}
-        self.history.append(s)
-        self.latest_k = max(self.latest_k, s.k)
-        if self.demo is not None:
-            if len(self.demo) < self.max_samples:
-                self.demo.append(s)
-            else:
-                self.dropped += 1
-        return True
-
-    def start(self, t_start: float | None) -> None:
-        self.t_start = t_start
-        self.demo = [] if t_start is None else [s for s in self.history if s.stamp >= t_start]
-
-    @property
-    def recording(self) -> bool:
-        return self.demo is not None
-
-    def stop(self, t_end: float | None) -> list[Sample]:
-        """End the demonstration: its samples in state order (keyed: within the stamps)."""
-        demo, self.demo = self.demo or [], None
-        if t_end is not None:
-            lo = -float("inf") if self.t_start is None else self.t_start
-            demo = [s for s in demo if lo <= s.stamp <= t_end]
-        return sorted(demo, key=lambda s: s.k)
-
-    def has_all(self, k_to: int, every: int) -> bool:
-        """Every `every`-th state from the demonstration's start to k_to has been sampled."""
-        if self.t_start is None:
-            return self.latest_k >= k_to
-        k0 = -(-int(round(self.t_start / DT)) // every) * every
-        return all(k in self._seen for k in range(k0, k_to + 1, every))
-
-    def snapshot(self) -> list[Sample]:
-        return sorted(self.demo or [], key=lambda s: s.k)
-
-
-def fit(
-    samples: list[Sample], t_last: float, config: IdentifierConfig | None = None
-) -> CoreEstimate:
-    """The batch fit of a demonstration (services.identifier.identify)."""
-    poses = np.array([s.T for s in samples])
-    wrenches = np.array([s.wrench for s in samples])
-    return identify(poses, wrenches, config, t_last=t_last)
+INBOX_SIZE = 8192  # messages queued for the stage (a long fit: ~2 s of samples and commands)
+TIMER_S = 0.05  # [s] the stage's timer (a preset due, a lock-step final fit's wait)
 
 
 def parse_stiffness(text: str | None) -> tuple[float, float] | None:
@@ -262,8 +137,9 @@ def load_estimate(path: Path) -> ConstraintEstimate:
 
 
 class IdentifierNode(Node):
-    """Thin node around `services.identifier.identify`; `preset`: an estimate to publish at
-    start-up (module docstring)."""
+    """Thin node around `services.identifier.stage.IdentifierStage`: subscribe, hand every
+    message to the stage from one worker thread (a fit never blocks the bus), publish what it
+    returns; `preset`: an estimate to publish at start-up (module docstring)."""
 
     def __init__(
         self, cfg: NodeConfig, bus: Bus, sample_every: int = 10, refit_every: int = 0,
@@ -271,155 +147,82 @@ class IdentifierNode(Node):
         preset_consumers: tuple[str, ...] = PRESET_CONSUMERS,
         preset_timeout_s: float = PRESET_TIMEOUT_S,
         config: IdentifierConfig | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__(cfg, bus)
-        self.config = config
-        self.sample_every = max(1, sample_every)
-        self.refit_every = refit_every
-        self.lockstep = cfg.clock == "lockstep"
-        self._mu = threading.Condition()
-        self._wrenches: dict[int, Wrench] = {}
-        self._tcps: dict[int, TcpState] = {}  # TcpState whose wrench has not arrived yet
-        self._rec = DemoRecorder(max_samples=max_samples)
-        self._identify_prev = False
-        self._since_fit = 0
-        self._k = self.key(ConstraintEstimate)
-        self.subscribe(Wrench, self._on_wrench, check_wrench)
-        self.subscribe(TcpState, self._on_tcp, check_tcp)
-        self.subscribe(OperatorCommand, self._on_command)
-        self.preset = preset
-        self.preset_consumers = preset_consumers
-        self.preset_timeout_s = preset_timeout_s
-        self._counted: dict[str, int] = {}  # consumer -> its NodeStats `constraints`
+        self.stage = IdentifierStage(IdentifierStageConfig(
+            sample_every=max(1, sample_every), refit_every=refit_every,
+            max_samples=max_samples, fit=config, preset=preset,
+            preset_consumers=preset_consumers, preset_timeout_s=preset_timeout_s),
+            lockstep=cfg.clock == "lockstep")
+        self._clock = clock
+        self._stage_lock = threading.Lock()
+        self._inbox: queue.Queue[Message] = queue.Queue(maxsize=INBOX_SIZE)
+        self.subscribe(Wrench, self._put, check_wrench)
+        self.subscribe(TcpState, self._put, check_tcp)
+        self.subscribe(OperatorCommand, self._put)
         if preset is not None:
             for svc in preset_consumers:
                 self.bus.subscribe(self.key(NodeStats, svc), self._on_consumer_stats)
+        self._worker = threading.Thread(target=self._work, daemon=True, name="identifier-stage")
+        self._worker.start()
 
-    # ---- a preset estimate -----------------------------------------------------------
     def _on_consumer_stats(self, key: str, msg: Message) -> None:
         if isinstance(msg, NodeStats):
-            with self._mu:
-                self._counted[msg.service] = int(msg.counters.get("constraints", 0))
-                self._mu.notify_all()
+            self._put(msg)
+
+    def _put(self, msg: Message) -> None:
+        if not self.stage.wants(msg):
+            return
+        try:
+            self._inbox.put_nowait(msg)
+        except queue.Full:
+            self.count("inbox_full")
+
+    def _work(self) -> None:
+        last_step = -float("inf")
+        while not self.stop_event.is_set():
+            try:
+                msg: Message | None = self._inbox.get(timeout=TIMER_S)
+            except queue.Empty:
+                msg = None
+            with self._stage_lock:
+                now = self._clock()
+                out = [] if msg is None else self.stage.handle(msg, now)
+                if now - last_step >= TIMER_S:
+                    out += self.stage.step(now)
+                    last_step = now
+            for m in out:
+                self.publish(m)
 
     def run(self) -> None:
-        if self.preset is not None:
-            self.publish_preset(self.preset)
+        """A preset first (this node's first NodeStats comes after it), then stats."""
+        while True:
+            with self._stage_lock:
+                pending = self.stage.preset_pending
+            if not pending or self.stop_event.wait(TIMER_S):
+                break
+        with self._stage_lock:
+            out = self.stage.give_up_preset(self._clock())
+        for m in out:
+            self.publish(m)
         super().run()
 
-    def publish_preset(self, est: ConstraintEstimate) -> bool:
-        """Publish `est` once every consumer is up (its NodeStats seen), again every
-        PRESET_REPEAT_S until each counts a constraint; True when they all did. After the
-        timeout (or a stop) it gives up, having published at least once."""
-        want = set(self.preset_consumers)
-        deadline = time.monotonic() + self.preset_timeout_s
-        last: float | None = None
-        while True:
-            with self._mu:
-                counted = dict(self._counted)
-            up = want <= counted.keys()
-            if last is not None and up and all(counted[s] >= 1 for s in want):
-                log.info("preset estimate (%s) in force at %s", est.kind, ", ".join(sorted(want)))
-                return True
-            now = time.monotonic()
-            late = now >= deadline or self.stop_event.is_set()
-            if (up or late) and (last is None or now - last >= PRESET_REPEAT_S):
-                stamp = 0.0 if self.lockstep else now
-                self.bus.publish(self._k, est.model_copy(
-                    update={"seq": self.next_seq(self._k), "stamp": stamp}))
-                self.count("preset_published")
-                last = now
-            if late:
-                log.warning("preset estimate: %s did not count it within %.0f s; going on",
-                            ", ".join(sorted(s for s in want if counted.get(s, 0) < 1)),
-                            self.preset_timeout_s)
-                return False
-            with self._mu:
-                self._mu.wait(0.05)
+    def shutdown(self) -> None:
+        self._worker.join(timeout=5.0)
+        super().shutdown()
 
-    def _on_wrench(self, msg: Wrench) -> None:
-        k = msg.state_seq
-        if k % self.sample_every:
-            return
-        with self._mu:
-            tcp = self._tcps.pop(k, None)
-            if tcp is None:
-                self._wrenches[k] = msg
-                _trim(self._wrenches)
-                return
-        self._join(tcp, msg)
+    def counter(self, name: str) -> int:
+        with self._stage_lock:
+            return self.stage.counters[name] + super().counter(name)
 
-    def _on_tcp(self, msg: TcpState) -> None:
-        """Joined with the wrench of the same state, whichever arrives first (callbacks of
-        different keys may run on different Zenoh threads)."""
-        k = msg.answers_state_seq
-        if k % self.sample_every:
-            return
-        with self._mu:
-            w = self._wrenches.pop(k, None)
-            if w is None:
-                self._tcps[k] = msg
-                _trim(self._tcps)
-                return
-        self._join(msg, w)
-
-    def _join(self, msg: TcpState, w: Wrench) -> None:
-        k = msg.answers_state_seq
-        refit = False
-        with self._mu:
-            added = self._rec.add(Sample(k, msg.stamp, pose_matrix(msg.pose),
-                                         np.concatenate([vec(w.force), vec(w.torque)])))
-            self._mu.notify_all()
-            if not added:
-                self.count("samples_duplicate")
-            elif self._rec.recording:
-                self._since_fit += 1
-                refit = bool(self.refit_every) and self._since_fit >= self.refit_every
-        if refit:
-            with self._mu:
-                self._since_fit = 0
-                samples = self._rec.snapshot()
-            self._publish_fit(samples, samples[-1].stamp, "refit")
-
-    def _on_command(self, msg: OperatorCommand) -> None:
-        want = msg.buttons.identify
-        with self._mu:
-            prev, self._identify_prev = self._identify_prev, want
-        if want and not prev:
-            with self._mu:
-                self._rec.start(msg.stamp if self.lockstep else None)
-                self._since_fit = 0
-            self.count("demonstrations")
-            log.info("identification started (operator command seq %d)", msg.seq)
-        elif prev and not want:
-            threading.Thread(target=self._final, args=(msg.stamp,), daemon=True,
-                             name="identifier-fit").start()
-
-    def _final(self, t_end: float) -> None:
-        """End of a demonstration: wait (lock-step) until the state of the ending tick is in,
-        fit, publish with stamp = the ending command's stamp (the reshaper waits for it)."""
-        with self._mu:
-            if self.lockstep:
-                k_end = int(round(t_end / DT)) // self.sample_every * self.sample_every
-                ready = lambda: self._rec.has_all(k_end, self.sample_every)  # noqa: E731
-                if not self._mu.wait_for(ready, timeout=5.0):
-                    self.count("fit_samples_late")
-            samples = self._rec.stop(t_end if self.lockstep else None)
-        self._publish_fit(samples, t_end, "final")
-
-    def _publish_fit(self, samples: list[Sample], stamp: float, why: str) -> None:
-        try:
-            est = fit(samples, samples[-1].stamp if samples else stamp, self.config)
-        except (IdentificationError, ValueError, np.linalg.LinAlgError) as exc:
-            self.count(f"fits_failed.{why}")
-            log.warning("identification (%s, %d samples) failed: %s", why, len(samples), exc)
-            return
-        self.bus.publish(self._k, estimate_msg(est, self.next_seq(self._k), stamp))
-        self.count(f"fits.{why}")
-        log.info("constraint (%s, %d samples): %s, axis %s, point %s, pitch %s", why,
-                 len(samples), est.kind.value, np.round(est.base.axis, 4),
-                 None if est.base.point is None else np.round(est.base.point, 4),
-                 est.base.pitch)
+    def counters(self) -> dict[str, int]:
+        with self._stage_lock:
+            stage = self.stage.all_counters()
+        out = super().counters()
+        for k, v in stage.items():
+            out[k] = out.get(k, 0) + v
+        return out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

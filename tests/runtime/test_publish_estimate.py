@@ -17,7 +17,8 @@ from schemas import ConstraintEstimate, Message, NodeStats, encode
 from screwrail.bus import ZenohBus
 from services.identifier.cli import estimate_to_json
 from services.identifier.identify import identify
-from services.identifier.node import estimate_msg, load_estimate
+from services.identifier.node import load_estimate
+from services.identifier.stage import estimate_msg
 from services.identifier.synthetic import BENCH_NOISE, make_truth, synthesize
 
 ROBOT = "indy7"

@@ -537,7 +537,7 @@ def test_the_identifiers_estimate_and_uncertainty_over_time(tmp_path: Path) -> N
     as the identifier node publishes them) become points over sim_time: radius and pitch
     with their 95 % intervals, the axis and its 95 % bound, N, MED, sigma2/sigma1."""
     from services.identifier.identify import identify
-    from services.identifier.node import estimate_msg
+    from services.identifier.stage import estimate_msg
     from services.identifier.synthetic import NoiseModel, make_truth, synthesize
 
     truth = make_truth("helical", (0.2, -0.3, 1.0), radius=0.12, pitch=0.01,
