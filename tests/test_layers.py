@@ -27,12 +27,6 @@ NODE_ADAPTERS = ("node", "__main__", "cli", "server", "inbox", "rtclock", "inpro
 TCP server and its command line, the bus inbox, the wall clock, the in-process device)."""
 
 KNOWN_UPWARD = {
-    ("screwrail.runtime.edges", "services.controller.node"):
-        "the lock-step edges reuse the controller node's message rules until one composer "
-        "runs every stage",
-    ("screwrail.runtime.inprocess", "services.controller.node"):
-        "the in-process stack builds the controller node's core until one composer runs "
-        "every stage",
     ("screwrail.runtime.inprocess", "experiments.lockstep"):
         "the in-process stack runs the lock-step loop of the experiments until one composer "
         "runs every stage",

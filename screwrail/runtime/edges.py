@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 from schemas.convert import constraint_line, floats, pose_matrix, pose_msg, vec
 from se3 import ConstraintLine
-from services.controller.node import control_setpoint
 from services.controller.records import ControlSetpoint
+from services.controller.stage import control_setpoint
 from services.identifier.estimate import ConstraintEstimate
 from services.identifier.stage import estimate_msg
 from services.operator_bridge.mapping import BridgeCommand

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 
 from experiments.lockstep import ConstraintSource, RunSpec, ScenarioSource, Trajectory, run
+from schemas.budgets import PERIOD_S as DT
 from screwrail.runtime.scenarios import get_scenario
-from services.controller.node import DT
 from services.identifier.compliance import grasp_config
 from services.simulator.mismatch import DEFAULT
 
