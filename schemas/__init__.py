@@ -5,7 +5,7 @@
     msg = decode(key, payload)                        # raises SchemaError subclasses
 """
 
-from schemas.base import QUATERNION_NORM_TOL, SCHEMA_VERSION, Message, Pose, vec
+from schemas.base import MAX_JOINTS, QUATERNION_NORM_TOL, SCHEMA_VERSION, Message, Pose, vec
 from schemas.codec import MAX_PAYLOAD_BYTES, decode, decode_as, encode
 from schemas.constraint import ConstraintEstimate, Setpoint, Uncertainty
 from schemas.errors import (
@@ -22,6 +22,7 @@ from schemas.keys import (
     KeySpec,
     ResolvedKey,
     all_keys_for,
+    joint_fields,
     key_for,
     message_type_for,
     resolve,
@@ -36,6 +37,7 @@ from schemas.teleop import Buttons, HapticFeedback, OperatorCommand
 
 __all__ = [
     "KEYS",
+    "MAX_JOINTS",
     "MAX_PAYLOAD_BYTES",
     "MESSAGE_TYPES",
     "QUATERNION_NORM_TOL",
@@ -69,6 +71,7 @@ __all__ = [
     "decode",
     "decode_as",
     "encode",
+    "joint_fields",
     "key_for",
     "message_class",
     "message_type_for",

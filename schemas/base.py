@@ -67,16 +67,21 @@ Vec3 = Annotated[tuple[float, ...], Field(min_length=3, max_length=3)]
 """Three finite floats."""
 
 Vec6 = Annotated[tuple[float, ...], Field(min_length=6, max_length=6)]
-"""Six finite floats (a joint vector, a twist (v, ω) or a wrench (f, n))."""
+"""Six finite floats (a twist (v, ω) or a wrench (f, n))."""
+
+MAX_JOINTS = 12
+"""The most joints a joint vector on the wire carries. A joint vector has n values, n = the
+robot's joint count (1..MAX_JOINTS): the same n in every joint field of a message (checked
+on decode), and the n of the robot the receiver serves when it states one (`schemas.codec`)."""
 
 # Vectors of one bounded quantity each (schemas.limits): the range applies per component.
 PositionVec = Annotated[tuple[PositionM, ...], Field(min_length=3, max_length=3)]
 ForceVec = Annotated[tuple[ForceN, ...], Field(min_length=3, max_length=3)]
 MomentVec = Annotated[tuple[MomentNm, ...], Field(min_length=3, max_length=3)]
 ScrewPointVec = Annotated[tuple[AxisPointM, ...], Field(min_length=3, max_length=3)]
-JointPositions = Annotated[tuple[JointRad, ...], Field(min_length=6, max_length=6)]
-JointVelocities = Annotated[tuple[JointRadPerS, ...], Field(min_length=6, max_length=6)]
-JointTorques = Annotated[tuple[JointNm, ...], Field(min_length=6, max_length=6)]
+JointPositions = Annotated[tuple[JointRad, ...], Field(min_length=1, max_length=MAX_JOINTS)]
+JointVelocities = Annotated[tuple[JointRadPerS, ...], Field(min_length=1, max_length=MAX_JOINTS)]
+JointTorques = Annotated[tuple[JointNm, ...], Field(min_length=1, max_length=MAX_JOINTS)]
 TwistVec = Annotated[tuple[TwistComponent, ...], Field(min_length=6, max_length=6)]
 ExpCoordinates = Annotated[tuple[ExpCoordinate, ...], Field(min_length=6, max_length=6)]
 LineVec = Annotated[tuple[LineComponent, ...], Field(min_length=6, max_length=6)]

@@ -11,12 +11,18 @@ rejected with the limit's reason, e.g. ``position_out_of_range``). Every rejecti
 an unexpected failure of a check is reported with reason ``check_failed``, never as a bare
 exception. After the schema,
 decoding checks the rules across fields that JSON Schema cannot express
-(`Message.wire_problem`: unit `axis`, `line` unit in the ρ metric); encoding does not, so
-in-process code may still build such a message (e.g. to test a consumer's handling).
+(`Message.wire_problem`: unit `axis`, `line` unit in the ρ metric) and the joint count: the
+joint fields of a message (`KeySpec.joints`: JointState's q, dq, tau_measured, TorqueCommand's
+tau) carry the same n values (reason ``wrong_length``), and when the receiver states the joint
+count of the robot it serves (``joints=n``; a bus opened for a robot passes it), a message of
+another n is refused (reason ``wrong_joint_count``): a 7-joint command never reaches a 6-joint
+arm. Encoding checks none of these, so in-process code may still build such a message (e.g.
+to test a consumer's handling).
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
@@ -31,7 +37,7 @@ from schemas.errors import (
     UnknownVersionError,
     WrongTypeError,
 )
-from schemas.keys import ResolvedKey, resolve
+from schemas.keys import ResolvedKey, joint_fields, resolve
 from schemas.limits import limit_at
 from schemas.registry import type_name
 
@@ -68,22 +74,26 @@ def encode(msg: Message) -> bytes:
     return payload
 
 
-def decode(key: str, payload: bytes | bytearray | memoryview) -> Message:
+def decode(key: str, payload: bytes | bytearray | memoryview, *,
+           joints: int | None = None) -> Message:
     """Decode a payload received on `key`; the key decides which message type is accepted.
 
-    With Zenoh: ``decode(str(sample.key_expr), sample.payload.to_bytes())``.
+    `joints`: the joint count of the robot the receiver serves; a message with joint fields
+    of another length is refused (None: any count 1..MAX_JOINTS, the same in every field).
+    With Zenoh: ``decode(str(sample.key_expr), sample.payload.to_bytes(), joints=6)``.
     """
     resolved = resolve(key)
-    return _checked(resolved, _validate(resolved.spec.message, payload, key))
+    return _checked(resolved, _validate(resolved.spec.message, payload, key, joints))
 
 
-def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str = "") -> M:
+def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str = "",
+              joints: int | None = None) -> M:
     """Decode a payload that must be a `cls` message: the typed variant of `decode`.
 
     When `key` is given it must be a key carrying `cls` (else `WrongTypeError`).
     """
     if not key:
-        return _validate(cls, payload, "")
+        return _validate(cls, payload, "", joints)
     resolved = resolve(key)
     if resolved.spec.message is not cls:
         raise WrongTypeError(
@@ -92,7 +102,7 @@ def decode_as(cls: type[M], payload: bytes | bytearray | memoryview, *, key: str
             message_type=type_name(resolved.spec.message),
             reason="wrong_key",
         )
-    msg = _validate(cls, payload, key)
+    msg = _validate(cls, payload, key, joints)
     _checked(resolved, msg)
     return msg
 
@@ -111,7 +121,8 @@ def _checked(resolved: ResolvedKey, msg: Message) -> Message:
     return msg
 
 
-def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -> M:
+def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str,
+              joints: int | None = None) -> M:
     expected = type_name(cls)
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise DecodeError(
@@ -161,7 +172,31 @@ def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str) -
             problem.detail, field=problem.field, key=key, message_type=expected,
             reason=problem.reason,
         )
+    fields = joint_fields(cls)
+    if fields:
+        _check_joints(msg, fields, joints, key, expected)
     return msg  # type: ignore[no-any-return]
+
+
+def _check_joints(msg: Message, fields: tuple[str, ...], joints: int | None, key: str,
+                  expected: str) -> None:
+    """Every joint field carries the same n values; n is the robot's when `joints` is given.
+
+    A field whose length differs from the others' (the most common length; a tie goes to the
+    first field) is named."""
+    lengths = {name: len(getattr(msg, name)) for name in fields}
+    n = Counter(lengths.values()).most_common(1)[0][0]
+    for name, got in lengths.items():
+        if got != n:
+            others = ", ".join(f for f in fields if lengths[f] == n)
+            raise InvalidFieldError(
+                f"{got} values, but {others} {'has' if ',' not in others else 'have'} {n}: "
+                "every joint field carries one value per joint", field=name, key=key,
+                message_type=expected, reason="wrong_length")
+    if joints is not None and n != joints:
+        raise InvalidFieldError(
+            f"{n} joints, but this receiver's robot has {joints}", field=fields[0], key=key,
+            message_type=expected, reason="wrong_joint_count")
 
 
 def _field_path(loc: Sequence[int | str]) -> str:

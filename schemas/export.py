@@ -2,7 +2,8 @@
 
 The committed files in `schemas/json/` are the contract for non-Python clients (a C++ robot
 driver); tests fail when they drift from the models. Checks JSON Schema cannot express
-(unit quaternion norm) are stated in the field descriptions.
+(unit quaternion norm, the same joint count n in every joint field) are stated in the field
+descriptions; ``x-screwrail-joint-fields`` names the fields carrying one value per joint.
 """
 
 from __future__ import annotations
@@ -28,11 +29,13 @@ def json_schema(cls: type[Message]) -> dict[str, Any]:
     """The JSON Schema of one message, with its key template and schema version."""
     schema = cls.model_json_schema(mode="validation")
     spec = spec_for(cls)
+    joints = {"x-screwrail-joint-fields": list(spec.joints)} if spec.joints else {}
     return {
         "$schema": DIALECT,
         "$id": f"screwrail/{type_name(cls)}/v{SCHEMA_VERSION}",
         "x-screwrail-key": spec.template,
         "x-screwrail-publishers": list(spec.publishers),
+        **joints,
         **schema,
     }
 

@@ -56,6 +56,10 @@ class KeySpec:
     """Nominal publication rate, for documentation and sanity checks."""
     realtime: bool = False
     """On the 1 kHz motion path: publish express (unbatched) with real-time priority."""
+    joints: tuple[str, ...] = ()
+    """Fields carrying one value per joint of the robot: n = its joint count (1..MAX_JOINTS,
+    `schemas.base`), the same n in each; a receiver that states its robot's n refuses
+    another (`schemas.codec.decode`, reason ``wrong_joint_count``)."""
 
     @property
     def template(self) -> str:
@@ -70,13 +74,14 @@ class KeySpec:
 
 KEYS: tuple[KeySpec, ...] = (
     KeySpec("state/joint", JointState, ("simulator",),
-            ("controller", "telemetry", "summary"), "1 kHz", realtime=True),
+            ("controller", "telemetry", "summary"), "1 kHz", realtime=True,
+            joints=("q", "dq", "tau_measured")),
     KeySpec("state/wrench", Wrench, ("simulator",),
             ("controller", "identifier", "telemetry", "summary"), "1 kHz", realtime=True),
     KeySpec("state/tcp", TcpState, ("controller",),
             ("identifier", "operator_bridge", "telemetry", "summary"), "1 kHz", realtime=True),
     KeySpec("cmd/torque", TorqueCommand, ("controller",),
-            ("simulator", "telemetry", "summary"), "1 kHz", realtime=True),
+            ("simulator", "telemetry", "summary"), "1 kHz", realtime=True, joints=("tau",)),
     KeySpec("operator/command", OperatorCommand, ("operator_bridge",),
             ("reshaper", "identifier", "telemetry", "summary"), "50 Hz"),
     KeySpec("operator/haptic", HapticFeedback, ("controller",),
@@ -123,6 +128,12 @@ def spec_for(message: type[Message]) -> KeySpec:
         return _BY_MESSAGE[message]
     except KeyError:
         raise UnknownKeyError(f"{message.__name__} has no key in schemas.keys.KEYS") from None
+
+
+def joint_fields(message: type[Message]) -> tuple[str, ...]:
+    """The fields of `message` that carry one value per joint (none for most messages)."""
+    spec = _BY_MESSAGE.get(message)
+    return spec.joints if spec is not None else ()
 
 
 def _check_part(value: str, regex: re.Pattern[str], what: str) -> None:

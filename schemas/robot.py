@@ -22,12 +22,20 @@ RobotStatus = Literal["ok", "safe_hold", "protective_stop", "fault"]
 
 
 class JointState(Message):
-    """Joint state of the 6-DoF arm, published by the simulator or a real robot driver."""
+    """Joint state of an n-joint arm, published by the simulator or a real robot driver.
+
+    q, dq and tau_measured carry n values each, n = the robot's joint count (1..12), base to
+    tool in the robot's joint order.
+    """
 
     type: Literal["joint_state"] = "joint_state"
-    q: JointPositions = Field(description="Joint positions [rad], joints 1..6.")
-    dq: JointVelocities = Field(description="Joint velocities [rad/s].")
-    tau_measured: JointTorques = Field(description="Measured (applied) joint torques [Nm].")
+    q: JointPositions = Field(description=(
+        "Joint positions [rad], base to tool: n values, n = the robot's joint count (1..12); "
+        "the same n in q, dq and tau_measured (checked by the codec; JSON Schema cannot "
+        "express it)."))
+    dq: JointVelocities = Field(description="Joint velocities [rad/s] (n values).")
+    tau_measured: JointTorques = Field(
+        description="Measured (applied) joint torques [Nm] (n values).")
     status: RobotStatus = Field(
         description=(
             "Robot status: ok (following torque commands), safe_hold (gravity compensation "
@@ -80,7 +88,10 @@ class TorqueCommand(Message):
     """
 
     type: Literal["torque_command"] = "torque_command"
-    tau: JointTorques = Field(description="Joint torques to apply [Nm], gravity included.")
+    tau: JointTorques = Field(description=(
+        "Joint torques to apply [Nm], gravity included, base to tool: n values, n = the "
+        "robot's joint count (1..12); a receiver refuses a command whose n is not its "
+        "robot's."))
     answers_state_seq: SeqNo = Field(
         description=(
             "JointState.seq this command answers; the robot judges freshness by it "

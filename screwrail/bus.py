@@ -7,7 +7,9 @@
 
 Payloads are encoded and decoded by `schemas.codec` (one place for the wire format). A payload
 that does not decode is counted under ``rejected.<SchemaError.reason>``, logged (rate-limited)
-and dropped: the callback only ever sees a valid message of the key's type. Any other
+and dropped: the callback only ever sees a valid message of the key's type. A bus opened for
+a robot states its joint count (``joints``): a joint state or torque command of another
+count is refused (``rejected.wrong_joint_count``). Any other
 exception out of the decoder (a defect: the codec raises only SchemaError) is counted under
 ``rejected.decoder_error``, logged with its traceback and dropped the same way: nothing a
 peer sends leaves the bus. An exception raised by a callback is counted (``callback_errors``)
@@ -29,7 +31,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Protocol, Self
 
-from schemas import Message, SchemaError, decode, encode, resolve
+from schemas import MAX_JOINTS, Message, SchemaError, decode, encode, resolve
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +56,8 @@ class Bus(Protocol):
     """What a node needs from the transport."""
 
     stats: BusStats
+    joints: int | None
+    """The joint count of the robot this bus serves, checked on every decode (None: any)."""
 
     def publish(self, key: str, msg: Message) -> None:
         """Encode `msg` (schemas.codec) and send it on the concrete `key`."""
@@ -113,17 +117,26 @@ class BusStats:
             return True
 
 
+def check_joints(joints: int | None) -> int | None:
+    """`joints` if it is None or a joint count 1..MAX_JOINTS, else a ValueError."""
+    if joints is not None and (isinstance(joints, bool) or not isinstance(joints, int)
+                               or not 1 <= joints <= MAX_JOINTS):
+        raise ValueError(f"a robot's joint count is 1..{MAX_JOINTS}, got {joints!r}")
+    return joints
+
+
 class _BusBase:
     """Decode-and-dispatch shared by both buses."""
 
-    def __init__(self) -> None:
+    def __init__(self, joints: int | None = None) -> None:
         self.stats = BusStats()
+        self.joints = check_joints(joints)
         self._closed = False
 
     def _deliver(self, key: str, payload: bytes, callback: Callback) -> None:
         self.stats.add("received")
         try:
-            msg = decode(key, payload)
+            msg = decode(key, payload, joints=self.joints)
         except SchemaError as exc:
             self.stats.add(f"rejected.{exc.reason}")
             if self.stats.should_log(f"rejected.{exc.reason}"):
@@ -200,10 +213,10 @@ class _MemorySubscription:
 class InMemoryBus(_BusBase):
     """A bus inside one process: `publish` encodes, then decodes and calls every matching
     subscriber synchronously, in subscription order (deterministic). Several nodes may share
-    one instance. Re-entrant: a callback may publish."""
+    one instance. Re-entrant: a callback may publish. `joints`: as `ZenohBus`."""
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, joints: int | None = None) -> None:
+        super().__init__(joints)
         self._subs: list[_MemorySubscription] = []
         self._lock = threading.RLock()
 
@@ -304,12 +317,16 @@ class ZenohBus(_BusBase):
     (no batching) at Priority.REAL_TIME; other keys are batched at Priority.DATA. All are
     reliable with congestion control BLOCK: in paced lock-step a dropped torque command would
     stall the loop for the fault limit, and the freshness rules (not drops) handle lateness.
+
+    `joints`: the joint count of the robot the session serves; a joint state or torque command
+    of another count is refused on receipt (None: any count, as a recorder of several robots).
     """
 
-    def __init__(self, settings: ZenohSettings = ZenohSettings()) -> None:
+    def __init__(self, settings: ZenohSettings = ZenohSettings(),
+                 joints: int | None = None) -> None:
         import zenoh
 
-        super().__init__()
+        super().__init__(joints)
         self.settings = settings
         self._zenoh = zenoh
         try:
@@ -328,10 +345,12 @@ class ZenohBus(_BusBase):
         would hold the loop's process (set by the real-time driver before it publishes)."""
 
     @classmethod
-    def connect(cls, endpoints: str | Iterable[str] = DEFAULT_ENDPOINT, **kw: Any) -> ZenohBus:
-        """A client session connected to the router at `endpoints` (comma-separated ok)."""
+    def connect(cls, endpoints: str | Iterable[str] = DEFAULT_ENDPOINT,
+                joints: int | None = None, **kw: Any) -> ZenohBus:
+        """A client session connected to the router at `endpoints` (comma-separated ok), for a
+        robot of `joints` joints (None: any); `kw` are `ZenohSettings` fields."""
         eps = split_endpoints(endpoints) if isinstance(endpoints, str) else tuple(endpoints)
-        return cls(ZenohSettings(mode="client", connect=eps, **kw))
+        return cls(ZenohSettings(mode="client", connect=eps, **kw), joints=joints)
 
     def _publisher(self, key: str) -> Any:
         pub = self._publishers.get(key)

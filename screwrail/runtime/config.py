@@ -15,6 +15,9 @@ from screwrail.runtime.environment import env
 ClockMode = Literal["lockstep", "realtime"]
 CLOCK_MODES: tuple[str, ...] = ("lockstep", "realtime")
 DEFAULT_ROBOT = "indy7"
+DEFAULT_JOINTS = 6
+"""The joint count of the default robot model (indy7): what a node's bus checks unless its
+configuration names another robot model's."""
 
 
 @dataclass(frozen=True)
@@ -27,11 +30,14 @@ class NodeConfig:
     zenoh_config: str | None = None
     clock: ClockMode = "lockstep"
     stats_period_s: float = 1.0
+    joints: int = DEFAULT_JOINTS
+    """The robot's joint count: joint states and torque commands of another are refused."""
 
     def open_bus(self) -> ZenohBus:
-        """A Zenoh client session to the configured router."""
+        """A Zenoh client session to the configured router, for a robot of `joints` joints."""
         return ZenohBus(
-            ZenohSettings(mode="client", connect=self.connect, config_file=self.zenoh_config)
+            ZenohSettings(mode="client", connect=self.connect, config_file=self.zenoh_config),
+            joints=self.joints,
         )
 
 

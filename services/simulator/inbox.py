@@ -66,7 +66,7 @@ class PolledInbox:
             stats.add("received")
             key = str(sample.key_expr)
             try:
-                out.append(decode(key, sample.payload.to_bytes()))
+                out.append(decode(key, sample.payload.to_bytes(), joints=self.bus.joints))
             except SchemaError as exc:
                 stats.add(f"rejected.{exc.reason}")
                 if stats.should_log(f"rejected.{exc.reason}"):

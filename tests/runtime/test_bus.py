@@ -114,6 +114,39 @@ def test_out_of_range_payloads_are_counted_by_limit_and_never_delivered() -> Non
     assert rej == {"line_out_of_range": 1, "joint_position_out_of_range": 1}
 
 
+def joint_vectors(n: int) -> tuple[JointState, TorqueCommand]:
+    v = tuple(0.01 * k for k in range(n))
+    return (JointState(seq=1, stamp=0.0, q=v, dq=v, tau_measured=v, status="ok", sim_step=1),
+            TorqueCommand(seq=1, stamp=0.0, tau=v, answers_state_seq=1))
+
+
+def test_a_bus_for_a_robot_refuses_another_joint_count() -> None:
+    """A bus opened for a 6-joint robot never delivers a 7-joint state or command: counted
+    under rejected.wrong_joint_count. One for a 7-joint robot delivers them."""
+    got: list[Message] = []
+    six = InMemoryBus(joints=6)
+    six.subscribe(f"screwrail/{ROBOT}/**", lambda k, m: got.append(m))
+    state7, cmd7 = joint_vectors(7)
+    six.publish(JS_KEY, state7)
+    six.publish(TAU_KEY, cmd7)
+    six.publish(JS_KEY, joint_state(2))
+    assert [m.seq for m in got] == [2]
+    assert six.stats.rejected() == {"wrong_joint_count": 2}
+    seven = InMemoryBus(joints=7)
+    seven.subscribe(f"screwrail/{ROBOT}/**", lambda k, m: got.append(m))
+    seven.publish(JS_KEY, state7)
+    seven.publish(TAU_KEY, cmd7)
+    seven.publish(JS_KEY, joint_state(3))
+    assert got[1:] == [state7, cmd7]
+    assert seven.stats.rejected() == {"wrong_joint_count": 1}
+
+
+@pytest.mark.parametrize("bad", [0, 13, True, 6.0])
+def test_a_bus_joint_count_is_checked(bad: object) -> None:
+    with pytest.raises(ValueError, match="joint count"):
+        InMemoryBus(joints=bad)  # type: ignore[arg-type]
+
+
 def test_a_decoder_defect_is_counted_and_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
     """Fault injection: were the codec to raise anything but a SchemaError, the payload is
     counted under rejected.decoder_error and dropped; the exception never leaves the bus."""
@@ -121,8 +154,8 @@ def test_a_decoder_defect_is_counted_and_dropped(monkeypatch: pytest.MonkeyPatch
 
     real = bus_module.decode
 
-    def defective(key: str, payload: bytes) -> Message:
-        msg = real(key, payload)
+    def defective(key: str, payload: bytes, joints: int | None = None) -> Message:
+        msg = real(key, payload, joints=joints)
         if msg.seq == 0:
             raise OverflowError("math range error")
         return msg
@@ -179,7 +212,7 @@ def test_zenoh_bus_over_a_real_router(router: str) -> None:
         if len(received) == n:
             done.set()
 
-    with ZenohBus.connect(router) as sub_bus, ZenohBus.connect(router) as pub_bus:
+    with ZenohBus.connect(router, joints=6) as sub_bus, ZenohBus.connect(router) as pub_bus:
         sub_bus.subscribe(f"screwrail/{ROBOT}/**", cb)
         # wait (bounded) until the subscription has propagated through the router
         deadline = time.monotonic() + 10
@@ -189,9 +222,19 @@ def test_zenoh_bus_over_a_real_router(router: str) -> None:
         assert received, "no sample through the router within 10 s"
         received.clear()
         pub_bus.publish_raw(JS_KEY, b"not json")
+        pub_bus.publish(JS_KEY, joint_vectors(7)[0])  # the subscriber's robot has 6 joints
         sent = [joint_state(i, q0=0.1 + i * 1e-9) for i in range(n)]
         for m in sent:
             pub_bus.publish(JS_KEY, m)
         assert done.wait(20), f"received {len(received)} of {n}"
         assert received == sent  # ordered, lossless, bit-identical
         assert sub_bus.stats.get("rejected.invalid_json") == 1
+        assert sub_bus.stats.get("rejected.wrong_joint_count") == 1
+
+
+def test_a_node_bus_is_opened_for_its_robots_joint_count() -> None:
+    """NodeConfig's default joint count is the default robot model's (indy7: 6)."""
+    from robots.registry import DEFAULT_ROBOT, sidecar
+    from screwrail.runtime.config import DEFAULT_JOINTS, NodeConfig
+
+    assert NodeConfig("controller").joints == DEFAULT_JOINTS == sidecar(DEFAULT_ROBOT).n_joints

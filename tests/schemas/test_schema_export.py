@@ -71,7 +71,7 @@ def test_encoded_messages_satisfy_their_schema(cls, samples):
         (s.JointState, lambda d: d.update(schema_version=2)),
         (s.JointState, lambda d: d.pop("type")),
         (s.JointState, lambda d: d.pop("schema_version")),
-        (s.JointState, lambda d: d["q"].append(0.0)),
+        (s.JointState, lambda d: d["q"].extend([0.0] * s.MAX_JOINTS)),
         (s.JointState, lambda d: d.update(extra=1)),
         (s.TcpState, lambda d: d["pose"]["quaternion_xyzw"].pop()),
         (s.NodeStats, lambda d: d["counters"].update({"bad key": 1})),
@@ -83,6 +83,30 @@ def test_schema_rejects_what_the_codec_rejects(cls, edit, samples):
     assert not _validator(cls).is_valid(d)
     with pytest.raises(s.SchemaError):
         s.decode_as(cls, json.dumps(d).encode())
+
+
+@pytest.mark.parametrize("cls", [s.JointState, s.TorqueCommand], ids=s.type_name)
+def test_schema_names_the_joint_fields_and_their_count(cls):
+    """The joint fields (the key table's) carry 1..MAX_JOINTS values, and the schema says so."""
+    schema = json.loads((JSON_DIR / f"{s.type_name(cls)}.json").read_text())
+    fields = list(s.spec_for(cls).joints)
+    assert fields and schema["x-screwrail-joint-fields"] == fields
+    for name in fields:
+        prop = schema["properties"][name]
+        assert (prop["minItems"], prop["maxItems"]) == (1, s.MAX_JOINTS), prop
+    assert "joint count" in schema["properties"][fields[0]]["description"]
+
+
+def test_joint_count_agreement_is_the_codecs_check(samples):
+    """JSON Schema cannot say that q, dq and tau_measured have the same length: the
+    description states it and the codec refuses a message where they differ."""
+    d = json.loads(s.encode(samples[s.JointState]))
+    d["dq"] = d["dq"][:-1]
+    assert _validator(s.JointState).is_valid(d)
+    assert "same n" in _validator(s.JointState).schema["properties"]["q"]["description"]
+    with pytest.raises(s.InvalidFieldError) as info:
+        s.decode_as(s.JointState, json.dumps(d).encode())
+    assert (info.value.reason, info.value.field) == ("wrong_length", "dq")
 
 
 def test_docs_list_every_key_and_type():

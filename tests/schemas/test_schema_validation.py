@@ -78,12 +78,9 @@ def test_non_finite_rejected_and_named(cls, path, bad, samples):
 
 
 VECTOR_FIELDS = [
-    (s.JointState, ("q",), 6),
-    (s.JointState, ("dq",), 6),
     (s.Wrench, ("torque",), 3),
     (s.TcpState, ("twist",), 6),
     (s.TcpState, ("pose", "position"), 3),
-    (s.TorqueCommand, ("tau",), 6),
     (s.Setpoint, ("t0", "quaternion_xyzw"), 4),
     (s.ConstraintEstimate, ("line",), 6),
     (s.ConstraintEstimate, ("point",), 3),
@@ -98,6 +95,78 @@ def test_wrong_vector_length_rejected_and_named(cls, path, n, delta, samples):
     err = reject(cls, dumps(d), s.InvalidFieldError)
     assert err.reason == "wrong_length"
     assert err.field == field_name(path)
+
+
+# ---- joint vectors: n = the robot's joint count ----------------------------------------
+
+
+def joint_message(cls: type[s.Message], n: int) -> s.Message:
+    """A valid message of `cls` (JointState or TorqueCommand) with n joints."""
+    v = tuple(0.1 * (k + 1) for k in range(n))
+    if cls is s.JointState:
+        return s.JointState(seq=4, stamp=1.0, q=v, dq=v, tau_measured=v, status="ok",
+                            sim_step=4)
+    return s.TorqueCommand(seq=4, stamp=1.0, tau=v, answers_state_seq=3)
+
+
+JOINT_TYPES = [s.JointState, s.TorqueCommand]
+
+
+@pytest.mark.parametrize("cls", JOINT_TYPES, ids=s.type_name)
+def test_joint_fields_are_the_key_tables(cls):
+    fields = s.spec_for(cls).joints
+    assert s.joint_fields(cls) == fields
+    assert fields == (("q", "dq", "tau_measured") if cls is s.JointState else ("tau",))
+    assert all(s.joint_fields(c) == () for c in s.MESSAGE_TYPES if c not in JOINT_TYPES)
+
+
+@pytest.mark.parametrize("n", range(1, s.MAX_JOINTS + 1))
+@pytest.mark.parametrize("cls", JOINT_TYPES, ids=s.type_name)
+def test_any_joint_count_up_to_the_bound_round_trips(cls, n):
+    msg = joint_message(cls, n)
+    key = s.key_for(cls, ROBOT)
+    assert s.decode(key, s.encode(msg)) == msg
+    assert s.decode(key, s.encode(msg), joints=n) == msg
+    assert s.decode_as(cls, s.encode(msg), key=key, joints=n) == msg
+
+
+@pytest.mark.parametrize("n", [0, s.MAX_JOINTS + 1])
+@pytest.mark.parametrize("cls", JOINT_TYPES, ids=s.type_name)
+def test_joint_count_outside_the_bound_rejected(cls, n):
+    d = wire(joint_message(cls, 6))
+    for name in s.spec_for(cls).joints:
+        d[name] = [0.5] * n
+    err = reject(cls, dumps(d), s.InvalidFieldError)
+    assert err.reason == "wrong_length"
+    assert err.field == s.spec_for(cls).joints[0]
+
+
+@pytest.mark.parametrize("n", [5, 7, 1, s.MAX_JOINTS])
+@pytest.mark.parametrize("cls", JOINT_TYPES, ids=s.type_name)
+def test_other_joint_count_than_the_robots_refused(cls, n):
+    """A receiver serving a 6-joint robot refuses n != 6, naming both counts."""
+    key = s.key_for(cls, ROBOT)
+    payload = s.encode(joint_message(cls, n))
+    for decoded in (lambda: s.decode(key, payload, joints=6),
+                    lambda: s.decode_as(cls, payload, key=key, joints=6),
+                    lambda: s.decode_as(cls, payload, joints=6)):
+        with pytest.raises(s.InvalidFieldError) as info:
+            decoded()
+        err = info.value
+        assert err.reason == "wrong_joint_count"
+        assert err.field == s.spec_for(cls).joints[0]
+        assert f"{n} joints" in str(err) and "has 6" in str(err)
+
+
+@pytest.mark.parametrize("delta", [-1, +1])
+@pytest.mark.parametrize("name", ["q", "dq", "tau_measured"])
+def test_joint_fields_of_different_lengths_rejected_and_named(name, delta):
+    d = wire(joint_message(s.JointState, 6))
+    d[name] = [0.5] * (6 + delta)
+    err = reject(s.JointState, dumps(d), s.InvalidFieldError)
+    assert err.reason == "wrong_length"
+    assert err.field == name
+    assert f"{6 + delta} values" in str(err)
 
 
 @pytest.mark.parametrize("scale", [1 + 2e-6, 1 - 2e-6, 0.0, 2.0])
