@@ -97,6 +97,9 @@ class Sidecar:
     frames: tuple[FrameSpec, ...]
     bodies: tuple[CylinderBody, ...]
     values: Mapping[str, Ruled]
+    indy7_roles: tuple[int, ...] = ()
+    """The indy7 joint (0..5) whose role each joint has (``bound_c.indy7_roles``): what the
+    rules carried over from indy7 by role use (c, the driver's safe-hold damping)."""
 
     def value(self, key: str) -> Any:
         return self.values[key].value
@@ -245,11 +248,28 @@ def parse_sidecar(text: str, where: str = "<sidecar>") -> Sidecar:
     for key in ("bound_c", "armature"):
         if any(x < 0 for x in values[key].value):
             raise SidecarError(f"{where}: {key} must not be negative")
+    roles = _roles(raw["bound_c"].get("indy7_roles"), n, f"{where}: bound_c.indy7_roles")
     return Sidecar(
         name=_name(_need(raw, "name", where), f"{where}: name"),
         summary=str(raw.get("summary", "")),
         urdf_source=source, urdf_path=path, urdf_rule=urdf_rule, joints=joints, locked=locked,
-        locked_rule=locked_rule, frames=frames, bodies=bodies, values=values)
+        locked_rule=locked_rule, frames=frames, bodies=bodies, values=values,
+        indy7_roles=roles)
+
+
+INDY7_JOINTS = 6
+
+
+def _roles(raw: Any, n: int, where: str) -> tuple[int, ...]:
+    """Optional: n indices of indy7 joints (0..5), one per joint."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, list) or len(raw) != n or any(
+            isinstance(r, bool) or not isinstance(r, int) or not 0 <= r < INDY7_JOINTS
+            for r in raw):
+        raise SidecarError(f"{where}: expected {n} indy7 joint indices 0..{INDY7_JOINTS - 1}, "
+                           f"got {raw!r}")
+    return tuple(raw)
 
 
 def load_sidecar(path: Path) -> Sidecar:

@@ -1,23 +1,26 @@
 """The driver node: the contract's network path around the plant and the safety core.
 
-Every tick of its own 1 kHz clock: take the newest torque command (validated at the edge),
-decide (``safety.DriverSafety``), apply the command clipped to ``robots.indy7.TORQUE_LIMITS``
-or safe hold g(q) - D dq (the robot's own model), step the plant, publish ``JointState``
-(seq = sim_step = the tick) and ``Wrench`` (state_seq = that seq), and events on
+Every tick of its own 1 kHz clock: take the newest torque command (validated at the edge: a
+command of another joint count than the robot's is refused by the bus, counted), decide
+(``safety.DriverSafety``), apply the command clipped to the robot's torque limits or safe
+hold g(q) - D dq (the robot's own model), step the plant, publish ``JointState`` (n joints;
+seq = sim_step = the tick) and ``Wrench`` (state_seq = that seq), and events on
 ``events/safety``; ``NodeStats`` with the contract's counters every ``--stats-period``.
+The robot is ``--robot-model`` (`robot.DriverRobot`; default indy7).
 The arm's time is wall time: after a stall of the process (more than 5 periods behind) the
 clock resynchronises, counting an overrun, and the periods the stall skipped are missed
 cycles that the arm lived through: they are stepped with the held torque (at most
 `MAX_CATCH_UP`) and count toward the watchdog, which then trips after N of them in a row.
 
-Flags (the contract suite's template): --connect --robot --zenoh-config --watchdog-steps
---stats-period --service (the identity's stats key, default simulator: the driver takes the
-simulator's place and its credentials) --max-steps.
+Flags (the contract suite's template): --connect --robot --robot-model --zenoh-config
+--watchdog-steps --stats-period --service (the identity's stats key, default simulator: the
+driver takes the simulator's place and its credentials) --max-steps.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import threading
 import time
@@ -26,8 +29,10 @@ from typing import Any
 import numpy as np
 
 from drivers.mujoco_torque.plant import Array, MujocoArm
+from drivers.mujoco_torque.robot import DriverRobot, DriverRobotError, driver_robot
 from drivers.mujoco_torque.safety import DriverSafety, SafetyLimits
-from robots import indy7
+from robots.registry import ROBOTS, UnknownRobotError
+from robots.urdf_robot import MissingRobotDataError
 from schemas import (
     ControllerMode,
     JointState,
@@ -39,14 +44,13 @@ from schemas import (
 )
 from screwrail.bus import Bus
 from screwrail.runtime.config import add_common_arguments, node_config
-from screwrail.runtime.environment import env_int
+from screwrail.runtime.environment import env, env_int
 from screwrail.runtime.node import stop_on_signals
 
 log = logging.getLogger(__name__)
 
 SERVICE = "simulator"
 PERIOD_S = 1e-3
-HOLD_DAMPING = np.array([20.0, 20.0, 10.0, 4.0, 4.0, 2.0])  # [N m s/rad], the contract's D
 COMMAND_ABS_MAX = 1e4  # [N m] a command beyond this on any joint is not a torque: rejected
 RESYNC_S = 5 * PERIOD_S
 """Later than this behind its schedule, the clock resynchronises (an overrun)."""
@@ -57,7 +61,8 @@ MAX_CATCH_UP = 50
 class Inbox:
     """The newest valid command and a pending re-enable request (written on Zenoh threads)."""
 
-    def __init__(self) -> None:
+    def __init__(self, n_joints: int) -> None:
+        self.n_joints = n_joints
         self._lock = threading.Lock()
         self._newest: TorqueCommand | None = None
         self._taken_seq = -1
@@ -71,7 +76,7 @@ class Inbox:
         tau = np.asarray(msg.tau, dtype=float)
         with self._lock:
             self.counters["commands_received"] += 1
-            if tau.shape != (6,) or not np.all(np.isfinite(tau)) or \
+            if tau.shape != (self.n_joints,) or not np.all(np.isfinite(tau)) or \
                     np.max(np.abs(tau)) > COMMAND_ABS_MAX:
                 self.counters["rejected_commands"] += 1
                 return
@@ -100,16 +105,18 @@ class Driver:
     """One driver instance on a bus (`run` until `stop`)."""
 
     def __init__(self, bus: Bus, robot: str, limits: SafetyLimits, service: str = SERVICE,
-                 stats_period_s: float = 1.0, max_steps: int = 0) -> None:
+                 stats_period_s: float = 1.0, max_steps: int = 0,
+                 robot_model: DriverRobot | None = None) -> None:
         self.bus = bus
         self.robot = robot
         self.service = service
         self.stats_period_s = stats_period_s
         self.max_steps = max_steps
-        self.arm = MujocoArm()
-        self.model = indy7.RobotModel()
+        self.arm = MujocoArm(robot_model)
+        self.robot_model = self.arm.robot
+        self.model = self.robot_model.model
         self.safety = DriverSafety(limits)
-        self.inbox = Inbox()
+        self.inbox = Inbox(self.robot_model.n_joints)
         self.counters = {"steps": 0, "torque_clipped_steps": 0, "safe_hold_steps": 0,
                          "late_commands": 0, "overruns": 0, "missed_cycles": 0}
         self._held: TorqueCommand | None = None
@@ -134,12 +141,13 @@ class Driver:
     def _torque(self, cmd: TorqueCommand | None, q: Array, dq: Array) -> Array:
         if self.safety.status == "ok" and cmd is not None:
             tau = np.asarray(cmd.tau, dtype=float)
-            clipped = np.clip(tau, -indy7.TORQUE_LIMITS, indy7.TORQUE_LIMITS)
+            limits = self.robot_model.torque_limits
+            clipped = np.clip(tau, -limits, limits)
             if np.any(clipped != tau):
                 self.counters["torque_clipped_steps"] += 1
             return clipped
         self.counters["safe_hold_steps"] += 1
-        return np.asarray(self.model.gravity(q), dtype=float) - HOLD_DAMPING * dq
+        return np.asarray(self.model.gravity(q), dtype=float) - self.robot_model.hold_damping * dq
 
     def tick(self, k: int, force_norm: float, moment_norm: float) -> tuple[float, float]:
         """Tick k: decide, step, publish. Returns the wrench norms of this step."""
@@ -180,8 +188,9 @@ class Driver:
         return force_norm, moment_norm
 
     def run(self) -> int:
-        log.info("driver on %s: MuJoCo Indy7, real-time 1 kHz, watchdog N = %d",
-                 self.robot, self.safety.limits.watchdog_steps)
+        log.info("driver on %s: MuJoCo %s (%d joints), real-time 1 kHz, watchdog N = %d",
+                 self.robot, self.robot_model.name, self.robot_model.n_joints,
+                 self.safety.limits.watchdog_steps)
         force_norm = moment_norm = 0.0
         next_t = time.monotonic()
         next_stats = next_t
@@ -222,6 +231,9 @@ class Driver:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
+    parser.add_argument("--robot-model", choices=ROBOTS, default=env("ROBOT_MODEL"),
+                        help="the robot model driven (`screwrail robot list`; env ROBOT_MODEL): "
+                             "its plant, joint count, home, torque limits")
     parser.add_argument("--watchdog-steps", type=int,
                         default=env_int("SIM_WATCHDOG_STEPS"),
                         help="ticks without a fresh command before safe hold (default 20)")
@@ -239,15 +251,16 @@ def run(args: argparse.Namespace) -> int:
     if args.clock != "realtime":
         log.info("this driver has its own real-time clock only (a robot has no lock-step); "
                  "--clock %s is taken as realtime", args.clock)
-    cfg = node_config(args.service, args)
     try:
         limits = SafetyLimits(args.watchdog_steps, args.force_limit, args.moment_limit)
-    except ValueError as exc:
+        robot_model = driver_robot(args.robot_model)
+    except (ValueError, UnknownRobotError, MissingRobotDataError, DriverRobotError) as exc:
         log.error("%s", exc)
         return 2
+    cfg = dataclasses.replace(node_config(args.service, args), joints=robot_model.n_joints)
     with cfg.open_bus() as bus:
         driver = Driver(bus, cfg.robot, limits, args.service, cfg.stats_period_s,
-                        args.max_steps)
+                        args.max_steps, robot_model)
         with stop_on_signals(driver.stop):
             return driver.run()
 

@@ -1,5 +1,6 @@
-"""The plant: the Indy7 arm in MuJoCo (the MJCF of `robots.indy7`), stepped at 1 kHz by the
-torque it is given, and its F/T sensor read in the contract's wrench convention.
+"""The plant: the driver's robot in MuJoCo (`robot.DriverRobot`: indy7's MJCF by default, or
+a registry robot's URDF), stepped at 1 kHz by the torque it is given, and its F/T sensor read
+in the contract's wrench convention.
 
 Wrench convention (docs/driver-contract.md): the wrench the environment exerts on the tool,
 at the sensor origin, in the sensor frame, (f, n), tool weight removed. MuJoCo's sensors
@@ -9,9 +10,11 @@ equilibrium, parent-on-child + weight + environment = 0, so
 
     f_env = -f_mj - m R^T g,    n_env = -n_mj - c x (m R^T g)
 
-with m and c (in the sensor frame) the mass and centre of mass below the sensing plane,
-identified once at start-up (here from the model; a real driver identifies them from
-readings in a few poses) and R the sensor's orientation in the base frame.
+with m and c (in the sensor frame) the mass and centre of mass below the sensor's cut (the
+subtree of the body holding the site ``ft_sensor``: indy7's tool; a URDF robot's flange link
+with what the sidecar adds to it), identified once at start-up (here from the model; a real
+driver identifies them from readings in a few poses) and R the sensor's orientation in the
+base frame.
 """
 
 from __future__ import annotations
@@ -22,12 +25,11 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from robots import indy7
+from drivers.mujoco_torque.robot import DriverRobot, driver_robot
 
 Array = NDArray[np.float64]
 
 SENSOR_SITE = "ft_sensor"
-TOOL_BODY = "tool"
 
 
 @dataclass(frozen=True)
@@ -41,20 +43,26 @@ class Sample:
 
 
 class MujocoArm:
-    """The arm alone (base fixed, no scene), starting at rest at `q0`."""
+    """The arm alone (base fixed, no scene), starting at rest at `q0` (default: the robot's
+    home); `robot` default: indy7."""
 
-    def __init__(self, q0: Array | None = None) -> None:
-        spec = indy7.mjcf_spec()
+    def __init__(self, robot: DriverRobot | None = None, q0: Array | None = None) -> None:
+        self.robot = robot if robot is not None else driver_robot()
+        spec = self.robot.mjcf_spec()
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         if abs(self.dt - 1e-3) > 1e-12:
             raise ValueError(f"the MJCF's timestep is {self.dt} s, the driver ticks at 1 kHz")
-        self.data.qpos[:] = indy7.HOME_Q if q0 is None else np.asarray(q0, dtype=float)
+        n = self.robot.n_joints
+        if self.model.nq != n or self.model.nu != n:
+            raise ValueError(f"{self.robot.name}: the plant has {self.model.nq} joints and "
+                             f"{self.model.nu} motors, the robot {n} joints")
+        self.data.qpos[:] = self.robot.home_q if q0 is None else np.asarray(q0, dtype=float)
         mujoco.mj_forward(self.model, self.data)
         m = self.model
         self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, SENSOR_SITE)
-        tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+        tool = int(m.site_bodyid[self._site])
         fs = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")]
         ts = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")]
         self._force_adr, self._torque_adr = int(fs), int(ts)

@@ -34,6 +34,7 @@ torque_limits:
     100 N at 0.8 m (80 Nm) on the shoulder
 bound_c:
   value: [10.0, 10.0, 8.0, 6.0, 5.0, 3.0]
+  indy7_roles: [0, 1, 2, 3, 4, 5]  # its own joints
   rule: "the paper's section IV values for this arm, c = (10, 10, 8, 6, 5, 3) Nm"
 nric_bandwidth:
   value: 50.0

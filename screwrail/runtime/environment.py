@@ -39,6 +39,8 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("ZENOH_CONFIG", "", "a json5 Zenoh config file loaded first (access control, TLS)",
              "every node, router"),
     Variable("ROBOT_ID", "indy7", "the robot id in every key expression", "every node, router"),
+    Variable("ROBOT_MODEL", "indy7", "the robot model driven (a name of `screwrail robot "
+             "list`): its joint count on the wire, plant, home and torque limits", "driver"),
     Variable("SCREWRAIL_CLOCK", "lockstep", "lockstep (paced by the simulator) or realtime",
              "every node, operator"),
     Variable("SCREWRAIL_SCENARIO", "door_task", "the scenario every service runs",

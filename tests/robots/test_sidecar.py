@@ -117,6 +117,10 @@ BASE = _indy7_text()
     (("  tcp:\n    link: tcp\n", "  tool_point:\n    link: tcp\n"), "frames ['tcp'] are missing"),
     (("source: generated", "source: somewhere"), "urdf.source must be one of"),
     (("value: 50.0", "value: -50.0"), "nric_bandwidth must be positive"),
+    (("indy7_roles: [0, 1, 2, 3, 4, 5]", "indy7_roles: [0, 1, 9, 3, 4, 5]"),
+     "bound_c.indy7_roles: expected 6 indy7 joint indices 0..5"),
+    (("indy7_roles: [0, 1, 2, 3, 4, 5]", "indy7_roles: [0, 1, 2]"),
+     "bound_c.indy7_roles: expected 6 indy7 joint indices"),
 ])
 def test_a_malformed_sidecar_is_refused_naming_the_key(
         change: tuple[str, str], message: str) -> None:
