@@ -3,10 +3,13 @@ client session for the session; one driver process per configuration (clock, att
 each on its own robot id so that instances never see each other. See contract_harness.py for
 the environment variables that select the driver under test.
 
-Every test runs against two drivers: the one the environment selects (default: our simulator
-node, started exactly as before) and the stand-alone MuJoCo torque driver
-(`drivers.mujoco_torque`, real-time clock only: the lock-step tests skip for it, saying why),
-which shows that the contract, not the simulator service, is what the stack relies on."""
+Every test runs against the driver the environment selects (default: our simulator node on
+indy7, started exactly as before; ``[env]``) and against the stand-alone MuJoCo torque driver
+(`drivers.mujoco_torque`, real-time clock only: the lock-step tests skip for it, saying why)
+on every robot of the registry (``[mujoco_torque-indy7]``, ``[mujoco_torque-ur5]``,
+``[mujoco_torque-panda]``: 6 and 7 joints on the wire), which shows that the contract, not the
+simulator service or one arm, is what the stack relies on. A robot whose URDF package is not
+installed is skipped, and fails under CI=true."""
 
 from __future__ import annotations
 
@@ -21,18 +24,20 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from contract_harness import (  # noqa: E402
-    MUJOCO_DRIVER,
     WAIT_S,
     Driver,
     DriverClient,
     DriverConfig,
     DriverFactory,
     DriverSettings,
+    mujoco_driver,
+    nominal_model,
     router_process,
     start,
     stop,
 )
 
+from robots.registry import ROBOTS  # noqa: E402
 from screwrail.bus import ZenohBus  # noqa: E402
 
 _ids = itertools.count()
@@ -40,11 +45,19 @@ STARTUP_S = 3 * WAIT_S
 """Bound on a driver's start-up (imports, model building) on a loaded machine."""
 
 
-@pytest.fixture(scope="session", params=["env", "mujoco_torque"])
+DRIVERS = ("env", *(f"mujoco_torque-{name}" for name in ROBOTS))
+"""The drivers under test: the environment's, then the stand-alone driver on each robot."""
+
+
+@pytest.fixture(scope="session", params=DRIVERS)
 def settings(request: pytest.FixtureRequest) -> DriverSettings:
-    """The driver under test: the environment's (default: the simulator), then the
-    stand-alone MuJoCo torque driver."""
-    return DriverSettings.from_env() if request.param == "env" else MUJOCO_DRIVER
+    """The driver under test: the environment's (default: the simulator on indy7), then the
+    stand-alone MuJoCo torque driver on every registry robot."""
+    if request.param == "env":
+        return DriverSettings.from_env()
+    robot_model = str(request.param).removeprefix("mujoco_torque-")
+    nominal_model(robot_model)  # its URDF is here (else skipped, or failed under CI=true)
+    return mujoco_driver(robot_model)
 
 
 @pytest.fixture(scope="session")
@@ -80,7 +93,7 @@ def _driver_pool(
             pytest.skip("the driver under test declares no 'attach' capability (no fixture "
                         f"to push against; SCREWRAIL_DRIVER_CAPS={sorted(settings.capabilities)})")
         robot = f"contract{next(_ids)}_{cfg.tag}"
-        client = DriverClient(bus, robot, settings.service)
+        client = DriverClient(bus, robot, settings.service, settings.robot_model)
         argv = settings.argv(
             connect=router, robot=robot, clock=cfg.clock, watchdog_steps=settings.watchdog_steps,
             fault_after_s=cfg.fault_after_s, attached="yes" if cfg.attached else "no",

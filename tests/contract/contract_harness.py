@@ -6,12 +6,15 @@ Configuration (environment; defaults run our MuJoCo simulator node):
     SCREWRAIL_DRIVER_CMD    command template of the driver under test (shlex-split after
                             formatting). Placeholders: {python} {connect} {robot} {clock}
                             {watchdog_steps} {fault_after_s} {attached} {stats_period_s}
-                            {plant_clock}.
+                            {plant_clock} {robot_model}.
     SCREWRAIL_DRIVER_CAPS   comma-separated capabilities the driver declares (default: all of
                             CAPABILITIES). A test needing a capability the driver does not
                             declare is skipped, and the skip reason says so.
     SCREWRAIL_DRIVER_SERVICE  service name of the driver's NodeStats key (default simulator).
     SCREWRAIL_WATCHDOG_STEPS  N of the watchdog the driver is started with (default 20).
+    SCREWRAIL_DRIVER_ROBOT_MODEL  the robot model the driver drives, a name of
+                            `screwrail robot list` (default indy7): the suite's torque laws,
+                            joint count and limits are that robot's.
 
 Nothing here asserts on wall-clock time: waits are bounded (a test fails instead of hanging)
 and every check is on sequence numbers, step counts, statuses, torques and events.
@@ -36,8 +39,12 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
+import pytest
 from numpy.typing import NDArray
 
+from robots import indy7, registry
+from robots.indy7 import RobotModel
+from robots.urdf_robot import MissingRobotDataError
 from schemas import (
     ControllerMode,
     JointState,
@@ -80,9 +87,11 @@ DEFAULT_DRIVER_CMD = (
 
 MUJOCO_DRIVER_CMD = (
     "{python} -m drivers.mujoco_torque --connect {connect} --robot {robot} --clock {clock} "
-    "--watchdog-steps {watchdog_steps} --stats-period {stats_period_s}"
+    "--watchdog-steps {watchdog_steps} --stats-period {stats_period_s} "
+    "--robot-model {robot_model}"
 )
-"""The stand-alone MuJoCo torque driver (drivers/mujoco_torque), the suite's second driver."""
+"""The stand-alone MuJoCo torque driver (drivers/mujoco_torque), run for every robot of the
+registry."""
 
 CONTRACT_COUNTERS: tuple[str, ...] = (
     "steps",
@@ -98,8 +107,12 @@ CONTRACT_COUNTERS: tuple[str, ...] = (
 """NodeStats counters the contract names (docs/driver-contract.md, safety item 5)."""
 
 STATUSES = ("ok", "safe_hold", "protective_stop", "fault")
-HOLD_DAMPING = np.array([20.0, 20.0, 10.0, 4.0, 4.0, 2.0])  # [N m s/rad], the contract's D
-STREAM_OFFSET = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1e-3])  # [N m], see ModelLaws.stream
+INDY7_HOLD_DAMPING = np.array([20.0, 20.0, 10.0, 4.0, 4.0, 2.0])
+"""[N m s/rad] the contract's D of safe hold for indy7; another robot's joint takes the value
+of the indy7 joint of the same role (its sidecar's bound_c.indy7_roles)."""
+STREAM_OFFSET_NM = 1e-3
+"""[N m] on the last joint, see ModelLaws.stream."""
+DEFAULT_ROBOT_MODEL = "indy7"
 
 WAIT_S = 20.0
 """Bound of every wait for the driver (generous: the machine is shared and slow)."""
@@ -113,6 +126,7 @@ class DriverSettings:
     capabilities: frozenset[str]
     service: str
     watchdog_steps: int
+    robot_model: str = DEFAULT_ROBOT_MODEL
 
     @classmethod
     def from_env(cls) -> DriverSettings:
@@ -129,12 +143,15 @@ class DriverSettings:
             capabilities=caps,
             service=os.environ.get("SCREWRAIL_DRIVER_SERVICE", "") or "simulator",
             watchdog_steps=int(os.environ.get("SCREWRAIL_WATCHDOG_STEPS", "") or 20),
+            robot_model=os.environ.get("SCREWRAIL_DRIVER_ROBOT_MODEL", "")
+            or DEFAULT_ROBOT_MODEL,
         )
 
     def argv(self, **values: object) -> list[str]:
         """The driver's argv with the placeholders filled in."""
         try:
-            text = self.command.format(python=shlex.quote(sys.executable), **values)
+            text = self.command.format(python=shlex.quote(sys.executable),
+                                       robot_model=self.robot_model, **values)
         except KeyError as exc:
             raise ValueError(
                 f"SCREWRAIL_DRIVER_CMD uses an unknown placeholder {exc}: {self.command!r}"
@@ -142,9 +159,11 @@ class DriverSettings:
         return shlex.split(text)
 
 
-MUJOCO_DRIVER = DriverSettings(MUJOCO_DRIVER_CMD, frozenset({"realtime", "stall"}),
-                               "simulator", 20)
-"""The stand-alone driver as the suite runs it: its own real-time clock only, no fixture."""
+def mujoco_driver(robot_model: str) -> DriverSettings:
+    """The stand-alone driver as the suite runs it, on `robot_model`: its own real-time clock
+    only, no fixture."""
+    return DriverSettings(MUJOCO_DRIVER_CMD, frozenset({"realtime", "stall"}), "simulator", 20,
+                          robot_model)
 
 
 @dataclass(frozen=True)
@@ -263,10 +282,12 @@ class DriverClient:
     """Plays the controller against the driver: records everything the driver publishes and
     answers joint states with a torque law (each state seq at most once)."""
 
-    def __init__(self, bus: ZenohBus, robot: str, service: str) -> None:
+    def __init__(self, bus: ZenohBus, robot: str, service: str,
+                 robot_model: str = DEFAULT_ROBOT_MODEL) -> None:
         self.bus = bus
         self.robot = robot
         self.service = service
+        self.robot_model = robot_model
         self.cond = threading.Condition()
         self.states: list[JointState] = []
         self.by_seq: dict[int, JointState] = {}
@@ -338,6 +359,10 @@ class DriverClient:
                 return
             self._answered = st.seq
             self.send(tau, st.seq)
+
+    def laws(self) -> ModelLaws:
+        """Torque laws from the nominal model of the robot the driver drives."""
+        return ModelLaws(self.robot_model)
 
     # ---- sending ---------------------------------------------------------------------
     def send(self, tau: Array | tuple[float, ...], answers: int) -> TorqueCommand:
@@ -442,19 +467,28 @@ class DriverClient:
                    ) -> list[JointState]:
         """`run_law`, but a window the driver's watchdog tripped in (the suite's own answers
         were late: real-time clock on a loaded machine) is re-enabled (streaming `recover`)
-        and run again, at most `tries` times; the trip stays visible in `events`. Windows
-        with other non-ok states are returned as they are (the test's assertions see them)."""
+        and run again, at most `tries` times; the trip stays visible in `events`. A trip in
+        the gap before the window (the suite's answers paused between two laws) counts too:
+        the window then starts held, the newest event being that trip. Windows with other
+        non-ok states are returned as they are (the test's assertions see them)."""
         states: list[JointState] = []
         for _ in range(tries):
             n_ev = self.n_events()
             states = self.run_law(law, steps)
             if all(s.status == "ok" for s in states[1:]):
                 return states
-            if not any(e.kind == "watchdog_trip" for e in self.events_since(n_ev)):
+            with self.cond:
+                newest = self.events[-1].kind if self.events else None
+            tripped = any(e.kind == "watchdog_trip" for e in self.events_since(n_ev))
+            held_before = bool(states) and states[0].status == "safe_hold" and \
+                newest == "watchdog_trip"
+            if not (tripped or held_before):
                 return states
             self.set_law(recover)
-            try:
-                self.wait_seq(re_enable(self, self.max_seq()).seq + 100)  # settle
+            try:  # settle (by the newest seq: a real-time driver may skip periods under load)
+                settled = re_enable(self, self.max_seq()).seq + 100
+                self.wait(lambda settled=settled: self.max_seq() >= settled,
+                          f"state {settled} after the re-enable")
             finally:
                 self.stop_answering()
         return states
@@ -544,25 +578,63 @@ REALTIME_WALL_STALL = DriverConfig(clock="realtime", attached=False, tag="wallst
 # ---- torque laws from the shared robot model ------------------------------------------------
 
 
+def nominal_model(robot_model: str) -> tuple[RobotModel, Array, Array, Array]:
+    """(the nominal Pinocchio model, position limits (n, 2) [rad], velocity limits (n,)
+    [rad/s], torque limits (n,) [N m]) of a registry robot: indy7's in-code description, any
+    other's URDF and sidecar (skipped when its URDF's package is missing, failed under
+    CI=true)."""
+    if robot_model == "indy7":
+        return (indy7.RobotModel(), indy7.POSITION_LIMITS, indy7.VELOCITY_LIMITS,
+                indy7.TORQUE_LIMITS)
+    try:
+        r = registry.robot(robot_model)
+    except MissingRobotDataError as e:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"CI=true and {e}")
+        pytest.skip(str(e))
+    model = r.pinocchio_model()
+    limits = np.stack([model.lowerPositionLimit, model.upperPositionLimit], axis=1)
+    return (indy7.RobotModel(model), limits, np.array(model.velocityLimit),
+            r.array("torque_limits"))
+
+
+def contract_hold_damping(robot_model: str) -> Array:
+    """The contract's D for `robot_model`: indy7's for the joint of the same role."""
+    roles = registry.sidecar(robot_model).indy7_roles
+    return np.array(INDY7_HOLD_DAMPING[list(roles)], dtype=float)
+
+
 class ModelLaws:
-    """Torque laws from `robots.indy7.RobotModel` (the nominal model), safe to call from
-    Zenoh threads. A tiny tag (k * 1e-6 N m, 1 <= k <= 99) on the last joint makes every command's
-    torque vector unique among the last 99, so `tau_measured` tells which command a step
-    applied (the driver must report it in double precision)."""
+    """Torque laws from the nominal model of robot `robot_model` (indy7's
+    `robots.indy7.RobotModel`, another's from its URDF), safe to call from Zenoh threads. A
+    tiny tag (k * 1e-6 N m, 1 <= k <= 99) on the last joint makes every command's torque
+    vector unique among the last 99, so `tau_measured` tells which command a step applied
+    (the driver must report it in double precision)."""
 
-    def __init__(self) -> None:
-        from robots import indy7
-
-        self.model = indy7.RobotModel()
+    def __init__(self, robot_model: str = DEFAULT_ROBOT_MODEL) -> None:
+        self.robot_model = robot_model
+        self.model, self.position_limits, self.velocity_limits, self.torque_limits = \
+            nominal_model(robot_model)
+        self.n = int(self.model.model.nq)
+        """The robot's joint count."""
+        self.hold_damping = contract_hold_damping(robot_model)
+        self.stream_offset = np.zeros(self.n)
+        self.stream_offset[-1] = STREAM_OFFSET_NM
         self._lock = threading.Lock()
         self._tag = 0
+
+    def on_last_joints(self, value: float, k: int = 3) -> Array:
+        """A torque [N m] of `value` on the last `k` joints, 0 on the others (a kick)."""
+        out = np.zeros(self.n)
+        out[-k:] = value
+        return out
 
     def _tagged(self, tau: Array) -> Array:
         with self._lock:
             self._tag = self._tag % 99 + 1  # 1..99: never 0
             tag = self._tag
         out = np.array(tau, dtype=float)
-        out[5] += 1e-6 * tag
+        out[-1] += 1e-6 * tag
         return out
 
     def gravity(self, q: Array | tuple[float, ...]) -> Array:
@@ -574,7 +646,7 @@ class ModelLaws:
             return self.model.mass_matrix(np.asarray(q, dtype=float))
 
     def ft_jacobian(self, q: Array | tuple[float, ...]) -> tuple[Array, Array]:
-        """(R_base_sensor (3, 3), J_ft_sensor LOCAL (6, 6)) at q."""
+        """(R_base_sensor (3, 3), J_ft_sensor LOCAL (6, n)) at q."""
         qa = np.asarray(q, dtype=float)
         with self._lock:
             T = self.model.fk(qa, "ft_sensor")
@@ -584,19 +656,19 @@ class ModelLaws:
     def stream(self, st: JointState) -> Array:
         """g(q) - D dq + STREAM_OFFSET: like safe hold, but never equal to the driver's own
         safe-hold torque, so `tau_measured` tells a followed command from safe hold."""
-        return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq)
-                            + STREAM_OFFSET)
+        return self._tagged(self.gravity(st.q) - self.hold_damping * np.asarray(st.dq)
+                            + self.stream_offset)
 
     def hold(self, st: JointState) -> Array:
         """Safe-hold-like law g(q) - D dq (keeps the arm where it is)."""
-        return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq))
+        return self._tagged(self.gravity(st.q) - self.hold_damping * np.asarray(st.dq))
 
     def g(self, st: JointState) -> Array:
         """The model's gravity torque g(q) only."""
         return self._tagged(self.gravity(st.q))
 
     def zero(self, st: JointState) -> Array:
-        return self._tagged(np.zeros(6))
+        return self._tagged(np.zeros(self.n))
 
     def push(self, force_base: Array, ramp_steps: int = 0) -> Law:
         """g(q) - D dq + J_ft^T (f_s, 0): the tool pushes ON the environment with force
@@ -609,7 +681,8 @@ class ModelLaws:
             scale = 1.0 if ramp_steps <= 0 else min(1.0, (st.seq - first[0] + 1) / ramp_steps)
             R, J = self.ft_jacobian(st.q)
             w = np.concatenate([R.T @ (scale * np.asarray(force_base, float)), np.zeros(3)])
-            return self._tagged(self.gravity(st.q) - HOLD_DAMPING * np.asarray(st.dq) + J.T @ w)
+            return self._tagged(self.gravity(st.q) - self.hold_damping * np.asarray(st.dq)
+                                + J.T @ w)
 
         return law
 

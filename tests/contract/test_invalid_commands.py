@@ -20,17 +20,17 @@ from contract_harness import (
 from schemas import JointState, Wrench, encode
 
 QUIET_S = 0.5
-KICK = np.array([0.0, 0.0, 0.0, 8.0, 8.0, 8.0])
-"""Added to the hold torque of every invalid payload that carries one: applied for even a
-few steps it would visibly spin the wrist."""
+KICK_NM = 8.0
+"""Added on the last three joints to the hold torque of every invalid payload that carries
+one: applied for even a few steps it would visibly spin the wrist."""
 
 Builder = Callable[[int, int, list[float]], bytes]
 """(command seq, answered state seq, a torque that would move the arm) -> payload."""
 
 INVALID: dict[str, Builder] = {
     "nan": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=[math.nan, *t[1:]]),
-    "inf": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=[*t[:5], math.inf]),
-    "too_short": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=t[:5]),
+    "inf": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=[*t[:-1], math.inf]),
+    "too_short": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=t[:-1]),
     "too_long": lambda s, p, t: raw_command(seq=s, answers_state_seq=p, tau=[*t, 1.0]),
     "string_numbers": lambda s, p, t: raw_command(
         seq=s, answers_state_seq=p, tau=[str(x) for x in t]),
@@ -61,7 +61,7 @@ def _pending(c: DriverClient) -> JointState:
 
 def _send_invalid(c: DriverClient, laws: ModelLaws, name: str) -> tuple[JointState, np.ndarray]:
     st = _pending(c)
-    bad = laws.hold(st) + KICK
+    bad = laws.hold(st) + laws.on_last_joints(KICK_NM)
     c.send_raw(INVALID[name](c.next_cmd_seq(), st.seq, [float(x) for x in bad]))
     return st, bad
 
@@ -88,7 +88,7 @@ def _resume(c: DriverClient, laws: ModelLaws) -> None:
 @pytest.mark.parametrize("name", sorted(INVALID))
 def test_invalid_payload_never_moves_the_arm(drivers: DriverFactory, name: str) -> None:
     c = drivers(LOCKSTEP_FREE).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 3)
     st, bad = _send_invalid(c, laws, name)
     time.sleep(QUIET_S)
@@ -100,7 +100,7 @@ def test_invalid_payload_never_moves_the_arm(drivers: DriverFactory, name: str) 
 def test_invalid_payloads_counted_as_rejected_commands(drivers: DriverFactory) -> None:
     """Every rejected torque payload adds one to the contract counter `rejected_commands`."""
     c = drivers(LOCKSTEP_FREE).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 3)
     before = c.fresh_counters()
     for name in INVALID:

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from contract_harness import (
     LOCKSTEP_FREE,
     LOCKSTEP_UNKNOWN_SEQ,
     DriverClient,
     DriverFactory,
-    ModelLaws,
     same_torque,
 )
 
@@ -30,7 +28,7 @@ def _pending(c: DriverClient) -> int:
 def test_each_answer_is_applied_to_the_next_step(drivers: DriverFactory) -> None:
     """tau_measured of state k+1 is the command answering state k; no state skipped."""
     c = drivers(LOCKSTEP_FREE).client
-    states = c.run_law(ModelLaws().hold, 50)
+    states = c.run_law(c.laws().hold, 50)
     sent = {cmd.answers_state_seq: cmd for cmd in c.sent}
     checked = 0
     for s in states[1:]:
@@ -43,7 +41,7 @@ def test_each_answer_is_applied_to_the_next_step(drivers: DriverFactory) -> None
 
 def test_no_step_without_the_answering_command(drivers: DriverFactory) -> None:
     c = drivers(LOCKSTEP_FREE).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 5)
     p = _pending(c)
     time.sleep(QUIET_S)
@@ -58,11 +56,11 @@ def test_no_step_without_the_answering_command(drivers: DriverFactory) -> None:
 def _not_applied_then_valid(c: DriverClient, answers_offset: int) -> None:
     """At the pending state p, a command answering p + answers_offset is not applied (no
     step); the valid answer to p that follows is applied."""
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 5)
     p = _pending(c)
     st = c.by_seq[p]
-    bad = c.send(laws.hold(st) + np.array([0.0, 0.0, 0.0, 5.0, 5.0, 5.0]), p + answers_offset)
+    bad = c.send(laws.hold(st) + laws.on_last_joints(5.0), p + answers_offset)
     time.sleep(QUIET_S)
     assert c.max_seq() == p, (
         f"a command answering {bad.answers_state_seq} made state {p} step")

@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 from contract_harness import (
-    HOLD_DAMPING,
     LOCKSTEP_FAULT,
     DriverClient,
     DriverFactory,
-    ModelLaws,
     re_enable,
     same_torque,
 )
@@ -27,7 +25,7 @@ def test_silent_peer_is_a_fault_until_fresh_answers_and_re_enable(
     drivers: DriverFactory,
 ) -> None:
     c = drivers(LOCKSTEP_FAULT).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.stream, 20)
     n_ev = c.n_events()
     answered = c.stop_answering()
@@ -40,7 +38,7 @@ def test_silent_peer_is_a_fault_until_fresh_answers_and_re_enable(
     for s in c.states_between(fault.seq + 1, fault.seq + QUIET_STEPS):
         assert s.status == "fault", (s.seq, s.status)
         g = laws.gravity(s.q)
-        expect = g - HOLD_DAMPING * np.asarray(s.dq)
+        expect = g - laws.hold_damping * np.asarray(s.dq)
         assert np.linalg.norm(np.asarray(s.tau_measured) - expect) < \
             0.05 * np.linalg.norm(g) + 0.5, f"state {s.seq}: not safe hold"
     print(f"fault event: {ev.detail}")

@@ -5,7 +5,7 @@ re-enable (ControllerMode enabled=true on controller/mode) releases it."""
 from __future__ import annotations
 
 import numpy as np
-from contract_harness import PHYSICAL_PSTOP, DriverFactory, ModelLaws, re_enable, same_torque
+from contract_harness import PHYSICAL_PSTOP, DriverFactory, re_enable, same_torque
 
 PUSH_N = 160.0  # ramped: crosses the 100 N limit part-way
 FORCE_LIMIT_N = 100.0
@@ -16,7 +16,7 @@ LATCH_STEPS = 150
 
 def test_protective_stop_latches_until_re_enabled(drivers: DriverFactory) -> None:
     c = drivers(PHYSICAL_PSTOP).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 100)
     n_ev = c.n_events()
     start = c.max_seq()

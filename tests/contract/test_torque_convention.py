@@ -4,7 +4,7 @@ g(q) holds the arm, commanding zero lets it fall the way gravity pulls."""
 from __future__ import annotations
 
 import numpy as np
-from contract_harness import PHYSICAL_FREE, DriverFactory, ModelLaws
+from contract_harness import PHYSICAL_FREE, DriverFactory
 
 STEPS = 200
 HOLD_DRIFT_RAD = 0.01
@@ -17,7 +17,7 @@ FALL_FACTOR = 10.0
 
 def test_gravity_torque_holds_and_zero_torque_falls(drivers: DriverFactory) -> None:
     c = drivers(PHYSICAL_FREE).client
-    laws = ModelLaws()
+    laws = c.laws()
     c.run_law(laws.hold, 100)  # at rest
     held = c.run_law_ok(laws.g, STEPS, recover=laws.hold)
     assert all(s.status == "ok" for s in held[1:]), [s.status for s in held]

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 import pytest
 from contract_harness import (
-    HOLD_DAMPING,
     REALTIME_STALL,
     REALTIME_WALL_STALL,
     REALTIME_WATCHDOG,
@@ -37,10 +36,14 @@ from contract_harness import (
 from schemas import JointState
 
 STARTUP_STEPS = 100
+STREAM_TRIES = 20
+"""Re-enables after the suite's own trips before a run of OK_RUN ok states must be seen."""
 OK_RUN = 50
 """Consecutive ok states before the commands stop."""
 QUIET_STEPS = 100
 """Steps watched for a recovery that must not happen."""
+STALL_WATCH_PERIODS = 1000
+"""Periods after a stall within which its jump must show (past the states still in flight)."""
 REALTIME_STARTUP = DriverConfig(clock="realtime", attached=False, tag="startup")
 """A driver of its own for the start-up test: no other test may have commanded it, whatever
 the order the tests run in."""
@@ -55,9 +58,10 @@ def _ok_run(c: DriverClient, n: int) -> bool:
 
 
 def _stream_until_ok(c: DriverClient, laws: ModelLaws) -> None:
-    """Stream commands until OK_RUN consecutive ok states (re-enabling after own trips)."""
+    """Stream commands until OK_RUN consecutive ok states (re-enabling after own trips: on a
+    loaded machine this suite's own answers are sometimes later than N periods)."""
     c.set_law(laws.stream)
-    for _ in range(5):
+    for _ in range(STREAM_TRIES):
         give_up = c.max_seq() + 10 * OK_RUN
 
         def done(give_up: int = give_up) -> bool:
@@ -95,7 +99,7 @@ def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
 ) -> None:
     d: Driver = drivers(REALTIME_WATCHDOG)
     c, n = d.client, d.n
-    laws = ModelLaws()
+    laws = c.laws()
     _stream_until_ok(c, laws)
 
     # 1. commands stop: the newest one is held for N ticks, then safe hold + watchdog_trip
@@ -126,7 +130,7 @@ def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
     for s in hold:
         assert s.status in ("safe_hold", "fault"), f"state {s.seq} left safe hold: {s.status}"
         g = laws.gravity(s.q)
-        expect = g - HOLD_DAMPING * np.asarray(s.dq)
+        expect = g - laws.hold_damping * np.asarray(s.dq)
         assert np.linalg.norm(np.asarray(s.tau_measured) - expect) < \
             0.05 * np.linalg.norm(g) + 0.5, f"state {s.seq}: not g(q) - D dq: {s.tau_measured}"
     print(f"watchdog: tripped after {ticks} ticks; event {ev.values}")
@@ -183,7 +187,7 @@ def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
         pytest.skip("a simulator-only rule: the driver under test declares no 'stall' and "
                     "'ticks_plant' capabilities (its plant runs on wall time)")
     c, n = d.client, d.n
-    laws = ModelLaws()
+    laws = c.laws()
     before = c.fresh_counters()
     for _attempt in range(3):
         _stream_until_ok(c, laws)
@@ -224,7 +228,7 @@ def test_driver_stall_on_the_wall_clock_plant_trips_and_counts_missed_cycles(
     if "stall" not in d.settings.capabilities:
         pytest.skip("the driver under test declares no 'stall' capability (SIGSTOP/SIGCONT)")
     c, n = d.client, d.n
-    c.set_law(ModelLaws().stream)
+    c.set_law(c.laws().stream)
     start = c.max_seq()
     c.wait(lambda: c.max_seq() >= start + 200, "states while streaming")
     stall_s = max(0.3, 15 * n * 1e-3)
@@ -237,13 +241,16 @@ def test_driver_stall_on_the_wall_clock_plant_trips_and_counts_missed_cycles(
     finally:
         os.killpg(d.proc.pid, signal.SIGCONT)
     was_ok = c.by_seq[stalled_at].status == "ok"
-    c.wait(lambda: c.max_seq() >= stalled_at + 3 * n, "steps after the stall")
-    # the skipped periods show as a jump of the state seq after the stall (states published
-    # just before it may still have been on their way when `stalled_at` was read)
-    seqs = sorted(k for k in c.by_seq if k >= stalled_at)[:3 * n]
+    # the skipped periods show as a jump of the state seq after the stall; states published
+    # just before it may still have been on their way when `stalled_at` was read (a loaded
+    # machine: many of them), so the jump is looked for until well past them
+    watch = stalled_at + 3 * n + STALL_WATCH_PERIODS
+    c.wait(lambda: c.max_seq() >= watch, "steps after the stall")
+    seqs = [s.seq for s in c.states_between(stalled_at, watch)]
     jump = max(b - a for a, b in zip(seqs, seqs[1:], strict=False))
     assert jump > n, (
-        f"no jump of more than {n} periods in the states after a {stall_s} s stall ({seqs}): "
+        f"no jump of more than {n} periods in the states after a {stall_s} s stall "
+        f"({seqs[:40]}...): "
         "the plant paused with the process")
     if was_ok:
         c.wait(lambda: any(e.kind == "watchdog_trip" for e in c.events_since(n_ev)),

@@ -40,7 +40,7 @@ def _sensor_to_tcp_m(laws: ModelLaws, q: np.ndarray) -> float:
 def test_push_on_fixture_reads_the_reaction(drivers: DriverFactory,
                                             direction: tuple[float, float, float]) -> None:
     c = drivers(PHYSICAL_ATTACHED).client
-    laws = ModelLaws()
+    laws = c.laws()
     rest = c.run_law_ok(laws.hold, 100, recover=laws.hold)
     f0, n0, _ = _mean_wrench(c, rest[-50].seq, rest[-1].seq)
     d = np.asarray(direction)
