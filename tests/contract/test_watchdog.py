@@ -33,11 +33,13 @@ from contract_harness import (
     stop,
 )
 
-from schemas import JointState
+from schemas import JointState, SafetyEvent, TorqueCommand
 
 STARTUP_STEPS = 100
 STREAM_TRIES = 20
 """Re-enables after the suite's own trips before a run of OK_RUN ok states must be seen."""
+TRIP_TRIES = 3
+"""Attempts at the watchdog's trip before the last command must have been applied."""
 OK_RUN = 50
 """Consecutive ok states before the commands stop."""
 QUIET_STEPS = 100
@@ -51,24 +53,28 @@ the order the tests run in."""
 pytestmark = pytest.mark.slow
 
 
-def _ok_run(c: DriverClient, n: int) -> bool:
+def _ok_run(c: DriverClient, n: int, skips: bool) -> bool:
+    """The newest n states are ok and consecutive; with `skips` (a wall-clock plant, whose
+    loaded driver may skip periods, counting them as missed cycles) at most n periods may be
+    missing among them."""
     hi = c.max_seq()
-    run = c.states_between(hi - n + 1, hi)
+    run = c.states_between(hi - (2 * n if skips else n) + 1, hi)[-n:]
     return len(run) == n and all(s.status == "ok" for s in run)
 
 
-def _stream_until_ok(c: DriverClient, laws: ModelLaws) -> None:
+def _stream_until_ok(c: DriverClient, laws: ModelLaws, skips: bool) -> None:
     """Stream commands until OK_RUN consecutive ok states (re-enabling after own trips: on a
-    loaded machine this suite's own answers are sometimes later than N periods)."""
+    loaded machine this suite's own answers are sometimes later than N periods); `skips`: as
+    `_ok_run`."""
     c.set_law(laws.stream)
     for _ in range(STREAM_TRIES):
         give_up = c.max_seq() + 10 * OK_RUN
 
         def done(give_up: int = give_up) -> bool:
-            return _ok_run(c, OK_RUN) or c.max_seq() > give_up
+            return _ok_run(c, OK_RUN, skips) or c.max_seq() > give_up
 
         c.wait(done, "a run of ok states while streaming")
-        if _ok_run(c, OK_RUN):
+        if _ok_run(c, OK_RUN, skips):
             return
         re_enable(c, c.max_seq())
     raise AssertionError(f"no run of {OK_RUN} ok states while streaming: {c.latest()}")
@@ -76,6 +82,26 @@ def _stream_until_ok(c: DriverClient, laws: ModelLaws) -> None:
 
 def _first(states: list[JointState], pred: Callable[[JointState], bool]) -> JointState | None:
     return next((s for s in states if pred(s)), None)
+
+
+def _stop_and_trip(c: DriverClient, ticks_plant: bool
+                   ) -> tuple[TorqueCommand, JointState, SafetyEvent, JointState | None]:
+    """Stop answering; wait for the trip. (the last command, the first state not ok, the
+    watchdog_trip event, the first state that applied the last command or None)."""
+    n_ev = c.n_events()
+    answered = c.stop_answering()
+    last_cmd = c.sent[-1]
+    assert last_cmd.answers_state_seq == answered
+    trip = c.wait(lambda: _first(c.states_between(answered + 1, c.max_seq()),
+                                 lambda s: s.status != "ok"), "safe hold after commands stop")
+    ev = c.wait(lambda: next((e for e in c.events_since(n_ev) if e.kind == "watchdog_trip"),
+                             None), "SafetyEvent watchdog_trip")
+    window = c.states_between(answered + 1, trip.seq)
+    if ticks_plant:  # the plant waits for the process: no period goes unserved
+        assert [s.seq for s in window] == list(range(answered + 1, trip.seq + 1)), \
+            "missing states"
+    return last_cmd, trip, ev, _first(window, lambda s: same_torque(s.tau_measured,
+                                                                   last_cmd.tau))
 
 
 def test_startup_held_without_fault(drivers: DriverFactory, _driver_pool: Any) -> None:
@@ -100,30 +126,35 @@ def test_watchdog_trips_after_n_ticks_and_needs_commands_and_re_enable(
     d: Driver = drivers(REALTIME_WATCHDOG)
     c, n = d.client, d.n
     laws = c.laws()
-    _stream_until_ok(c, laws)
+    ticks_plant = "ticks_plant" in d.settings.capabilities
 
-    # 1. commands stop: the newest one is held for N ticks, then safe hold + watchdog_trip
-    n_ev = c.n_events()
-    answered = c.stop_answering()
-    last_cmd = c.sent[-1]
-    assert last_cmd.answers_state_seq == answered
-    trip = c.wait(lambda: _first(c.states_between(answered + 1, c.max_seq()),
-                                 lambda s: s.status != "ok"), "safe hold after commands stop")
-    ev = c.wait(lambda: next((e for e in c.events_since(n_ev) if e.kind == "watchdog_trip"),
-                             None), "SafetyEvent watchdog_trip")
-    window = c.states_between(answered + 1, trip.seq)
-    assert [s.seq for s in window] == list(range(answered + 1, trip.seq + 1)), "missing states"
-    applied = _first(window, lambda s: same_torque(s.tau_measured, last_cmd.tau))
-    assert applied is not None, (
-        f"the last command (answering {answered}) was never applied before the trip at "
-        f"{trip.seq}: the trip came from the suite's own lag; rerun")
+    # 1. commands stop: the newest one is held for N ticks, then safe hold + watchdog_trip.
+    # On a wall-clock plant a loaded driver may skip periods (no state; counted as missed
+    # cycles, which the watchdog counts too), and this suite's own lag may trip it before
+    # the last command is applied: such an attempt is re-enabled and repeated.
+    for _attempt in range(TRIP_TRIES):
+        _stream_until_ok(c, laws, skips=not ticks_plant)
+        last_cmd, trip, ev, applied = _stop_and_trip(c, ticks_plant)
+        if applied is not None:
+            break
+        print(f"the last command (answering {last_cmd.answers_state_seq}) was not applied "
+              f"before the trip at {trip.seq}: the suite's own lag; again")
+        c.set_law(laws.stream)
+        re_enable(c, c.max_seq())
+    else:
+        raise AssertionError(f"in {TRIP_TRIES} attempts the last command was never applied "
+                             "before the trip: this suite's own answers lag too much here")
+    assert applied is not None
     held = c.states_between(applied.seq + 1, trip.seq - 1)
     for s in held:
         assert s.status == "ok" and same_torque(s.tau_measured, last_cmd.tau), (
             f"state {s.seq}: the newest command is not held (zero-order hold): {s}")
+    # the trip falls in the periods after the last state that still followed the command
+    last_ok = held[-1] if held else applied
     ticks = trip.seq - applied.seq - 1
-    assert n - 1 <= ticks <= n + 1, (
-        f"tripped after {ticks} ticks without a fresh command (configured N = {n})")
+    assert n - 1 <= ticks and last_ok.seq - applied.seq <= n + 1, (
+        f"tripped after {ticks} ticks without a fresh command, the last followed state "
+        f"{last_ok.seq - applied.seq} after the last command (configured N = {n})")
     assert trip.status in ("safe_hold", "fault"), trip.status
     c.wait(lambda: c.max_seq() >= trip.seq + QUIET_STEPS, "steps in safe hold")
     hold = c.states_between(trip.seq, trip.seq + QUIET_STEPS)
@@ -190,7 +221,7 @@ def test_driver_stall_does_not_age_commands(drivers: DriverFactory) -> None:
     laws = c.laws()
     before = c.fresh_counters()
     for _attempt in range(3):
-        _stream_until_ok(c, laws)
+        _stream_until_ok(c, laws, skips=False)
         n_ev = c.n_events()
         os.killpg(d.proc.pid, signal.SIGSTOP)
         try:
