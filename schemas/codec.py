@@ -57,6 +57,9 @@ _REASON_BY_PYDANTIC_TYPE = {
 
 _HEADER_FIELDS = ("schema_version", "type")
 
+_JOINT_FIELDS: dict[type[Message], tuple[str, ...]] = {}
+"""joint_fields(cls) by message class, filled on first use."""
+
 # pydantic error types of a number outside its Field(ge=..., le=...) interval
 _RANGE_ERRORS = frozenset({"greater_than", "greater_than_equal", "less_than", "less_than_equal"})
 
@@ -172,9 +175,16 @@ def _validate(cls: type[M], payload: bytes | bytearray | memoryview, key: str,
             problem.detail, field=problem.field, key=key, message_type=expected,
             reason=problem.reason,
         )
-    fields = joint_fields(cls)
-    if fields:
-        _check_joints(msg, fields, joints, key, expected)
+    fields = _JOINT_FIELDS.get(cls)
+    if fields is None:
+        fields = _JOINT_FIELDS[cls] = joint_fields(cls)
+    if fields:  # the common case costs a len() per joint field
+        n = len(getattr(msg, fields[0]))
+        wrong = joints is not None and n != joints
+        for name in fields[1:]:
+            wrong = wrong or len(getattr(msg, name)) != n
+        if wrong:
+            _check_joints(msg, fields, joints, key, expected)
     return msg  # type: ignore[no-any-return]
 
 
