@@ -24,6 +24,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from contract_harness import (  # noqa: E402
+    DRIVERS,
     WAIT_S,
     Driver,
     DriverClient,
@@ -37,16 +38,11 @@ from contract_harness import (  # noqa: E402
     stop,
 )
 
-from robots.registry import ROBOTS  # noqa: E402
 from screwrail.bus import ZenohBus  # noqa: E402
 
 _ids = itertools.count()
 STARTUP_S = 3 * WAIT_S
 """Bound on a driver's start-up (imports, model building) on a loaded machine."""
-
-
-DRIVERS = ("env", *(f"mujoco_torque-{name}" for name in ROBOTS))
-"""The drivers under test: the environment's, then the stand-alone driver on each robot."""
 
 
 @pytest.fixture(scope="session", params=DRIVERS)

@@ -159,6 +159,11 @@ class DriverSettings:
         return shlex.split(text)
 
 
+DRIVERS: tuple[str, ...] = ("env", *(f"mujoco_torque-{name}" for name in registry.ROBOTS))
+"""The drivers under test: the environment's (`DriverSettings.from_env`), then the stand-alone
+driver on each registry robot (`mujoco_driver`)."""
+
+
 def mujoco_driver(robot_model: str) -> DriverSettings:
     """The stand-alone driver as the suite runs it, on `robot_model`: its own real-time clock
     only, no fixture."""
