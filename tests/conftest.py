@@ -7,13 +7,23 @@ it needs a Docker engine. `make test-fast` deselects both; `make test` runs ever
 The rule is applied by place: every test under a path in `SLOW` (a folder, a module, or one
 test of a module that mixes, ``module::test``) is slow, as is every test marked so in its
 module. Everything else must be pure: no process, no socket wait, no long simulation.
+
+The fixture `zenoh_rig` runs nodes of this process over a real Zenoh router (`ZenohRig`).
 """
 
 from __future__ import annotations
 
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import pytest
+
+if TYPE_CHECKING:
+    from screwrail.bus import ZenohBus
 
 TESTS = Path(__file__).resolve().parent
 
@@ -117,3 +127,97 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.slow)
         if _matches(nodeid, CONTAINERS):
             item.add_marker(pytest.mark.containers)
+
+
+# ---- nodes of this process over a real Zenoh router -------------------------------------
+
+NodeT = TypeVar("NodeT")
+
+
+class ZenohRig:
+    """A Zenoh router on a free loopback port; `session()` opens a bus on it, `start(make)`
+    runs a node (built by `make(bus)` on a session of its own) on a thread of this process.
+    `close()` stops every node and joins its thread (each must end within `join_s`), then
+    closes the sessions, newest first, and the router. The fixture closes it after the test;
+    a test that checks its nodes once they stopped closes it itself first (idempotent).
+
+    Modules use it through the fixture (``zenoh_rig: ZenohRig``, the type imported under
+    ``TYPE_CHECKING`` from ``conftest``)."""
+
+    join_s = 30.0
+
+    @staticmethod
+    def free_port() -> int:
+        """A TCP port on loopback that was free a moment ago."""
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            return int(s.getsockname()[1])
+
+    @staticmethod
+    def wait(pred: Callable[[], bool], what: str, timeout: float, poll: float = 0.01) -> None:
+        """Wait until `pred()` holds, checking every `poll` s; fail after `timeout` s (a bound
+        on a loaded machine, never a timing assertion)."""
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            time.sleep(poll)
+
+    def __init__(self) -> None:
+        from screwrail.bus import open_router
+
+        self.endpoint = f"tcp/127.0.0.1:{self.free_port()}"
+        self.router: Any = open_router([self.endpoint])
+        self._sessions: list[ZenohBus] = []
+        self._nodes: list[tuple[Any, threading.Thread]] = []
+        self.closed = False
+
+    @property
+    def connect(self) -> tuple[str, ...]:
+        """The endpoints a node's config connects to (`NodeConfig.connect`)."""
+        return (self.endpoint,)
+
+    def session(self) -> ZenohBus:
+        """A new session on the router (closed by `close`)."""
+        from screwrail.bus import ZenohBus, ZenohSettings
+
+        bus = ZenohBus(ZenohSettings(connect=self.connect))
+        self._sessions.append(bus)
+        return bus
+
+    def start(self, make: Callable[[ZenohBus], NodeT]) -> NodeT:
+        """`make(bus)` on a new session; its `run` on a daemon thread named
+        ``<service>-under-test``."""
+        node = make(self.session())
+        th = threading.Thread(target=node.run,  # type: ignore[attr-defined]
+                              name=f"{node.cfg.service}-under-test",  # type: ignore[attr-defined]
+                              daemon=True)
+        th.start()
+        self._nodes.append((node, th))
+        return node
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            for node, _ in self._nodes:
+                node.stop()
+            for _, th in self._nodes:
+                th.join(self.join_s)
+            alive = [th.name for _, th in self._nodes if th.is_alive()]
+            assert not alive, f"node threads still running after {self.join_s} s: {alive}"
+        finally:
+            for bus in reversed(self._sessions):
+                bus.close()
+            self.router.close()
+
+
+@pytest.fixture
+def zenoh_rig() -> Iterator[ZenohRig]:
+    """A `ZenohRig`, closed at the end of the test."""
+    rig = ZenohRig()
+    try:
+        yield rig
+    finally:
+        rig.close()

@@ -13,11 +13,11 @@ conditions, never sleeps.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -31,11 +31,14 @@ from schemas import (
     Wrench,
     key_for,
 )
-from screwrail.bus import ZenohBus, ZenohSettings, open_router
+from screwrail.bus import ZenohBus
 from screwrail.runtime.config import NodeConfig
 from screwrail.runtime.convert import pose_msg
 from services.identifier.node import IdentifierNode
 from services.identifier.synthetic import Demonstration, NoiseModel, make_truth, synthesize
+
+if TYPE_CHECKING:
+    from conftest import ZenohRig
 
 pytestmark = pytest.mark.slow
 
@@ -55,26 +58,16 @@ RADIUS_MAX_M = 2e-3
 """Same: the radius is ~0.1 mm off; 2 mm margin."""
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait(pred: Callable[[], bool], what: str, timeout: float = TIMEOUT) -> None:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.01)
-
-
 @dataclass
 class Rig:
+    zenoh: ZenohRig
     node: IdentifierNode
     bus: ZenohBus
     estimates: list[ConstraintEstimate]
     lock: threading.Lock
+
+    def wait(self, pred: Callable[[], bool], what: str) -> None:
+        self.zenoh.wait(pred, what, TIMEOUT)
 
     def got(self) -> list[ConstraintEstimate]:
         with self.lock:
@@ -109,32 +102,16 @@ class Rig:
 
 
 @pytest.fixture
-def rig_factory() -> Iterator[Callable[..., Rig]]:
+def rig_factory(zenoh_rig: ZenohRig) -> Callable[..., Rig]:
     """`make(sample_every, ...)` -> an identifier node (real time) behind an in-process router,
-    and a test session subscribed to its estimates."""
-    cleanup: list[Callable[[], None]] = []
+    and a test session subscribed to its estimates (once per test)."""
 
     def make(sample_every: int, refit_every: int = 0, max_samples: int = 20000) -> Rig:
-        endpoint = f"tcp/127.0.0.1:{_free_port()}"
-        router = open_router([endpoint])
-        cleanup.append(router.close)
-        nbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-        cleanup.append(nbus.close)
-        node = IdentifierNode(NodeConfig("identifier", robot=R, connect=(endpoint,),
-                                         clock="realtime", stats_period_s=0.5), nbus,
-                              sample_every=sample_every, refit_every=refit_every,
-                              max_samples=max_samples)
-        th = threading.Thread(target=node.run, name="identifier-under-test", daemon=True)
-        th.start()
-
-        def stop() -> None:
-            node.stop()
-            th.join(30)
-            assert not th.is_alive()
-
-        cleanup.append(stop)
-        bus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-        cleanup.append(bus.close)
+        node = zenoh_rig.start(lambda nbus: IdentifierNode(
+            NodeConfig("identifier", robot=R, connect=zenoh_rig.connect, clock="realtime",
+                       stats_period_s=0.5), nbus,
+            sample_every=sample_every, refit_every=refit_every, max_samples=max_samples))
+        bus = zenoh_rig.session()
         lock = threading.Lock()
         estimates: list[ConstraintEstimate] = []
 
@@ -144,11 +121,9 @@ def rig_factory() -> Iterator[Callable[..., Rig]]:
                     estimates.append(msg)
 
         bus.subscribe(key_for(ConstraintEstimate, R), on_est)
-        return Rig(node, bus, estimates, lock)
+        return Rig(zenoh_rig, node, bus, estimates, lock)
 
-    yield make
-    for fn in reversed(cleanup):
-        fn()
+    return make
 
 
 def _demonstration(n: int, seed: int = 4) -> Demonstration:
@@ -203,12 +178,12 @@ def test_refits_while_identifying_then_the_final_fit(rig_factory: Callable[..., 
             rig.wrench(k0 + SAMPLE_EVERY * j, demo.wrenches[j])
             del pending[j]
     assert not pending
-    _wait(lambda: rig.node.counter("fits.refit") >= joined // REFIT_EVERY,
+    rig.wait(lambda: rig.node.counter("fits.refit") >= joined // REFIT_EVERY,
           f"{joined // REFIT_EVERY} refits")
     t_end = 1.0e3
     end_seq = int(round(t_end / 0.02))
     rig.command(end_seq, False, demo.poses[-1])
-    _wait(lambda: rig.node.counter("fits.final") >= 1, "the final fit")
+    rig.wait(lambda: rig.node.counter("fits.final") >= 1, "the final fit")
     # after the end: samples are not recorded, no refit, no other estimate
     k_after = k0 + SAMPLE_EVERY * (n + 10)
     for i in range(REFIT_EVERY + 5):
@@ -216,7 +191,7 @@ def test_refits_while_identifying_then_the_final_fit(rig_factory: Callable[..., 
         rig.wrench(k_after + SAMPLE_EVERY * i, demo.wrenches[-1])
     rig.prove_path(k_after + SAMPLE_EVERY * (REFIT_EVERY + 5), demo.poses[-1],
                    demo.wrenches[-1])
-    _wait(lambda: len(rig.got()) >= joined // REFIT_EVERY + 1, "every estimate on the bus")
+    rig.wait(lambda: len(rig.got()) >= joined // REFIT_EVERY + 1, "every estimate on the bus")
 
     assert rig.node.counter("fits.refit") == joined // REFIT_EVERY
     assert rig.node.counter("fits.final") == 1
@@ -258,7 +233,7 @@ def test_the_sample_cap_drops_the_rest_of_a_long_demonstration(
         rig.wrench(10 + i, demo.wrenches[i])
     rig.prove_path(10 + n, demo.poses[-1], demo.wrenches[-1])  # every sample is in
     rig.command(10**6, False, demo.poses[-1])
-    _wait(lambda: len(rig.got()) >= 1, "the final estimate")
+    rig.wait(lambda: len(rig.got()) >= 1, "the final estimate")
     est = rig.got()[0]
     assert est.samples_used == cap  # the first `cap` samples; the rest were dropped
     assert rig.node.counter("fits.final") == 1 and rig.node.counter("fits.refit") == 0

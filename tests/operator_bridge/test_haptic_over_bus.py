@@ -12,22 +12,25 @@ reason. Waits are bounded conditions, never sleeps.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import pytest
 
 from schemas import JointState, Message, SafetyEvent, TorqueCommand, Wrench, key_for
-from screwrail.bus import ZenohBus, ZenohSettings, open_router
+from screwrail.bus import ZenohBus
 from screwrail.runtime.config import NodeConfig
 from screwrail.runtime.scenarios import get_scenario
 from services.controller.node import ControllerNode, ControllerNodeConfig
 from services.operator_bridge.client import ProtocolClient
 from services.operator_bridge.node import BridgeNode, BridgeNodeConfig
 from services.operator_bridge.protocol import HapticFrame, Hello
+
+if TYPE_CHECKING:
+    from conftest import ZenohRig
 
 pytestmark = pytest.mark.slow
 
@@ -36,20 +39,6 @@ TIMEOUT = 90.0
 """Bound of every wait on a loaded machine (a bound, never a timing assertion)."""
 ABOVE_N = 50.0  # [N] above the 30 N warning threshold
 BELOW_N = 20.0  # [N] below it
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait(pred: Callable[[], bool], what: str, timeout: float = TIMEOUT) -> None:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.01)
 
 
 class Device:
@@ -84,6 +73,7 @@ class Device:
 
 @dataclass
 class Stack:
+    rig: ZenohRig
     controller: ControllerNode
     bridge: BridgeNode
     bridge_port: int
@@ -92,6 +82,9 @@ class Stack:
     events: list[SafetyEvent]
     lock: threading.Lock
     next_k: int = 0
+
+    def wait(self, pred: Callable[[], bool], what: str) -> None:
+        self.rig.wait(pred, what, TIMEOUT)
 
     def step(self, force_n: float) -> int:
         """State k with a wrench of force_n along x, published until the controller answers
@@ -117,23 +110,16 @@ class Stack:
 
 
 @pytest.fixture
-def stack() -> Iterator[Stack]:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    router = open_router([endpoint])
-    cbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-    bbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-    controller = ControllerNode(
-        NodeConfig("controller", robot=R, connect=(endpoint,), clock="lockstep",
-                   stats_period_s=0.5), cbus, ControllerNodeConfig(mode="N1", tick_every=0))
-    port = _free_port()
-    bridge = BridgeNode(NodeConfig("operator_bridge", robot=R, connect=(endpoint,),
-                                   clock="realtime", stats_period_s=0.5), bbus,
-                        BridgeNodeConfig(port=port, tick_every=0))
-    threads = [threading.Thread(target=n.run, name=f"{n.cfg.service}-under-test", daemon=True)
-               for n in (controller, bridge)]
-    for th in threads:
-        th.start()
-    bus = ZenohBus(ZenohSettings(connect=(endpoint,)))
+def stack(zenoh_rig: ZenohRig) -> Stack:
+    rig = zenoh_rig
+    controller = rig.start(lambda cbus: ControllerNode(
+        NodeConfig("controller", robot=R, connect=rig.connect, clock="lockstep",
+                   stats_period_s=0.5), cbus, ControllerNodeConfig(mode="N1", tick_every=0)))
+    port = rig.free_port()
+    bridge = rig.start(lambda bbus: BridgeNode(
+        NodeConfig("operator_bridge", robot=R, connect=rig.connect, clock="realtime",
+                   stats_period_s=0.5), bbus, BridgeNodeConfig(port=port, tick_every=0)))
+    bus = rig.session()
     lock = threading.Lock()
     answered: list[int] = []
     events: list[SafetyEvent] = []
@@ -148,18 +134,7 @@ def stack() -> Iterator[Stack]:
     # events first: an answered state then proves both subscriptions are in place
     bus.subscribe(key_for(SafetyEvent, R), on_msg)
     bus.subscribe(key_for(TorqueCommand, R), on_msg)
-    try:
-        yield Stack(controller, bridge, port, bus, answered, events, lock)
-    finally:
-        bus.close()
-        for n in (controller, bridge):
-            n.stop()
-        for th in threads:
-            th.join(30)
-        cbus.close()
-        bbus.close()
-        router.close()
-    assert not any(th.is_alive() for th in threads)
+    return Stack(rig, controller, bridge, port, bus, answered, events, lock)
 
 
 def _server_counter(stack: Stack, name: str) -> int:
@@ -183,19 +158,19 @@ def test_a_wrench_warning_reaches_the_device_as_a_haptic_line(stack: Stack) -> N
     device = Device(stack.bridge_port)
     try:
         assert isinstance(device.hello, Hello)
-        _wait(lambda: _server_counter(stack, "connections") >= 1, "the device's connection")
+        stack.wait(lambda: _server_counter(stack, "connections") >= 1, "the device's connection")
         for _ in range(3):
             stack.step(0.0)
             stack.step(ABOVE_N)
             stack.step(ABOVE_N)  # still above: no new edge, no new haptic
-        _wait(lambda: len(device.got()) >= 3, "three haptic lines on the device")
+        stack.wait(lambda: len(device.got()) >= 3, "three haptic lines on the device")
         # 3. Below the threshold: no haptic. Then one more edge as the positive control:
         #    when its line has arrived, anything the sub-threshold states caused would have.
         for _ in range(5):
             stack.step(BELOW_N)
         stack.step(ABOVE_N)
-        _wait(lambda: len(device.got()) >= 4, "the fourth haptic line")
-        _wait(lambda: bridge.counter("haptics_forwarded") >= 4, "the bridge's count")
+        stack.wait(lambda: len(device.got()) >= 4, "the fourth haptic line")
+        stack.wait(lambda: bridge.counter("haptics_forwarded") >= 4, "the bridge's count")
         frames = device.got()
     finally:
         device.close()
@@ -213,7 +188,7 @@ def test_a_wrench_warning_reaches_the_device_as_a_haptic_line(stack: Stack) -> N
     assert _server_counter(stack, "haptics_sent") == 4
     assert bridge.counter("haptics_dropped") == warned_before
     # every warning is also a safety event (same count as the controller's warnings)
-    _wait(lambda: len(stack.events) >= warned_before + 4, "the haptic_warning events")
+    stack.wait(lambda: len(stack.events) >= warned_before + 4, "the haptic_warning events")
     with stack.lock:
         kinds = {e.kind for e in stack.events}
         n_events = len(stack.events)

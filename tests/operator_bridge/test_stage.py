@@ -4,10 +4,9 @@ commands as the bridge node publishes over a real Zenoh session from a real TCP 
 from __future__ import annotations
 
 import json
-import socket
 import threading
-import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -23,7 +22,6 @@ from schemas import (
     TcpState,
     key_for,
 )
-from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
 from screwrail.runtime.convert import pose_matrix, pose_msg
 from services.operator_bridge.client import ProtocolClient
@@ -38,6 +36,9 @@ from services.operator_bridge.stage import (
     command_msg,
 )
 from services.operator_bridge.validation import Rejection
+
+if TYPE_CHECKING:
+    from conftest import ZenohRig
 
 HELD = Buttons(enable=True)
 T_TCP = se3.pose_from_pq([0.5, 0.1, 0.4], [1.0, 0.0, 0.0, 0.0])  # tool pointing down
@@ -212,18 +213,8 @@ TIMEOUT = 90.0  # [s] bound of every wait on a loaded machine (never a timing as
 TICK = 20
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait(pred: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + TIMEOUT
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {TIMEOUT} s waiting for {what}")
-        time.sleep(0.005)
+def _wait(rig: ZenohRig, pred: Callable[[], bool], what: str) -> None:
+    rig.wait(pred, what, TIMEOUT, poll=0.005)
 
 
 def _buttons(j: int) -> Buttons:
@@ -232,22 +223,19 @@ def _buttons(j: int) -> Buttons:
 
 
 @pytest.mark.slow
-def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
+def test_the_node_publishes_what_the_stage_returns_over_zenoh(zenoh_rig: ZenohRig) -> None:
     """The bridge node (lock-step) on its own Zenoh session with a real TCP device answering
     its clock lines: every command and re-enable request it publishes equals what a stage fed
     the same states, events and frame lines returns."""
     from services.operator_bridge.node import BridgeNode, BridgeNodeConfig
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    router = open_router([endpoint])
-    nbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-    port = _free_port()
-    node = BridgeNode(NodeConfig("operator_bridge", robot=R, connect=(endpoint,),
-                                 clock="lockstep", stats_period_s=0.5), nbus,
-                      BridgeNodeConfig(port=port, tick_every=TICK, device_frame="z_up"))
-    th = threading.Thread(target=node.run, name="bridge-under-test", daemon=True)
-    th.start()
-    bus = ZenohBus(ZenohSettings(connect=(endpoint,)))
+    rig = zenoh_rig
+    port = rig.free_port()
+    node = rig.start(lambda nbus: BridgeNode(
+        NodeConfig("operator_bridge", robot=R, connect=rig.connect, clock="lockstep",
+                   stats_period_s=0.5), nbus,
+        BridgeNodeConfig(port=port, tick_every=TICK, device_frame="z_up")))
+    bus = rig.session()
     lock = threading.Lock()
     got: list[Message] = []
     up = threading.Event()
@@ -267,10 +255,10 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
     want: list[Message] = []
     client: ProtocolClient | None = None
     try:
-        _wait(up.is_set, "the bridge node's stats")
+        _wait(rig, up.is_set, "the bridge node's stats")
         client = ProtocolClient(("127.0.0.1", port))
         client.handshake()
-        _wait(lambda: node.server.client_connected, "the device's connection")
+        _wait(rig, lambda: node.server.client_connected, "the device's connection")
         stage.device.connect(0.0)
         for j in range(20):
             T = T_TCP.copy()
@@ -279,7 +267,7 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
                 ev = event("protective_stop")
                 stage.handle(ev, 0.0)
                 bus.publish(key_for(SafetyEvent, R), ev)
-                _wait(lambda: node.stage.needs_re_enable, "the trip")
+                _wait(rig, lambda: node.stage.needs_re_enable, "the trip")
             state = tcp(j * TICK, T)
             (line,) = stage.handle(state, 0.0)
             assert isinstance(line, ClockLine)
@@ -292,21 +280,17 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
             want += _frame_in(stage, data, 0.0)
             client.send_raw(data + b"\n")
             n = len(want)
-            _wait(lambda n=n: n_got() >= n, f"message {n}")  # type: ignore[misc]
+            _wait(rig, lambda n=n: n_got() >= n, f"message {n}")  # type: ignore[misc]
         gone = stage.device.disconnect(stage.clock(0.0))  # the device goes: a stale hold
         assert gone is not None
         want += stage.on_command(gone)
         client.close()
         client = None
-        _wait(lambda: n_got() >= len(want), "the stale hold")
+        _wait(rig, lambda: n_got() >= len(want), "the stale hold")
     finally:
         if client is not None:
             client.close()
-        node.stop()
-        th.join(30)
-        bus.close()
-        nbus.close()
-        router.close()
+    rig.close()  # the node stopped: what it published and its counters are final
     with lock:
         seen = list(got)
     for _ in seen[len(want):]:  # the server's staleness timer: a stale hold per poll since

@@ -3,10 +3,10 @@ the reshaper node publishes over a real Zenoh session."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -22,12 +22,14 @@ from schemas import (
     Uncertainty,
     key_for,
 )
-from screwrail.bus import ZenohBus, ZenohSettings, open_router
 from screwrail.runtime.config import NodeConfig
 from screwrail.runtime.convert import pose_msg
 from screwrail.runtime.scenarios import get_scenario
 from services.metrics import constraint_line_from_screw
 from services.reshaper.stage import ReshaperStage, ReshaperStageConfig
+
+if TYPE_CHECKING:
+    from conftest import ZenohRig
 
 DT = 1e-3
 TICK = 20
@@ -257,18 +259,8 @@ R = "reshaper_stage"
 TIMEOUT = 90.0  # [s] bound of every wait on a loaded machine (never a timing assertion)
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait(pred: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + TIMEOUT
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {TIMEOUT} s waiting for {what}")
-        time.sleep(0.005)
+def _wait(rig: ZenohRig, pred: Callable[[], bool], what: str) -> None:
+    rig.wait(pred, what, TIMEOUT, poll=0.005)
 
 
 def _inputs() -> list[tuple[Message, bool]]:
@@ -292,20 +284,16 @@ def _inputs() -> list[tuple[Message, bool]]:
 
 
 @pytest.mark.slow
-def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
+def test_the_node_publishes_what_the_stage_returns_over_zenoh(zenoh_rig: ZenohRig) -> None:
     """The reshaper node on its own Zenoh session, fed by a second session through a router:
     every setpoint it publishes equals, field for field, what a stage fed the same messages
     returns (the stage's values crossing the wire exactly)."""
     from services.reshaper.node import ReshaperNode
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    router = open_router([endpoint])
-    nbus = ZenohBus(ZenohSettings(connect=(endpoint,)))
-    node = ReshaperNode(NodeConfig("reshaper", robot=R, connect=(endpoint,), clock="lockstep",
-                                   stats_period_s=0.5), nbus)
-    th = threading.Thread(target=node.run, name="reshaper-under-test", daemon=True)
-    th.start()
-    bus = ZenohBus(ZenohSettings(connect=(endpoint,)))
+    rig = zenoh_rig
+    node = rig.start(lambda nbus: ReshaperNode(NodeConfig(
+        "reshaper", robot=R, connect=rig.connect, clock="lockstep", stats_period_s=0.5), nbus))
+    bus = rig.session()
     lock = threading.Lock()
     got: list[Setpoint] = []
 
@@ -320,26 +308,20 @@ def test_the_node_publishes_what_the_stage_returns_over_zenoh() -> None:
     bus.subscribe(key_for(NodeStats, R, "reshaper"), lambda k, m: up.set())
     stage = ReshaperStage()
     want: list[Setpoint] = []
-    try:
-        _wait(up.is_set, "the reshaper node's stats")
-        for msg, answered in _inputs():
-            want += stage.handle(msg, time.monotonic())
-            bus.publish(key_for(type(msg), R), msg)
-            if isinstance(msg, TcpState):  # on its own key: it may overtake or be overtaken
-                _wait(lambda m=msg: node.stage.latest_tcp == m, f"TcpState {msg.seq}")
-            elif isinstance(msg, OperatorCommand) and not answered:  # so is the estimate
-                n = stage.counters["commands_queued"]
-                _wait(lambda n=n: node.counter("commands_queued") == n,  # type: ignore[misc]
-                      f"command {msg.seq} queued")
-            if answered:
-                n = len(want)
-                _wait(lambda n=n: len(got) >= n, f"setpoint {n}")  # type: ignore[misc]
-    finally:
-        node.stop()
-        th.join(30)
-        bus.close()
-        nbus.close()
-        router.close()
+    _wait(rig, up.is_set, "the reshaper node's stats")
+    for msg, answered in _inputs():
+        want += stage.handle(msg, time.monotonic())
+        bus.publish(key_for(type(msg), R), msg)
+        if isinstance(msg, TcpState):  # on its own key: it may overtake or be overtaken
+            _wait(rig, lambda m=msg: node.stage.latest_tcp == m, f"TcpState {msg.seq}")
+        elif isinstance(msg, OperatorCommand) and not answered:  # so is the estimate
+            n = stage.counters["commands_queued"]
+            _wait(rig, lambda n=n: node.counter("commands_queued") == n,  # type: ignore[misc]
+                  f"command {msg.seq} queued")
+        if answered:
+            n = len(want)
+            _wait(rig, lambda n=n: len(got) >= n, f"setpoint {n}")  # type: ignore[misc]
+    rig.close()  # the node stopped: its counters are final
     with lock:
         assert got == want
     assert len(want) == 40 + 1 + 10
