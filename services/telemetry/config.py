@@ -23,12 +23,21 @@ class TelemetryConfig:
         widened by this fraction of the span on each side.
     min_path_span: smallest drawn span of the path parameter alpha (rho-scaled units).
     axis_length_m: length of the screw-axis arrow [m].
+    constraint_period_s: the constraint in force (axis and path) is drawn again with a
+        logged TCP sample at least this often [s of sim_time]: the 3-D view shows what was
+        logged in its last `trail_s`, so a constraint drawn once would leave the scene
+        `trail_s` after its estimate while still in force. Must be below `trail_s`.
     deviation_half_width: bracket of the closest-point search around the last alpha
         (services.metrics.track_closest_alphas re-centres it when the minimum hits an edge).
     answer_window: how many recent seq -> receive time entries are kept for latencies.
-    flush_tick_s: Rerun batches rows into one chunk per entity for this long [s] before
-        writing; each chunk costs ~0.7 kB of framing, so 1 s instead of Rerun's 0.2 s keeps
-        real-time files several MB/min smaller (live viewers lag by up to this much).
+    flush_tick_s: Rerun batches rows into one chunk per entity for at most this long [s]
+        of wall time before writing (live viewers lag by up to this much).
+    flush_rows: ... or until an entity has this many rows pending: 100 is 1 s of a logged
+        100 Hz stream at full rate. Each chunk costs ~0.7 kB of framing in a file and, in a
+        viewer, work of its own: the web viewer under software rendering ingests a few
+        chunks per frame, so a lock-step stack at 0.1x real time, flushed every 1 s of wall
+        time (8-25 rows per chunk), kept it minutes behind. Flushing by rows makes chunks
+        of ~1 s of simulated time at any pace (at full rate: the same 1 s as a 1 s tick).
     counter_batch_s: NodeStats and telemetry's own counters are buffered and written as one
         chunk per counter every this many seconds of receive time [s] (and at close).
     event_dedupe: how many recent safety-event keys (key, source, seq, stamp) are kept to
@@ -47,9 +56,11 @@ class TelemetryConfig:
     path_margin: float = 0.25
     min_path_span: float = 1.0
     axis_length_m: float = 0.2
+    constraint_period_s: float = 1.0
     deviation_half_width: float = 1.0
     answer_window: int = 4096
-    flush_tick_s: float = 1.0
+    flush_tick_s: float = 5.0
+    flush_rows: int = 100
     counter_batch_s: float = 10.0
     event_dedupe: int = 1024
     haptic_force_N: float = HAPTIC_FORCE_N
@@ -67,11 +78,16 @@ class TelemetryConfig:
             raise ValueError(f"answer_window must be >= 1, got {self.answer_window}")
         if self.event_dedupe < 1:
             raise ValueError(f"event_dedupe must be >= 1, got {self.event_dedupe}")
+        if self.flush_rows < 1:
+            raise ValueError(f"flush_rows must be >= 1, got {self.flush_rows}")
         for name in ("trail_s", "min_path_span", "axis_length_m", "deviation_half_width",
                      "flush_tick_s", "counter_batch_s", "haptic_force_N", "haptic_moment_Nm",
                      "stop_force_N", "stop_moment_Nm", "threshold_period_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0 < self.constraint_period_s < self.trail_s:
+            raise ValueError(f"constraint_period_s must be in (0, trail_s = {self.trail_s}), "
+                             f"got {self.constraint_period_s}")
         if self.path_margin < 0:
             raise ValueError(f"path_margin must be >= 0, got {self.path_margin}")
 

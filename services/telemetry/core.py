@@ -235,6 +235,8 @@ class Telemetry:
         self._peaks: dict[str, _Peak] = {}
         self._thresholds_at: float | None = None  # sim_time of the last threshold row
         self._deviation: _Deviation | None = None
+        self._drawing: tuple[rr.Arrows3D, rr.LineStrips3D] | None = None  # in force
+        self._drawn_at = 0.0  # sim_time of its last drawing
         self._counter_rows = _CounterRows()
         self._reference = (
             _Deviation(reference, config.deviation_half_width) if reference else None
@@ -419,7 +421,8 @@ class Telemetry:
             self.stream.log(path, rr.Scalars(value))
 
     def log_tcp_state(self, msg: TcpState, receive_time: float, key: str = "") -> None:
-        """TCP trail point, frame and speed (decimated); deviation from the constraint path."""
+        """TCP trail point, frame and speed (decimated); deviation from the constraint path;
+        the constraint in force drawn again every `TelemetryConfig.constraint_period_s`."""
         self._answer(self._state_rx, msg.answers_state_seq, receive_time, paths.LATENCY_TCP_MS)
         if not self._keep(key or msg.type):
             return
@@ -429,6 +432,9 @@ class Telemetry:
                                                         quaternion=rr.Quaternion(xyzw=msg.pose.quaternion_xyzw)))
         self.stream.log(paths.TCP_SPEED, rr.Scalars(float(np.linalg.norm(msg.twist[:3]))))
         self._log_peak(paths.LATENCY_TCP_MS)
+        if self._drawing is not None and not (
+                0 <= msg.stamp - self._drawn_at < self.config.constraint_period_s):
+            self._draw_constraint(msg.stamp)
         if self._deviation is not None:
             self.stream.log(paths.DEVIATION_MM, rr.Scalars(1e3 * self._deviation(msg.pose)))
         if self._reference is not None:
@@ -504,10 +510,11 @@ class Telemetry:
         if msg.pitch is not None:
             label += f" h={1000 * msg.pitch:.1f} mm/rad"
         self._at(msg.stamp, receive_time)
-        self.stream.log(paths.CONSTRAINT_AXIS, rr.Arrows3D(
-            origins=[origin], vectors=[self.config.axis_length_m * np.array(msg.axis)],
-            labels=[label]))
-        self.stream.log(paths.CONSTRAINT_PATH, rr.LineStrips3D([positions]))
+        self._drawing = (
+            rr.Arrows3D(origins=[origin], vectors=[self.config.axis_length_m * np.array(msg.axis)],
+                        labels=[label]),
+            rr.LineStrips3D([positions]))
+        self._draw_constraint(msg.stamp)
         self.stream.log(paths.CONSTRAINT_INFO, rr.TextLog(
             f"constraint #{msg.seq}: {label}, MED {msg.med:.4g}, N={msg.samples_used}, "
             f"sigma2/sigma1 {msg.singular_value_ratio:.3g}, axis +/- "
@@ -516,6 +523,14 @@ class Telemetry:
         self.stream.log(paths.IDENT_SV_RATIO, rr.Scalars(msg.singular_value_ratio))
         self._log_estimate(msg)
         self._logged[msg.type] += 1
+
+    def _draw_constraint(self, stamp: float) -> None:
+        """The constraint in force (axis, path) at the current time (`_at` was called)."""
+        assert self._drawing is not None
+        axis, path = self._drawing
+        self.stream.log(paths.CONSTRAINT_AXIS, axis)
+        self.stream.log(paths.CONSTRAINT_PATH, path)
+        self._drawn_at = stamp
 
     def _log_estimate(self, msg: ConstraintEstimate) -> None:
         """The estimate and its 95 % intervals as points over time (one per estimate)."""

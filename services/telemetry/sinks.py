@@ -36,7 +36,8 @@ def open_recording(
     """
     if record is None and not spawn and connect is None:
         raise ValueError("open_recording needs an output: record=FILE.rrd, spawn or connect")
-    batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=config.flush_tick_s))
+    batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=config.flush_tick_s),
+                                    flush_num_rows=config.flush_rows)
     stream = rr.RecordingStream(application_id, recording_id=recording_id or str(uuid.uuid4()),
                                 batcher_config=batcher)
     blueprint = default_blueprint(config)

@@ -205,6 +205,25 @@ def test_constraint_axis_and_predicted_path(recording: tuple[Path, Telemetry, li
     assert np.allclose(arrow.values[0], [[0, 0, config.axis_length_m]])
 
 
+def test_the_constraint_in_force_stays_in_the_scenes_trailing_window(tmp_path: Path) -> None:
+    """Drawn again every `constraint_period_s` of sim_time (with a logged TCP sample): the 3-D
+    view shows the last `trail_s`, so one drawing would leave it while still in force."""
+    session = replace(SESSION, duration_s=3.2)
+    path = tmp_path / "again.rrd"
+    config = TelemetryConfig(constraint_period_s=1.0)
+    with Telemetry(open_recording(record=path, config=config), config) as telemetry:
+        for key, msg, receive_time in door_messages(session):
+            telemetry.handle(key, msg, receive_time)
+    _, chunks = read(path)
+    strips = column(chunks, paths.CONSTRAINT_PATH, "LineStrips3D:strips")
+    assert strips.times.tolist() == pytest.approx([0.5, 1.5, 2.5], abs=0.011)
+    assert all(np.array_equal(v, strips.values[0]) for v in strips.values)
+    arrows = column(chunks, paths.CONSTRAINT_AXIS, "Arrows3D:vectors")
+    assert arrows.times.tolist() == strips.times.tolist()
+    with pytest.raises(ValueError, match="constraint_period_s"):
+        TelemetryConfig(constraint_period_s=TelemetryConfig().trail_s)
+
+
 def test_latencies_events_and_mode(recording: tuple[Path, Telemetry, list[
         tuple[str, Message, float]]]) -> None:
     path, telemetry, _ = recording
@@ -600,3 +619,22 @@ def test_a_prismatic_estimate_has_no_radius_or_pitch_points(tmp_path: Path) -> N
     for entity in (paths.IDENT_RADIUS_CM, paths.IDENT_RADIUS_95_CM, paths.IDENT_PITCH,
                    paths.IDENT_PITCH_95):
         assert scalars(chunks, entity).values == [], entity
+
+
+def test_a_stream_is_flushed_in_chunks_of_flush_rows(tmp_path: Path) -> None:
+    """Chunks of `flush_rows` rows whatever the pace (here much faster than real time, well
+    within one tick): the viewer's work per chunk is spread over as much simulated time at
+    0.1x as at full rate."""
+    path = tmp_path / "rows.rrd"
+    config = TelemetryConfig(flush_rows=25, flush_tick_s=600.0)
+    session = replace(SESSION, duration_s=1.0)
+    with Telemetry(open_recording(record=path, config=config), config) as telemetry:
+        for key, msg, receive_time in door_messages(session):
+            telemetry.handle(key, msg, receive_time)
+    _, chunks = read(path)
+    q = [c.num_rows for c in chunks if c.entity_path == f"/{paths.JOINT_Q}"]
+    # 1 s at 1 kHz, decimation 10: 101 rows (both ends); without the row threshold one
+    # chunk (no tick passed); Rerun may flush an entity a row early now and then
+    assert sum(q) == 101 and max(q) == 25 and len(q) <= 101 // 25 + 2, q
+    with pytest.raises(ValueError, match="flush_rows"):
+        TelemetryConfig(flush_rows=0)
