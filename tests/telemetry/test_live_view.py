@@ -1,11 +1,15 @@
 """The live view in a real browser: `screwrail up --viewer web` prints a URL; Chromium opens
-it and the 3-D scene draws the stack while the arm moves.
+it, and within 10 s of the viewer's first frame the arm moves; the identified constraint is
+drawn in the 3-D scene as soon as the viewer has reached the identifier's estimate.
 
 Debian's Chromium, driven by Playwright with the system browser (Playwright cannot fetch its
 own here), headless, software WebGL (SwiftShader). The web viewer needs 30-40 s under
 software rendering before its first frame, so the page is opened first and every wait is on
-a condition with a bound. Outside CI a missing browser skips with how to install it; under
-CI=true it fails.
+a condition with a bound. What the page shows is observed, not assumed: screenshots (the 3-D
+scene's pixels, the constraint's colour in it) and the page's UI tree (the viewer's time
+cursor, its latency, the events view's rows). Every bound is scaled by the machine's load
+(`_scale`); the load is printed with the measurements. Outside CI a missing browser
+skips with how to install it; under CI=true it fails.
 """
 
 from __future__ import annotations
@@ -27,8 +31,22 @@ from typing import Any
 import numpy as np
 import pytest
 
-# the bounds below add up to ~600 s (URL, first frame, watching, reading the UI tree)
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(660)]
+CORES = os.cpu_count() or 1
+MAX_SCALE = 8.0
+
+
+def _scale() -> float:
+    """Factor on every bound below: the load per core now (the larger of the 1- and 5-minute
+    load averages; 1 on an idle machine, at most `MAX_SCALE`). The software-rendered viewer
+    gets about 1/scale of a core, and its frames and its replay of the stream slow down in
+    proportion (measured: 5-15 s per frame at 6-7 per core), so fixed bounds either fail
+    under load or wait far too long on an idle machine."""
+    return min(MAX_SCALE, max(1.0, max(os.getloadavg()[:2]) / CORES))
+
+
+# the bounds below add up to ~720 s at scale 1 (URL, first frame, watching, the UI tree);
+# each ends as soon as its condition holds, and each is scaled when it starts
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(180 + 600 * MAX_SCALE))]
 
 CHROMIUM = os.environ.get("SCREWRAIL_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -39,9 +57,23 @@ CHROMIUM_ARGS = [
 URL_TIMEOUT_S = 180.0
 """[s] `screwrail up` prints the URL once the viewer's ports accept connections."""
 FIRST_FRAME_TIMEOUT_S = 240.0
-"""[s] The viewer's first frame with data: 30-40 s idle under software GL, more under load."""
+"""[s] The viewer's first frame with data: 30-40 s idle under software GL (x `_scale()`)."""
+LIVE_S = 10.0
+"""[s] After the viewer's first frame, the arm is seen moving within this (x `_scale()`);
+so is the constraint once the viewer shows the estimate's row in the events view."""
 MOVING_FOR_S = 30.0
-"""[s] How long the scene is watched while the arm moves."""
+"""[s] How long the scene is watched at least while the arm moves."""
+ESTIMATE_TIMEOUT_S = 180.0
+"""[s] For the viewer to reach the identifier's estimate after its first frame (x scale):
+the viewer replays the stream from its start, the estimate is at ~5.7 s of simulated time."""
+CONSTRAINT_RGB = (230, 40, 40)
+"""The constraint's colour (axis and path; services/telemetry/core.py)."""
+CONSTRAINT_TOLERANCE = 12
+"""Per channel: the lines are drawn unlit in their colour; the TCP frame's red x axis and
+the arm's colours differ by more (none of the scene's pixels is this close before the
+estimate, measured)."""
+CONSTRAINT_PIXELS = 40
+"""[px] The axis arrow (0.2 m) and the path polyline together cover several hundred."""
 DRAWN_COLOURS = 1500
 """Distinct colours of a page that shows the viewer with a recording: its loading and welcome
 screens have about 300-960 (measured on screenshots of both), the panels with data 3000+."""
@@ -112,6 +144,40 @@ def _shot(page: Any) -> bytes | None:
 
 def _colours(img: np.ndarray) -> int:
     return len(np.unique(img.reshape(-1, 3), axis=0))
+
+
+def _constraint_pixels(img: np.ndarray) -> int:
+    """Pixels of the 3-D scene in the constraint's colour."""
+    d = np.abs(img[SCENE].astype(int) - np.array(CONSTRAINT_RGB))
+    return int(np.sum(np.all(d <= CONSTRAINT_TOLERANCE, axis=2)))
+
+
+def _load() -> str:
+    return "load " + " ".join(f"{v:.1f}" for v in os.getloadavg()) + f" on {CORES} cores"
+
+
+_TIME = re.compile(r"^\+?(-?\d+(?:\.[\d\s]*)?)s$")
+_LATENCY = re.compile(r"^([\d.]+) ?(ms|s) latency$")
+
+
+def _cursor(nodes: list[tuple[str, str, tuple[float, ...]]]) -> float | None:
+    """The viewer's time cursor [s of sim_time]: the time panel's field (e.g. "+0.310 000s"),
+    the lowest time-like text on the page (the events view's time column is above it)."""
+    times = [(b[1], t) for _, t, b in nodes if _TIME.match(t)]
+    if not times:
+        return None
+    m = _TIME.match(max(times)[1])
+    assert m is not None
+    return float(re.sub(r"\s", "", m.group(1)))
+
+
+def _latency(texts: list[str]) -> float | None:
+    """The viewer's own latency display [s] ("157.4 s latency"), when it shows one."""
+    for t in texts:
+        m = _LATENCY.match(t)
+        if m:
+            return float(m.group(1)) * (1e-3 if m.group(2) == "ms" else 1.0)
+    return None
 
 
 def _unpack(data: bytes, i: int = 0) -> tuple[Any, int]:
@@ -267,7 +333,7 @@ def stack(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], str, Path]]:
                 proc.kill()
 
 
-def test_the_live_view_draws_the_moving_arm(
+def test_the_live_view_draws_the_moving_arm_and_the_constraint(
         stack: tuple[subprocess.Popen[str], str, Path]) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -275,13 +341,15 @@ def test_the_live_view_draws_the_moving_arm(
     assert url.startswith("http://127.0.0.1:"), url  # loopback by default
     shots = folder / "shots"
     shots.mkdir()
+    print(f"live view: {_load()} at the start")
     with sync_playwright() as pw:
         # launch() starts the browser on a new, empty profile of its own (--user-data-dir)
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                      args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1600, "height": 1000})
+        opened = time.monotonic()
         page.goto(url, wait_until="commit", timeout=60_000)
-        deadline = time.monotonic() + FIRST_FRAME_TIMEOUT_S
+        deadline = opened + FIRST_FRAME_TIMEOUT_S * _scale()
         first: np.ndarray | None = None
         seen: list[int] = []
         while time.monotonic() < deadline:
@@ -292,30 +360,67 @@ def test_the_live_view_draws_the_moving_arm(
             seen.append(_colours(img))
             if seen[-1] > DRAWN_COLOURS:
                 first = img
+                (shots / "first.png").write_bytes(png)
                 break
             (shots / "waiting.png").write_bytes(png)
             time.sleep(2.0)
         assert first is not None, (f"the viewer drew no recording within the bound (colours "
-                                   f"per screenshot {seen}; last in {shots})")
-        (shots / "first.png").write_bytes(_shot(page) or b"")
-        changed, compared = 0, 0
+                                   f"per screenshot {seen}; last in {shots}; {_load()})")
+        # from the first frame on: screenshots and the UI tree, one pair every ~2 s, until the
+        # arm was seen moving, the constraint drawn, and the scene watched MOVING_FOR_S
+        t_first = time.monotonic()
+        first_frame_s = t_first - opened
+        scale = _scale()
+        live_s = LIVE_S * scale
+        cursor0 = _cursor(_ui(page))
         prev = first[SCENE]
-        end = time.monotonic() + MOVING_FOR_S
-        while time.monotonic() < end and proc.poll() is None:
-            time.sleep(2.0)
+        changed = compared = 0
+        moving_at = estimate_at = drawn_at = None
+        samples: list[tuple[float, float | None, float | None, int]] = []
+        end = t_first + max(ESTIMATE_TIMEOUT_S * scale + live_s, MOVING_FOR_S)
+        while time.monotonic() < end:
             png = _shot(page)
             if png is None:
                 continue
-            cur = _image(png)[SCENE]
+            img = _image(png)
+            nodes = _ui(page)
+            now = time.monotonic() - t_first
+            texts = [t for _, t, _ in nodes]
+            cursor = _cursor(nodes)
+            cursor0 = cursor if cursor0 is None else cursor0
             compared += 1
-            changed += int(np.mean(np.any(cur != prev, axis=2)) > 1e-3)
-            prev = cur
-        (shots / "moving.png").write_bytes(_shot(page) or b"")
+            moved = bool(np.mean(np.any(img[SCENE] != prev, axis=2)) > 1e-3)
+            changed += moved
+            prev = img[SCENE]
+            pixels = _constraint_pixels(img)
+            samples.append((round(now, 1), cursor, _latency(texts), pixels))
+            if moving_at is None and moved and None not in (cursor, cursor0) and (
+                    cursor > cursor0):  # type: ignore[operator]
+                moving_at = now
+                (shots / "moving.png").write_bytes(png)
+            if estimate_at is None and any(t.startswith("constraint #") for t in texts):
+                estimate_at = now  # the estimate's row: the viewer's cursor has reached it
+            if drawn_at is None and estimate_at is not None and pixels >= CONSTRAINT_PIXELS:
+                drawn_at = now
+                (shots / "constraint.png").write_bytes(png)
+            if moving_at is None and now > live_s:
+                break  # the arm did not move in time: no use waiting for the estimate
+            if estimate_at is not None and drawn_at is None and now > estimate_at + live_s:
+                break
+            if None not in (moving_at, drawn_at) and now >= MOVING_FOR_S:
+                break
+            time.sleep(2.0)
+        print(f"live view: first frame {first_frame_s:.1f} s after the page opened; after "
+              f"it, the arm moving at {moving_at} s, the estimate's row at {estimate_at} s, "
+              f"the constraint drawn at {drawn_at} s; {changed} of {compared} screenshots "
+              f"changed; bounds x {scale:.2f}; {_load()} at the end")
+        print("live view: (s after the first frame, viewer time [s], viewer latency [s], "
+              f"constraint pixels): {samples}")
         # the blueprint's text, read from the page's UI tree: every view's name; the text
         # log's entity path column; the entity names in the blueprint panel's view trees
         views = _blueprint_views()
-        deadline = time.monotonic() + TEXT_TIMEOUT_S
-        texts: list[str] = []
+        deadline = time.monotonic() + TEXT_TIMEOUT_S * _scale()
+        texts = []
         while time.monotonic() < deadline:
             texts = [t for _, t, _ in _ui(page)]
             if set(views) <= set(texts) and "/robot/status" in texts:
@@ -328,8 +433,15 @@ def test_the_live_view_draws_the_moving_arm(
     if keep:
         for shot in shots.iterdir():
             shutil.copy(shot, Path(keep) / f"live_view_{shot.name}")
-    assert compared >= 3, f"the stack ended before the scene could be watched ({compared})"
-    assert changed >= 1, f"the 3-D scene never changed in {compared} screenshots 2 s apart"
+    assert moving_at is not None and moving_at <= live_s, (
+        f"the arm was not seen moving within {live_s:.0f} s of the first frame (the viewer's "
+        f"time and the 3-D scene both changing): {samples}")
+    assert estimate_at is not None, (
+        f"the viewer did not reach the identifier's estimate within "
+        f"{ESTIMATE_TIMEOUT_S * scale:.0f} s of its first frame: {samples}")
+    assert drawn_at is not None and drawn_at - estimate_at <= live_s, (
+        f"the constraint was not drawn in the 3-D scene within {live_s:.0f} s of the "
+        f"estimate's row: {samples}")
     missing = sorted(set(views) - set(texts))
     assert not missing, f"views of the blueprint not in the page: {missing}; page: {texts}"
     events = next(paths for name, paths in views.items() if name == "events")
@@ -339,4 +451,3 @@ def test_the_live_view_draws_the_moving_arm(
         want = {p.rsplit("/", 1)[1] for p in views[name]}
         assert names == want, (f"view {name!r} shows {sorted(names)} of {sorted(want)} in "
                                f"the blueprint panel; page: {tree_texts}")
-
