@@ -33,11 +33,11 @@ class TelemetryConfig:
     flush_tick_s: Rerun batches rows into one chunk per entity for at most this long [s]
         of wall time before writing (live viewers lag by up to this much).
     flush_rows: ... or until an entity has this many rows pending: 100 is 1 s of a logged
-        100 Hz stream at full rate. Each chunk costs ~0.7 kB of framing in a file and, in a
-        viewer, work of its own: the web viewer under software rendering ingests a few
-        chunks per frame, so a lock-step stack at 0.1x real time, flushed every 1 s of wall
-        time (8-25 rows per chunk), kept it minutes behind. Flushing by rows makes chunks
-        of ~1 s of simulated time at any pace (at full rate: the same 1 s as a 1 s tick).
+        100 Hz stream at full rate. Each chunk costs ~0.7 kB of framing in a file and work
+        of its own in a viewer. Flushed by a 1 s tick only, a lock-step stack at 0.08x real
+        time wrote chunks of 7 rows, and the web viewer under software rendering replayed
+        its stream 3-4 times slower than with chunks by rows (docs/telemetry.md). By rows,
+        a chunk holds ~1 s of simulated time at any pace (at full rate, as a 1 s tick).
     counter_batch_s: NodeStats and telemetry's own counters are buffered and written as one
         chunk per counter every this many seconds of receive time [s] (and at close).
     event_dedupe: how many recent safety-event keys (key, source, seq, stamp) are kept to
