@@ -1,6 +1,8 @@
 """The live view in a real browser: `screwrail up --viewer web` prints a URL; Chromium opens
-it, and within 10 s of the viewer's first frame the arm moves; the identified constraint is
-drawn in the 3-D scene as soon as the viewer has reached the identifier's estimate.
+it; within 10 s of the viewer's first frame its time advances, and the arm in the 3-D scene
+moves whenever telemetry's recording of the same run says the stack's arm moved; the
+identified constraint is drawn in the scene as soon as the viewer has reached the
+identifier's estimate.
 
 Debian's Chromium, driven by Playwright with the system browser (Playwright cannot fetch its
 own here), headless, software WebGL (SwiftShader). The web viewer needs 30-40 s under
@@ -62,7 +64,10 @@ LIVE_S = 10.0
 """[s] After the viewer's first frame, the arm is seen moving within this (x `_scale()`);
 so is the constraint once the viewer shows the estimate's row in the events view."""
 MOVING_FOR_S = 30.0
-"""[s] How long the scene is watched at least while the arm moves."""
+"""[s] How long the scene is watched at least."""
+VISIBLE_RAD = 0.02
+"""[rad] A joint motion the 3-D scene shows: at ~1 m of reach, 2 cm or a few pixels of the
+arm's outline (the scene counts as changed from 1e-3 of its region, ~440 px)."""
 ESTIMATE_TIMEOUT_S = 180.0
 """[s] For the viewer to reach the identifier's estimate after its first frame (x scale):
 the viewer replays the stream from its start, the estimate is at ~5.7 s of simulated time."""
@@ -150,6 +155,32 @@ def _constraint_pixels(img: np.ndarray) -> int:
     """Pixels of the 3-D scene in the constraint's colour."""
     d = np.abs(img[SCENE].astype(int) - np.array(CONSTRAINT_RGB))
     return int(np.sum(np.all(d <= CONSTRAINT_TOLERANCE, axis=2)))
+
+
+def _joint_track(rrd: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The arm's joint positions the stack recorded (sim_time [s], q [rad] per row), read from
+    telemetry's own file of the same run."""
+    import rerun.chunk as rrc
+
+    from services.telemetry import paths
+
+    rows: list[tuple[float, list[float]]] = []
+    for chunk in rrc.RrdReader(rrd).stream().to_chunks():
+        if chunk.entity_path != f"/{paths.JOINT_Q}" or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        times = batch.column(paths.SIM_TIME).cast("int64").to_pylist()
+        rows += [(t * 1e-9, q) for t, q in zip(times, batch.column("Scalars:scalars")
+                                                .to_pylist(), strict=True) if q is not None]
+    rows.sort(key=lambda r: r[0])
+    return np.array([t for t, _ in rows]), np.array([q for _, q in rows])
+
+
+def _arm_moved(track: tuple[np.ndarray, np.ndarray], t0: float, t1: float) -> bool:
+    """Whether the recorded arm moved visibly (`VISIBLE_RAD`) between sim times t0 and t1."""
+    times, q = track
+    span = q[(times >= t0) & (times <= t1)]
+    return len(span) > 1 and float(np.max(np.abs(span - span[0]))) > VISIBLE_RAD
 
 
 def _load() -> str:
@@ -377,8 +408,12 @@ def test_the_live_view_draws_the_moving_arm_and_the_constraint(
         changed = compared = 0
         moving_at = estimate_at = drawn_at = None
         samples: list[tuple[float, float | None, float | None, int]] = []
+        steps: list[tuple[float | None, float | None, bool]] = []  # (from, to, scene changed)
+        advanced_at = None
         end = t_first + max(ESTIMATE_TIMEOUT_S * scale + live_s, MOVING_FOR_S)
+        after = cursor0  # the viewer's time read just after the last screenshot
         while time.monotonic() < end:
+            before = _cursor(_ui(page))  # the screenshot shows this time or a later one
             png = _shot(page)
             if png is None:
                 continue
@@ -394,6 +429,13 @@ def test_the_live_view_draws_the_moving_arm_and_the_constraint(
             prev = img[SCENE]
             pixels = _constraint_pixels(img)
             samples.append((round(now, 1), cursor, _latency(texts), pixels))
+            # between the last screenshot and this one, the viewer showed at least the span
+            # (time just after the last, time just before this one)
+            steps.append((after, before, moved))
+            after = cursor
+            if advanced_at is None and None not in (cursor, cursor0) and (
+                    cursor > cursor0):  # type: ignore[operator]
+                advanced_at = now
             if moving_at is None and moved and None not in (cursor, cursor0) and (
                     cursor > cursor0):  # type: ignore[operator]
                 moving_at = now
@@ -403,15 +445,17 @@ def test_the_live_view_draws_the_moving_arm_and_the_constraint(
             if drawn_at is None and estimate_at is not None and pixels >= CONSTRAINT_PIXELS:
                 drawn_at = now
                 (shots / "constraint.png").write_bytes(png)
-            if moving_at is None and now > live_s:
-                break  # the arm did not move in time: no use waiting for the estimate
+            if advanced_at is None and now > live_s:
+                break  # the viewer's time stands still: no use waiting for the estimate
             if estimate_at is not None and drawn_at is None and now > estimate_at + live_s:
                 break
-            if None not in (moving_at, drawn_at) and now >= MOVING_FOR_S:
+            if drawn_at is not None and now >= MOVING_FOR_S and (
+                    moving_at is not None or now >= drawn_at + live_s):
                 break
             time.sleep(2.0)
         print(f"live view: first frame {first_frame_s:.1f} s after the page opened; after "
-              f"it, the arm moving at {moving_at} s, the estimate's row at {estimate_at} s, "
+              f"it, the viewer's time advancing at {advanced_at} s, the arm moving at "
+              f"{moving_at} s, the estimate's row at {estimate_at} s, "
               f"the constraint drawn at {drawn_at} s; {changed} of {compared} screenshots "
               f"changed; bounds x {scale:.2f}; {_load()} at the end")
         print("live view: (s after the first frame, viewer time [s], viewer latency [s], "
@@ -433,9 +477,21 @@ def test_the_live_view_draws_the_moving_arm_and_the_constraint(
     if keep:
         for shot in shots.iterdir():
             shutil.copy(shot, Path(keep) / f"live_view_{shot.name}")
-    assert moving_at is not None and moving_at <= live_s, (
-        f"the arm was not seen moving within {live_s:.0f} s of the first frame (the viewer's "
-        f"time and the 3-D scene both changing): {samples}")
+    assert advanced_at is not None and advanced_at <= live_s, (
+        f"the viewer's time did not advance within {live_s:.0f} s of its first frame: "
+        f"{samples}")
+    # the arm in the page moves when the stack's arm moved: between two screenshots whose
+    # viewer times span a visible motion in telemetry's recording of the same run, the scene
+    # changed (the default task's arm is still before ~2 s of simulated time: a first frame
+    # there shows no motion until the viewer's replay gets past it)
+    proc.wait(URL_TIMEOUT_S * _scale())  # its recording is complete once it ended
+    track = _joint_track(folder / "out" / "stack.rrd")
+    spans = [(a, b, moved) for a, b, moved in steps
+             if None not in (a, b) and b > a and _arm_moved(track, a, b)]  # type: ignore
+    assert spans, f"the viewer's times never spanned a motion of the arm: {samples}"
+    unseen = [(a, b) for a, b, moved in spans if not moved]
+    assert not unseen, (f"the arm moved between these viewer times [s] but the 3-D scene did "
+                        f"not change: {unseen}; {samples}")
     assert estimate_at is not None, (
         f"the viewer did not reach the identifier's estimate within "
         f"{ESTIMATE_TIMEOUT_S * scale:.0f} s of its first frame: {samples}")
