@@ -2,13 +2,14 @@
 IV, simulated.
 
 table1 identifies the eight constraints of Table I; free-motion runs N1-N4 on the detached
-door (Figs. 8, 9); interaction runs C1-C4 attached to a drawer, a door and a valve (Fig. 10);
-all runs the three. Every run is one process per worker on simulated time, deterministic
-from --seed; --out gets report.md, JSON metrics, the figures, and per run a Rerun recording,
-a CSV and the command stream (docs/experiments.md). `python -m experiments.cli ...` takes
-the same arguments. sensitivity runs the interaction and free-motion runs over the declared
-grid of plant regimes (docs/experiments.md; --full: the product of its axes) and writes
-sensitivity.md, sensitivity.json and a heat map per metric; it is not part of all.
+door (Figs. 8, 9); interaction runs C1-C4 and N3 attached to a drawer, a door and a valve
+(Fig. 10); all runs the three. Every run is one process per worker on simulated time,
+deterministic from --seed; --out gets report.md, JSON metrics, the figures, and per run a
+Rerun recording, a CSV and the command stream (docs/experiments.md). `python -m
+experiments.cli ...` takes the same arguments. sensitivity runs the interaction and
+free-motion runs over the declared grid of plant regimes (docs/experiments.md; --full: the
+product of its axes) and writes sensitivity.md, sensitivity.json and a heat map per metric;
+it is not part of all.
 """
 
 from __future__ import annotations

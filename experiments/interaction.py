@@ -1,13 +1,15 @@
 """Interaction (paper IV-C, Fig. 10): drawer, door, valve, robot attached; C4 recorded,
-C1-C3 replayed.
+C1-C3 and N3 replayed.
 
 C4 (proposed: projection + Lie control on the modified admittance structure) runs with the
 careless operator and the constraint identified in the matching Table I run (or the
 fixture's ground truth if unavailable, stated in the report); its operator command stream
 is replayed into C1 (conventional admittance), C2 (C1 + virtual fixture toward the same
-constraint) and C3 (modified admittance). Metrics: peak / RMS contact force and moment
+constraint), C3 (modified admittance) and N3 attached (C4 without the bound: the paper
+says it cannot be used for interaction). Metrics: peak / RMS contact force and moment
 (the F/T wrench, sensor frame, tool weight compensated), protective stops (every trip
-counted; the operator re-enables after `Settings.re_enable_after`), haptic warnings.
+counted; the operator re-enables after `Settings.re_enable_after`), haptic warnings, and
+the declared per-run metrics of experiments.run_metrics.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def _spec(scene: str, controller: str, source: EmulatedSource | ReplaySource,
 def record_job(
     scene: str, index: int, settings: Settings, line: se3.ConstraintLine, out_dir: Path | None
 ) -> Job:
-    """C4 with the careless operator on `scene` (its commands are replayed into C1-C3)."""
+    """C4 with the careless operator on `scene` (its commands are replayed into C1-C3, N3)."""
     sc = as_scene(scene)
     lo, hi = sc.demo_range
     task = task_for_scene(sc, duration=TASK_DURATION[sc.fixture.kind] * settings.scale,
@@ -107,12 +109,15 @@ def analyse(runs: list[Trajectory]) -> list[ContactRow]:
 
 
 def markdown(rows: list[ContactRow]) -> str:
-    head = ("| scene | controller | peak |f| [N] | RMS |f| [N] | peak |n| [Nm] | RMS |n| [Nm] "
-            "| protective stops | haptic warnings | bound active [steps] | travel reached |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n")
+    head = ("| scene | controller | peak \\|f\\| [N] | RMS \\|f\\| [N] | peak \\|n\\| [Nm] "
+            "| RMS \\|n\\| [Nm] | protective stops | haptic warnings | bound active [steps] "
+            "| max \\|τa\\|/c "
+            "| oscillation [N] | Lie error clipped [steps] | travel reached |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "\n".join(
         f"| {r.scene} | {r.controller} | {r.force_peak_N:.1f} | {r.force_rms_N:.1f} "
         f"| {r.moment_peak_Nm:.2f} | {r.moment_rms_Nm:.2f} | {r.protective_stops} "
-        f"| {r.haptic_warnings} | {r.energy_flow_clipped_steps} | {r.travel_reached:+.3f} |"
+        f"| {r.haptic_warnings} | {r.bound_active_steps} | {r.max_tau_a_over_c:.2f} "
+        f"| {r.oscillation:.2f} | {r.lie_error_clipped_steps} | {r.travel_reached:+.3f} |"
         for r in rows
     ) + "\n"

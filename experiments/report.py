@@ -12,10 +12,14 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from experiments import free_motion, interaction, table1
+from experiments import free_motion, interaction, sensitivity, table1
 from experiments.jsonio import write_json
 from experiments.plots import fig8_paths, fig9_deviation, fig10_contact
-from experiments.settings import DOOR_IDENTIFICATION_SCENE, Settings
+from experiments.settings import (
+    DOOR_IDENTIFICATION_SCENE,
+    INTERACTION_REPORTED,
+    Settings,
+)
 from services.operator_bridge.emulated_operator import OperatorProfile
 
 if TYPE_CHECKING:
@@ -171,6 +175,60 @@ def interaction_findings(rows: list[interaction.ContactRow]) -> str:
     return "\n".join(out) + "\n"
 
 
+QUESTIONS: tuple[tuple[str, str, str, bool], ...] = (
+    # (question of experiments.sensitivity, as asked, the paper's finding, reproduced when
+    #  every answer is yes (True) / when some answer is yes (False))
+    (sensitivity.Q_C1, "Does C1 oscillate and stop on each fixture?",
+     "C1 oscillates severely and hits protective stops on all three constraints", True),
+    (sensitivity.Q_C3, "Does C3 differ from C1?",
+     "C2 and C3 oscillate less than C1 but still reach large contact forces", True),
+    (sensitivity.Q_C4, "Is C4's peak force at most 1/3 of C3's, with 0 protective stops?",
+     "C4 keeps the contact force low, with no stop (the 1/3 is our aim, not the paper's "
+     "figure)", True),
+    (sensitivity.Q_N3_ATTACHED, "Can N3 (C4 without the bound) be used for interaction?",
+     "N3 cannot be used for interaction", False),
+    (sensitivity.Q_N4, "Does N4 deviate more than N3 in free motion (a mean difference "
+     "larger than the spread over the three seeds)?",
+     "in free motion N4 deviates slightly more than N3", True),
+)
+
+
+def _scene_name(scene: str) -> str:
+    return sensitivity.SHORT_SCENES.get(scene, scene)
+
+
+def questions_markdown(answers: list[sensitivity.Answer],
+                       only: tuple[str, ...] | None = None) -> list[str]:
+    """Each declared question: a plain overall answer, the paper's finding, whether it
+    reproduces, and the per-fixture answers with their numbers."""
+    lines: list[str] = []
+    for q, ask, paper, every in QUESTIONS:
+        if only is not None and q not in only:
+            continue
+        got = [a for a in answers if a.question == q]
+        if not got:
+            continue
+        yes = [_scene_name(a.scene) for a in got if a.yes]
+        unresolved = [a for a in got if a.yes is None]
+        if q == sensitivity.Q_N3_ATTACHED:
+            overall = (f"**no**: N3 attached stops or oscillates on {', '.join(yes)}"
+                       if yes else "**yes** here: N3 attached neither stops nor oscillates "
+                       "on any fixture")
+            holds = bool(yes)
+        elif unresolved:
+            overall = "**not resolved**"
+            holds = False
+        else:
+            n = len(got)
+            overall = ("**yes**" if len(yes) == n else "**no**" if not yes
+                       else f"**on {len(yes)} of {n}** ({', '.join(yes)})")
+            holds = len(yes) == n if every else bool(yes)
+        lines.append(f"- {ask} {overall}. Paper: {paper}: "
+                     + ("**reproduces**." if holds else "**does not reproduce**."))
+        lines += [f"  - {_scene_name(a.scene)}: {a.text}" for a in got]
+    return lines
+
+
 def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
     """JSON per experiment, PNG figures and report.md in res.out_dir."""
     out = res.out_dir
@@ -235,13 +293,16 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
             "rows": res.interaction_rows,
             "runs": {lab: _run_json(res, lab) for lab in
                      (interaction.label(sc, c) for sc in by_scene
-                      for c in ("C1", "C2", "C3", "C4"))},
+                      for c in INTERACTION_REPORTED)},
         }, out / "interaction.json"))
+        attached = {f"{r.scene}/{r.controller}": asdict(r) for r in res.interaction_rows}
         md += ["## Interaction: attached (paper IV-C, Fig. 10)", "",
                "Constraints used by C4 (projection) and C2 (virtual fixture): "
                + "; ".join(f"{k}: {v.source}" for k, v in res.interaction_constraints.items())
                + ".", "", interaction.markdown(res.interaction_rows), "",
                f"Paper: {PAPER_INTERACTION}", "", interaction_findings(res.interaction_rows),
+               *questions_markdown(sensitivity.answers(attached, tuple(by_scene), {}),
+                                   only=(sensitivity.Q_N3_ATTACHED,)),
                "", f"![Fig. 10]({f10.name})", ""]
     md += ["## Runs", "", "Each run: `runs/<label>.csv` (t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,"
            "mz: TCP pose from the nominal model on the real joint state, measured wrench) and"

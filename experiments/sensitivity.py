@@ -34,6 +34,7 @@ from experiments.run_metrics import OSCILLATION_THRESHOLD_N, RunMetrics, run_met
 from experiments.settings import (
     FREE_MOTION_SCENE,
     HEADLINE_NRIC_BANDWIDTH,
+    INTERACTION_CONTROLLERS,
     INTERACTION_SCENES,
     Settings,
 )
@@ -56,7 +57,7 @@ SENSORS: dict[str, FTSensorConfig] = {"mild": MILD_FT, "rft80": RFT80_FT}
 FRICTIONS = (1.0, 3.0)
 ELASTICITY = (False, True)
 SEEDS_FOR_N3_N4 = (0, 1, 2)
-INTERACTION = ("C4", "C1", "C2", "C3", "N3")  # N3 attached: the Lie law without the bound
+INTERACTION = INTERACTION_CONTROLLERS  # the suite's: C4 recorded, C1-C3 and N3 attached
 FREE = ("N1", "N3", "N4")
 C3_DIFFERS_REL = 0.05  # C3 differs from C1: peak force differs by more than 5 % ...
 C4_AIM = 1.0 / 3.0  # C4's peak <= 1/3 of C3's, with 0 stops
@@ -189,13 +190,15 @@ class CellResult:
     mismatch: str
     runs: dict[str, dict[str, float | int]] = field(default_factory=dict)  # run -> metric
     verdicts: dict[str, str] = field(default_factory=dict)
+    answers: list[Answer] = field(default_factory=list)  # the verdicts, as data
 
 
 def _metrics_dict(rm: RunMetrics) -> dict[str, float | int]:
     return {"force_peak_N": rm.force_peak_N, "force_rms_N": rm.force_rms_N,
             "protective_stops": rm.protective_stops,
             "bound_active_steps": rm.bound_active_steps,
-            "max_tau_a_over_c": rm.max_tau_a_over_c, "oscillation": rm.oscillation}
+            "max_tau_a_over_c": rm.max_tau_a_over_c, "oscillation": rm.oscillation,
+            "lie_error_clipped_steps": rm.lie_error_clipped_steps}
 
 
 def _deviation_mm(tr: Trajectory, n1: Trajectory, st: Settings) -> float:
@@ -226,50 +229,105 @@ def analyse(cells: list[Cell], runs: dict[str, Trajectory],
                 dev[c].append(float(m["rms_deviation_mm"]))
                 key = f"{FREE_MOTION_SCENE}/{c}" + ("" if seed == 0 else f"/seed{seed}")
                 res.runs[key] = m
-        res.verdicts = verdicts(res.runs, scenes, dev)
+        res.answers = answers(res.runs, scenes, dev)
+        res.verdicts = {a.key: a.text for a in res.answers}
         out.append(res)
+    return out
+
+
+@dataclass(frozen=True)
+class Answer:
+    """One declared question answered for one fixture (or the free door) of one cell."""
+
+    scene: str
+    question: str
+    yes: bool | None  # None: not resolved (N4 vs N3 within the seeds' spread, one seed)
+    text: str  # the answer as printed: "yes (...)", "no (...)", ...
+
+    @property
+    def key(self) -> str:
+        return f"{self.scene}: {self.question}"
+
+
+Q_C1 = "C1 oscillates / stops"
+Q_C3 = "C3 differs from C1"
+Q_C4 = "C4 peak <= C3/3 with 0 stops"
+Q_N3_ATTACHED = "N3 attached oscillates / stops"
+Q_N4 = "N4 vs N3 (RMS deviation)"
+
+
+def _yes(b: bool) -> str:
+    return "yes" if b else "no"
+
+
+def answers(runs: dict[str, dict[str, float | int]], scenes: tuple[str, ...],
+            dev: dict[str, list[float]]) -> list[Answer]:
+    """The declared questions of docs/experiments.md, answered for one cell (``dev``: the
+    free door's RMS deviations of N3 and N4 per seed; empty: no free-motion runs)."""
+    out: list[Answer] = []
+    for scene in scenes:
+        c1, c3, c4 = (runs[f"{scene}/{c}"] for c in ("C1", "C3", "C4"))
+        osc = float(c1["oscillation"]) > OSCILLATION_THRESHOLD_N
+        stops = int(c1["protective_stops"]) > 0
+        out.append(Answer(scene, Q_C1, osc and stops,
+                          f"{_yes(osc)} ({c1['oscillation']:.2f} N) / "
+                          f"{_yes(stops)} ({c1['protective_stops']})"))
+        p1, p3 = float(c1["force_peak_N"]), float(c3["force_peak_N"])
+        differs = abs(p3 - p1) > C3_DIFFERS_REL * max(p1, 1e-9) or int(c3["bound_active_steps"]) > 0
+        out.append(Answer(scene, Q_C3, differs,
+                          f"{_yes(differs)} (peak {p3:.1f} vs {p1:.1f} N, bound active "
+                          f"{c3['bound_active_steps']} steps)"))
+        p4 = float(c4["force_peak_N"])
+        aim = p4 <= C4_AIM * p3 and int(c4["protective_stops"]) == 0
+        out.append(Answer(scene, Q_C4, aim,
+                          f"{_yes(aim)} ({p4:.1f} vs {p3:.1f} N, "
+                          f"{c4['protective_stops']} stops)"))
+        att = runs.get(f"{scene}/N3")
+        if att is not None:
+            osc3 = float(att["oscillation"]) > OSCILLATION_THRESHOLD_N
+            stops3 = int(att["protective_stops"]) > 0
+            out.append(Answer(
+                scene, Q_N3_ATTACHED, osc3 or stops3,
+                f"{_yes(osc3)} ({att['oscillation']:.2f} N) / {_yes(stops3)} "
+                f"({att['protective_stops']}); peak {float(att['force_peak_N']):.1f} N vs "
+                f"C4's {p4:.1f} N"))
+    n3, n4 = np.array(dev.get("N3", [])), np.array(dev.get("N4", []))
+    d = n4 - n3
+    if len(d) >= 2:
+        spread = max(float(np.ptp(n3)), float(np.ptp(n4)))
+        mean = float(d.mean())
+        more, less = mean > spread, mean < -spread
+        word = ("N4 deviates more" if more else "N4 deviates less" if less
+                else "no difference resolved")
+        out.append(Answer("door", Q_N4, True if more else False if less else None,
+                          f"{word} (mean N4 - N3 {mean:+.2f} mm over seeds {len(d)}, "
+                          f"spread {spread:.2f} mm)"))
+    elif len(d) == 1:
+        out.append(Answer("door", Q_N4, None, f"N4 - N3 = {float(d[0]):+.2f} mm (one seed: "
+                          "the rule needs seeds 0-2)"))
     return out
 
 
 def verdicts(runs: dict[str, dict[str, float | int]], scenes: tuple[str, ...],
              dev: dict[str, list[float]]) -> dict[str, str]:
-    """The declared questions of docs/experiments.md, answered for one cell."""
-    v: dict[str, str] = {}
-    for scene in scenes:
-        c1, c3, c4 = (runs[f"{scene}/{c}"] for c in ("C1", "C3", "C4"))
-        osc = float(c1["oscillation"]) > OSCILLATION_THRESHOLD_N
-        v[f"{scene}: C1 oscillates / stops"] = (
-            f"{'yes' if osc else 'no'} ({c1['oscillation']:.2f} N) / "
-            f"{'yes' if int(c1['protective_stops']) else 'no'} ({c1['protective_stops']})")
-        p1, p3 = float(c1["force_peak_N"]), float(c3["force_peak_N"])
-        differs = abs(p3 - p1) > C3_DIFFERS_REL * max(p1, 1e-9) or int(c3["bound_active_steps"]) > 0
-        v[f"{scene}: C3 differs from C1"] = (
-            f"{'yes' if differs else 'no'} (peak {p3:.1f} vs {p1:.1f} N, bound active "
-            f"{c3['bound_active_steps']} steps)")
-        p4 = float(c4["force_peak_N"])
-        aim = p4 <= C4_AIM * p3 and int(c4["protective_stops"]) == 0
-        v[f"{scene}: C4 peak <= C3/3 with 0 stops"] = (
-            f"{'yes' if aim else 'no'} ({p4:.1f} vs {p3:.1f} N, {c4['protective_stops']} stops)")
-        att = runs.get(f"{scene}/N3")
-        if att is not None:
-            osc3 = float(att["oscillation"]) > OSCILLATION_THRESHOLD_N
-            v[f"{scene}: N3 attached oscillates / stops"] = (
-                f"{'yes' if osc3 else 'no'} ({att['oscillation']:.2f} N) / "
-                f"{'yes' if int(att['protective_stops']) else 'no'} ({att['protective_stops']}); "
-                f"peak {float(att['force_peak_N']):.1f} N vs C4's {p4:.1f} N")
-    n3, n4 = np.array(dev["N3"]), np.array(dev["N4"])
-    d = n4 - n3
-    if len(d) >= 2:
-        spread = max(float(np.ptp(n3)), float(np.ptp(n4)))
-        mean = float(d.mean())
-        word = ("N4 deviates more" if mean > spread else
-                "N4 deviates less" if mean < -spread else "no difference resolved")
-        v["door: N4 vs N3 (RMS deviation)"] = (
-            f"{word} (mean N4 - N3 {mean:+.2f} mm over seeds {len(d)}, spread {spread:.2f} mm)")
-    else:
-        v["door: N4 vs N3 (RMS deviation)"] = (
-            f"N4 - N3 = {float(d[0]):+.2f} mm (one seed: the rule needs seeds 0-2)")
-    return v
+    """The declared questions of docs/experiments.md, answered for one cell, as text."""
+    return {a.key: a.text for a in answers(runs, scenes, dev)}
+
+
+def cell_table(runs: dict[str, dict[str, float | int]]) -> list[str]:
+    """A cell's runs as markdown table lines, one row per run."""
+    lines = ["| run | peak \\|f\\| [N] | RMS \\|f\\| [N] | stops | bound active [steps] "
+             "| max \\|τa\\|/c | oscillation [N] | Lie error clipped [steps] | RMS dev. [mm] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for lab, m in runs.items():
+        dev = m.get("rms_deviation_mm")
+        lines.append(
+            f"| {lab} | {m['force_peak_N']:.1f} | {m['force_rms_N']:.1f} "
+            f"| {m['protective_stops']} | {m['bound_active_steps']} "
+            f"| {m['max_tau_a_over_c']:.2f} | {m['oscillation']:.2f} "
+            f"| {m.get('lie_error_clipped_steps', '–')} "
+            f"| {'–' if dev is None else f'{dev:.1f}'} |")
+    return lines
 
 
 def markdown(results: list[CellResult], wall_s: float, n_runs: int) -> str:
@@ -284,17 +342,7 @@ def markdown(results: list[CellResult], wall_s: float, n_runs: int) -> str:
                   f"N m/rad, F/T {c.ft}, friction ×{c.friction:g}, joint elasticity "
                   f"{'on' if c.elastic else 'off'}, seeds {list(c.seeds)}"
                   + (" — **the headline regime**" if c == HEADLINE else ""), "",
-                  f"Plant: {r.mismatch}", "",
-                  "| run | peak \\|f\\| [N] | RMS \\|f\\| [N] | stops | bound active [steps] "
-                  "| max \\|τa\\|/c | oscillation [N] | RMS dev. [mm] |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for lab, m in r.runs.items():
-            dev = m.get("rms_deviation_mm")
-            lines.append(
-                f"| {lab} | {m['force_peak_N']:.1f} | {m['force_rms_N']:.1f} "
-                f"| {m['protective_stops']} | {m['bound_active_steps']} "
-                f"| {m['max_tau_a_over_c']:.2f} | {m['oscillation']:.2f} "
-                f"| {'–' if dev is None else f'{dev:.1f}'} |")
+                  f"Plant: {r.mismatch}", "", *cell_table(r.runs)]
         lines += [""] + [f"- {k}: {v}" for k, v in r.verdicts.items()] + [""]
     return "\n".join(lines) + "\n"
 

@@ -27,7 +27,10 @@ FREE_MOTION_SCENE = "door_free"
 DOOR_IDENTIFICATION_SCENE = "revolute_r30"  # Table I row whose door the free-motion test uses
 IDENTIFICATION_CONTROLLER = "IDENT"  # modified admittance, eq. 24 gains
 FREE_MOTION_CONTROLLERS = ("N1", "N2", "N3", "N4")
-INTERACTION_CONTROLLERS = ("C4", "C1", "C2", "C3")  # C4 first: its commands are replayed
+INTERACTION_CONTROLLERS = ("C4", "C1", "C2", "C3", "N3")
+"""C4 first: its commands are replayed into the others; N3 attached is C4 without the bound
+(the paper's claim that N3 cannot be used for interaction is measured, not assumed)."""
+INTERACTION_REPORTED = ("C1", "C2", "C3", "C4", "N3")  # the order of every table
 
 
 HEADLINE_NRIC_BANDWIDTH = 100.0  # [rad/s] the headline regime's (docs/experiments.md)

@@ -2,7 +2,7 @@
 recordings, CSVs) to one directory.
 
 Dependencies: free motion and interaction use the constraints identified in the Table I
-runs (as the paper does); the replays (N2-N4, C1-C3) need the recorded runs (N1, C4 per
+runs (as the paper does); the replays (N2-N4, C1-C3, N3 attached) need the recorded runs (N1, C4 per
 scene). Each run starts as soon as what it needs has finished, on `Settings.jobs` worker
 processes (critical path first); each run is deterministic on its own.
 """
@@ -25,6 +25,7 @@ from experiments.settings import (
     FREE_MOTION_CONTROLLERS,
     FREE_MOTION_SCENE,
     INTERACTION_CONTROLLERS,
+    INTERACTION_REPORTED,
     Settings,
 )
 
@@ -117,7 +118,8 @@ def run_suite(
         planned += 4 * PLANNED_TELEOP_RUN_S * settings.scale
         tasks += _free_motion_tasks(res, settings, runs_dir)
     if "interaction" in which:
-        planned += 4 * PLANNED_TELEOP_RUN_S * settings.scale * len(settings.interaction_scenes)
+        planned += (len(INTERACTION_CONTROLLERS) * PLANNED_TELEOP_RUN_S * settings.scale
+                    * len(settings.interaction_scenes))
         tasks += _interaction_tasks(res, settings, runs_dir)
     bar.total = max(planned, bar.done, 1e-9)
     with Runner(settings.jobs, bar) as runner:
@@ -145,7 +147,7 @@ def run_suite(
     if res.interaction_constraints:
         res.interaction_rows = interaction.analyse([
             res.runs[interaction.label(s, c)]
-            for s in res.interaction_constraints for c in ("C1", "C2", "C3", "C4")
+            for s in res.interaction_constraints for c in INTERACTION_REPORTED
         ])
     res.wall_time_s = time.perf_counter() - t0
     res.files += report.write_outputs(res, which)

@@ -16,6 +16,7 @@ from experiments.sensitivity import (
     OMEGAS,
     STIFFNESSES,
     CellResult,
+    answers,
     default_cells,
     full_cells,
     heatmaps,
@@ -115,6 +116,40 @@ def test_verdicts_follow_the_declared_rules() -> None:
         "yes (6.00 N) / yes (2); peak 130.0 N vs C4's 15.0 N")
     runs["door/C4"] = _m(25.0)
     assert verdicts(runs, ("door",), dev)["door: C4 peak <= C3/3 with 0 stops"].startswith("no")
+
+
+def test_report_answers_each_question_plainly_from_the_declared_rules() -> None:
+    """report.md's overall answer per question follows the per-fixture answers: every
+    fixture for C1/C3/C4 and N4 vs N3; some fixture for N3 attached being unusable."""
+    from experiments.report import questions_markdown
+
+    runs = {"door/C1": _m(120.0, stops=3, osc=5.0), "door/C2": _m(100.0),
+            "door/C3": _m(60.0, bound=10), "door/C4": _m(15.0), "door/N3": _m(14.0),
+            "prismatic/C1": _m(20.0, osc=0.5), "prismatic/C2": _m(20.0),
+            "prismatic/C3": _m(20.0), "prismatic/C4": _m(2.0), "prismatic/N3": _m(150.0, 2)}
+    got = answers(runs, ("door", "prismatic"), {"N3": [1.0], "N4": [1.1]})
+    by = {a.key: a.yes for a in got}
+    assert by["door: C1 oscillates / stops"] and not by["prismatic: C1 oscillates / stops"]
+    assert not by["prismatic: C3 differs from C1"]
+    assert by["door: N3 attached oscillates / stops"] is False
+    assert by["prismatic: N3 attached oscillates / stops"] is True
+    assert by["door: N4 vs N3 (RMS deviation)"] is None  # one seed: not resolved
+    text = "\n".join(questions_markdown(got))
+    assert ("Does C1 oscillate and stop on each fixture? **on 1 of 2** (door). Paper: C1 "
+            "oscillates severely and hits protective stops on all three constraints: "
+            "**does not reproduce**.") in text
+    assert ("Can N3 (C4 without the bound) be used for interaction? **no**: N3 attached "
+            "stops or oscillates on drawer.") in text
+    assert "Is C4's peak force at most 1/3 of C3's, with 0 protective stops? **yes**" in text
+    assert "free motion (a mean difference larger than the spread over the three seeds)? " \
+           "**not resolved**" in text
+    runs["prismatic/N3"] = _m(2.0)
+    text = "\n".join(questions_markdown(answers(runs, ("door", "prismatic"), {}),
+                                         only=("N3 attached oscillates / stops",)))
+    assert text.startswith("- Can N3 (C4 without the bound) be used for interaction? **yes** "
+                           "here: N3 attached neither stops nor oscillates on any fixture. "
+                           "Paper: N3 cannot be used for interaction: **does not reproduce**.")
+    assert "Does C1" not in text
 
 
 @pytest.mark.slow

@@ -77,7 +77,7 @@ def test_files_are_written(suite: SuiteResult) -> None:
                  "fig10_interaction_contact.png"):
         assert (out / name).stat().st_size > 100, name
     labels = list(suite.runs)
-    assert len(labels) == 1 + 4 + 4
+    assert len(labels) == 1 + 4 + 5
     for lab in labels:
         csv = out / "runs" / f"{lab}.csv"
         rrd = out / "runs" / f"{lab}.rrd"
@@ -86,7 +86,8 @@ def test_files_are_written(suite: SuiteResult) -> None:
         assert header == "t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,mz"
         assert len(csv.read_text().splitlines()) == suite.runs[lab].counters.steps + 1
     report = (out / "report.md").read_text()
-    for section in ("Table I", "Free motion", "Interaction", "Set-up"):
+    for section in ("Table I", "Free motion", "Interaction", "Set-up",
+                    "Can N3 (C4 without the bound) be used for interaction?"):
         assert section in report
 
 
@@ -96,12 +97,12 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
     assert len(suite.free_rows) == 4
     for f in suite.free_rows:
         assert _finite([f.max_mm_truth, f.rms_mm_truth, f.max_mm_identified])
-    assert len(suite.interaction_rows) == 4
+    assert len(suite.interaction_rows) == 5
     for c in suite.interaction_rows:
         assert _finite([c.force_peak_N, c.force_rms_N, c.moment_peak_Nm, c.moment_rms_Nm])
         assert c.force_peak_N >= c.force_rms_N > 0
     data = json.loads((suite.out_dir / "interaction.json").read_text())
-    assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4"}
+    assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4", "N3"}
     free = json.loads((suite.out_dir / "free_motion.json").read_text())
     declared = ("force_peak_N", "force_rms_N", "protective_stops", "bound_active_steps",
                 "max_tau_a_over_c", "oscillation")
@@ -111,6 +112,8 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
         assert row["max_tau_a_over_c"] >= 0 and row["oscillation"] >= 0
     for row in data["rows"]:
         assert row["bound_active_steps"] == row["energy_flow_clipped_steps"]
+    n3 = next(row for row in data["rows"] if row["controller"] == "N3")
+    assert n3["bound_active_steps"] == 0  # N3 attached: C4 without the bound
 
 
 def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteResult) -> None:
