@@ -3,13 +3,14 @@ IV, simulated.
 
 table1 identifies the eight constraints of Table I; free-motion runs N1-N4 on the detached
 door (Figs. 8, 9); interaction runs C1-C4 and N3 attached to a drawer, a door and a valve
-(Fig. 10); all runs the three. Every run is one process per worker on simulated time,
-deterministic from --seed; --out gets report.md, JSON metrics, the figures, and per run a
-Rerun recording, a CSV and the command stream (docs/experiments.md). `python -m
-experiments.cli ...` takes the same arguments. sensitivity runs the interaction and
-free-motion runs over the declared grid of plant regimes (docs/experiments.md; --full: the
-product of its axes) and writes sensitivity.md, sensitivity.json and a heat map per metric;
-it is not part of all.
+(Fig. 10); all runs the three. Free motion and interaction also run in the headline regime
+(the sensitivity grid's headline cell; --no-headline skips it), whose tables lead report.md.
+Every run is one process per worker on simulated time, deterministic
+from --seed; --out gets report.md, JSON metrics, the figures, and per run a Rerun recording,
+a CSV and the command stream (docs/experiments.md). `python -m experiments.cli ...` takes
+the same arguments. sensitivity runs the interaction and free-motion runs over the declared
+grid of plant regimes (docs/experiments.md; --full: the product of its axes) and writes
+sensitivity.md, sensitivity.json and a heat map per metric; it is not part of all.
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="shorten every task by this factor (0.05..1; quick looks)")
     parser.add_argument("--no-rrd", action="store_true", help="skip the Rerun recordings")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-headline", action="store_true",
+                        help="free-motion, interaction, all: skip the headline regime's runs "
+                             "(the default plant's only)")
     parser.add_argument("--full", action="store_true",
                         help="sensitivity: the product of every axis (default: the declared "
                              "plane and one-at-a-time axes)")
@@ -58,7 +62,7 @@ def handle(args: argparse.Namespace) -> int:
         return _sensitivity(args)
     which = set(EXPERIMENTS) if args.which == "all" else {args.which}
     settings = Settings(seed=args.seed, scale=args.scale, jobs=max(1, args.jobs),
-                        rrd=not args.no_rrd)
+                        rrd=not args.no_rrd, headline=not args.no_headline)
     bar = ProgressBar(1.0, f"experiment {args.which}", enabled=not args.no_progress)
     t0 = time.perf_counter()
     try:

@@ -15,8 +15,10 @@ from typing import TYPE_CHECKING
 from experiments import free_motion, interaction, sensitivity, table1
 from experiments.jsonio import write_json
 from experiments.plots import fig8_paths, fig9_deviation, fig10_contact
+from experiments.run_metrics import OSCILLATION_THRESHOLD_N
 from experiments.settings import (
     DOOR_IDENTIFICATION_SCENE,
+    FREE_MOTION_SCENE,
     INTERACTION_REPORTED,
     Settings,
 )
@@ -229,6 +231,51 @@ def questions_markdown(answers: list[sensitivity.Answer],
     return lines
 
 
+def headline_markdown(res: SuiteResult) -> list[str]:
+    """report.md's headline section: the headline regime's runs and the declared questions."""
+    h = res.headline
+    assert h is not None
+    c = h.cell
+    return [
+        "## Headline regime: the plant most like the paper's set-up", "",
+        "The regime declared before any run (docs/experiments.md, \"The headline regime\"): "
+        f"NRIC bandwidth ω = {c.omega:g} rad/s, a bolted attachment of {c.k:.0e} N/m and "
+        f"{c.rotational_stiffness:.0f} N m/rad, an RFT80-class F/T sensor (`{c.ft}`), joint "
+        f"friction ×{c.friction:g} with Stribeck and joint-to-joint spread, 1 ms actuator "
+        f"delay, joint elasticity {'on' if c.elastic else 'off'}. It is the sensitivity "
+        "grid's headline cell, run by the same code (`screwrail experiment sensitivity --cell "
+        "headline` gives the same numbers for seed 0).", "",
+        f"Plant: {h.mismatch}", "",
+        "Constraint given to C2, C4 and N3 (attached) and to N3, N4 (free door): the "
+        "fixture's ground truth, not re-identified (the Table I runs are in the default "
+        "plant). Interaction: C4 records the careless operator on each fixture (seed "
+        f"{c.seeds[0]}); C1-C3 and N3 attached replay its stream. Free motion: N1 records "
+        f"on the detached door with seeds {', '.join(map(str, c.seeds))}; N3 and N4 replay "
+        "it. These runs write no per-run files.", "",
+        *sensitivity.cell_table(h.runs), "",
+        "### The declared questions, answered for the headline regime", "",
+        f"Oscillation: RMS of |f| after a 5 Hz high-pass, above "
+        f"{OSCILLATION_THRESHOLD_N:g} N; C3 differs from C1 when its peak differs by more "
+        "than 5 % or its bound acts. Nothing was tuned to these answers.", "",
+        *questions_markdown(h.answers), "",
+    ]
+
+
+def _headline_json(h: sensitivity.CellResult, free: bool) -> dict[str, object]:
+    """The headline regime's free-motion (``free``) or interaction runs and answers."""
+    c = h.cell
+
+    def mine(key: str) -> bool:
+        return key.startswith(f"{FREE_MOTION_SCENE}/") == free
+
+    return {"cell": c.name, "omega_rad_s": c.omega, "k_N_m": c.k,
+            "k_rot_Nm_rad": c.rotational_stiffness, "ft": c.ft, "friction": c.friction,
+            "elasticity": c.elastic, "seeds": list(c.seeds), "constraint": "ground truth",
+            "mismatch": h.mismatch, "runs": {k: m for k, m in h.runs.items() if mine(k)},
+            "verdicts": {a.key: a.text for a in h.answers
+                         if (a.question == sensitivity.Q_N4) == free}}
+
+
 def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
     """JSON per experiment, PNG figures and report.md in res.out_dir."""
     out = res.out_dir
@@ -238,6 +285,17 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
           "Regenerate: `screwrail experiment all --out DIR --seed "
           f"{s.seed}` (or `python -m experiments.cli all --out DIR`).", "",
           setup_markdown(s)]
+    if res.headline is not None:
+        md += headline_markdown(res)
+        if res.headline_scenes:
+            cell = res.headline.cell
+            hf = fig10_contact(
+                {sc: [res.runs[sensitivity.run_label(cell, None, interaction.label(sc, c))]
+                      for c in ("C1", "C2", "C3", "C4", "N3")]
+                 for sc in res.headline_scenes},
+                out / "headline_fig10_interaction_contact.png")
+            files.append(hf)
+            md += [f"![Headline regime, Fig. 10]({hf.name})", ""]
     if res.table1_complete:
         files.append(write_json({
             "experiment": "table1", "settings": _settings_json(s),
@@ -270,8 +328,11 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
             "constraint": res.free_constraint.source,
             "window_s": res.free_rows[0].window_s, "rows": res.free_rows,
             "runs": {c: _run_json(res, free_motion.label(c)) for c in ("N1", "N2", "N3", "N4")},
+            **({"headline": _headline_json(res.headline, True)}
+               if res.headline is not None else {}),
         }, out / "free_motion.json"))
-        md += ["## Free motion: door, detached (paper IV-B, Figs. 8-9)", "",
+        md += ["## Free motion in the default plant: door, detached (paper IV-B, Figs. 8-9)",
+               "",
                f"Constraint used by N2-N4: {res.free_constraint.source}. Deviation of the TCP"
                " position from the constraint path during teleoperation (the N1 run's"
                f" operator motion window {res.free_rows[0].window_s[0]:.2f}-"
@@ -294,9 +355,11 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
             "runs": {lab: _run_json(res, lab) for lab in
                      (interaction.label(sc, c) for sc in by_scene
                       for c in INTERACTION_REPORTED)},
+            **({"headline": _headline_json(res.headline, False)}
+               if res.headline is not None and res.headline_scenes else {}),
         }, out / "interaction.json"))
         attached = {f"{r.scene}/{r.controller}": asdict(r) for r in res.interaction_rows}
-        md += ["## Interaction: attached (paper IV-C, Fig. 10)", "",
+        md += ["## Interaction in the default plant: attached (paper IV-C, Fig. 10)", "",
                "Constraints used by C4 (projection) and C2 (virtual fixture): "
                + "; ".join(f"{k}: {v.source}" for k, v in res.interaction_constraints.items())
                + ".", "", interaction.markdown(res.interaction_rows), "",

@@ -90,12 +90,20 @@ class Cell:
         return realistic(k=self.k, ft=SENSORS[self.ft], friction=self.friction,
                          elastic=self.elastic, name=f"grid {self.name}")
 
-    def settings(self, seed: int) -> Settings:
-        return Settings(seed=seed, mismatch=self.mismatch(), nric_bandwidth=self.omega,
-                        rrd=False, csv=False)
+    def settings(self, seed: int, base: Settings | None = None) -> Settings:
+        """``base`` (default: the default settings) in this cell's plant and NRIC bandwidth,
+        with ``seed``, without per-run files."""
+        return replace(base or Settings(), seed=seed, mismatch=self.mismatch(),
+                       nric_bandwidth=self.omega, rrd=False, csv=False)
 
 
 HEADLINE = Cell(HEADLINE_NRIC_BANDWIDTH, 1.0e5, "rft80", 3.0, SEEDS_FOR_N3_N4)
+
+
+def headline_cell(seed: int = 0) -> Cell:
+    """The headline regime with its free-motion runs on seeds ``seed`` .. ``seed`` + 2 (the
+    interaction runs on ``seed``); ``headline_cell(0)`` is HEADLINE."""
+    return replace(HEADLINE, seeds=tuple(seed + i for i in range(len(SEEDS_FOR_N3_N4))))
 
 
 def default_cells() -> list[Cell]:
@@ -138,11 +146,14 @@ def _renamed(job: Job, name: str) -> Job:
     return replace(job, spec=replace(job.spec, name=name), out_dir=None)
 
 
-def tasks(cells: list[Cell], scenes: tuple[str, ...] = INTERACTION_SCENES) -> list[Task]:
-    """Every run of every cell, as a dependency graph (records before their replays)."""
+def tasks(cells: list[Cell], scenes: tuple[str, ...] = INTERACTION_SCENES, free: bool = True,
+          base: Settings | None = None) -> list[Task]:
+    """Every run of every cell, as a dependency graph (records before their replays): the
+    interaction runs on ``scenes`` (seed: the cell's first), the free-motion runs if ``free``
+    (every seed of the cell); ``base``: the settings the cell's plant is put into."""
     out: list[Task] = []
     for cell in cells:
-        st0 = cell.settings(0)
+        st0 = cell.settings(cell.seeds[0], base)
         for i, scene in enumerate(scenes):
             line = truth_line(scene, st0)
             rec = _label(cell, None, interaction.label(scene, "C4"))
@@ -162,8 +173,8 @@ def tasks(cells: list[Cell], scenes: tuple[str, ...] = INTERACTION_SCENES) -> li
                     return _renamed(interaction.replay_job(runs[rec], c, st, line, None), lab)
 
                 out.append(Task(lab, (rec,), replay, 1, PLANNED_RUN_S))
-        for seed in cell.seeds:
-            st = cell.settings(seed)
+        for seed in cell.seeds if free else ():
+            st = cell.settings(seed, base)
             line = free_motion.truth_line(st)
             rec = _label(cell, seed, free_motion.label("N1"))
 
@@ -209,8 +220,15 @@ def _deviation_mm(tr: Trajectory, n1: Trajectory, st: Settings) -> float:
     return float(path_deviation(free_motion.truth_line(st), tr.position[sel]).rms_mm)
 
 
+def run_label(cell: Cell, seed: int | None, label: str) -> str:
+    """The label of one run of ``cell`` in a run graph (``seed`` None: an interaction run)."""
+    return _label(cell, seed, label)
+
+
 def analyse(cells: list[Cell], runs: dict[str, Trajectory],
-            scenes: tuple[str, ...] = INTERACTION_SCENES) -> list[CellResult]:
+            scenes: tuple[str, ...] = INTERACTION_SCENES, free: bool = True,
+            base: Settings | None = None) -> list[CellResult]:
+    """The metrics and the declared questions of every cell (the runs of ``tasks``)."""
     out = []
     for cell in cells:
         res = CellResult(cell, cell.mismatch().description())
@@ -219,15 +237,16 @@ def analyse(cells: list[Cell], runs: dict[str, Trajectory],
                 tr = runs[_label(cell, None, interaction.label(scene, c))]
                 res.runs[f"{scene}/{c}"] = _metrics_dict(run_metrics(tr))
         dev: dict[str, list[float]] = {"N3": [], "N4": []}
-        for seed in cell.seeds:
-            st = cell.settings(seed)
+        for seed in cell.seeds if free else ():
+            st = cell.settings(seed, base)
             n1 = runs[_label(cell, seed, free_motion.label("N1"))]
             for c in FREE[1:]:
                 tr = runs[_label(cell, seed, free_motion.label(c))]
                 m = _metrics_dict(run_metrics(tr))
                 m["rms_deviation_mm"] = _deviation_mm(tr, n1, st)
                 dev[c].append(float(m["rms_deviation_mm"]))
-                key = f"{FREE_MOTION_SCENE}/{c}" + ("" if seed == 0 else f"/seed{seed}")
+                key = (f"{FREE_MOTION_SCENE}/{c}"
+                       + ("" if seed == cell.seeds[0] else f"/seed{seed}"))
                 res.runs[key] = m
         res.answers = answers(res.runs, scenes, dev)
         res.verdicts = {a.key: a.text for a in res.answers}

@@ -1,6 +1,8 @@
 """The set-up of every experiment, fixed before any result was seen (stated in report.md).
 
-- plant: `services.simulator.mismatch.DEFAULT` for every run and every controller;
+- plant: `services.simulator.mismatch.DEFAULT` for every run and every controller; free
+  motion and interaction run once more in the headline regime (experiments.sensitivity.
+  HEADLINE, docs/experiments.md), whose tables lead report.md;
 - identification (Table I): the `careful` emulated operator (services.operator_bridge.
   emulated_operator.CAREFUL), presses identify at start and end, reacts to the 30 N / 15 Nm
   haptic warning (stops after 0.25 s, waits 3 s, resumes);
@@ -70,6 +72,7 @@ class Settings:
     csv: bool = True
     notes: tuple[str, ...] = field(default=())
     nric_bandwidth: float | None = None  # [rad/s]; None: the configurations' 50 rad/s
+    headline: bool = True  # also run free motion and interaction in the headline regime
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.scale <= 1.0:

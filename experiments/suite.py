@@ -1,8 +1,14 @@
 """Run the experiments of paper section IV and write their outputs (JSON, report, plots,
 recordings, CSVs) to one directory.
 
+Free motion and interaction run twice: in the settings' plant (default: the gentle
+`services.simulator.mismatch.DEFAULT`) with the constraints identified in Table I, and in the
+headline regime (docs/experiments.md: the plant most like the paper's set-up, the
+sensitivity grid's headline cell, run by experiments.sensitivity's own graph and questions)
+with the fixtures' ground truth. report.md's headline tables are the latter.
+
 Dependencies: free motion and interaction use the constraints identified in the Table I
-runs (as the paper does); the replays (N2-N4, C1-C3, N3 attached) need the recorded runs (N1, C4 per
+runs (as the paper does); the replays (N2-N4, C1-C3) need the recorded runs (N1, C4 per
 scene). Each run starts as soon as what it needs has finished, on `Settings.jobs` worker
 processes (critical path first); each run is deterministic on its own.
 """
@@ -14,6 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import se3
 from experiments import free_motion, interaction, table1
@@ -28,6 +35,9 @@ from experiments.settings import (
     INTERACTION_REPORTED,
     Settings,
 )
+
+if TYPE_CHECKING:
+    from experiments.sensitivity import CellResult
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +66,8 @@ class SuiteResult:
     free_constraint: ConstraintUsed | None = None
     interaction_rows: list[interaction.ContactRow] = field(default_factory=list)
     interaction_constraints: dict[str, ConstraintUsed] = field(default_factory=dict)
+    headline: CellResult | None = None  # the headline regime's runs and declared questions
+    headline_scenes: tuple[str, ...] = ()
     runs: dict[str, Trajectory] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     wall_time_s: float = 0.0
@@ -121,6 +133,9 @@ def run_suite(
         planned += (len(INTERACTION_CONTROLLERS) * PLANNED_TELEOP_RUN_S * settings.scale
                     * len(settings.interaction_scenes))
         tasks += _interaction_tasks(res, settings, runs_dir)
+    headline = _headline_tasks(res, which, settings)
+    planned += len(headline) * PLANNED_TELEOP_RUN_S * settings.scale
+    tasks += headline
     bar.total = max(planned, bar.done, 1e-9)
     with Runner(settings.jobs, bar) as runner:
         results = runner.run_graph(tasks)
@@ -149,6 +164,12 @@ def run_suite(
             res.runs[interaction.label(s, c)]
             for s in res.interaction_constraints for c in INTERACTION_REPORTED
         ])
+    if headline:
+        from experiments import sensitivity
+
+        cell = sensitivity.headline_cell(settings.seed)
+        res.headline = sensitivity.analyse([cell], res.runs, res.headline_scenes,
+                                           free="free-motion" in which, base=settings)[0]
     res.wall_time_s = time.perf_counter() - t0
     res.files += report.write_outputs(res, which)
     res.wall_time_s = time.perf_counter() - t0
@@ -159,6 +180,21 @@ def _given(job: Job) -> Callable[[dict[str, Trajectory]], Job]:
     def make(_runs: dict[str, Trajectory]) -> Job:
         return job
     return make
+
+
+def _headline_tasks(res: SuiteResult, which: set[str], settings: Settings) -> list[Task]:
+    """The headline regime's runs (experiments.sensitivity's graph for its headline cell):
+    the interaction runs on the settings' scenes, the free-motion runs on three seeds."""
+    if not settings.headline:
+        return []
+    from experiments import sensitivity
+
+    res.headline_scenes = settings.interaction_scenes if "interaction" in which else ()
+    free = "free-motion" in which
+    if not (res.headline_scenes or free):
+        return []
+    return sensitivity.tasks([sensitivity.headline_cell(settings.seed)], res.headline_scenes,
+                             free=free, base=settings)
 
 
 def _free_motion_tasks(res: SuiteResult, settings: Settings, runs_dir: Path) -> list[Task]:

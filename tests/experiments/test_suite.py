@@ -76,8 +76,9 @@ def test_files_are_written(suite: SuiteResult) -> None:
                  "fig8_free_motion_paths.png", "fig9_free_motion_deviation.png",
                  "fig10_interaction_contact.png"):
         assert (out / name).stat().st_size > 100, name
-    labels = list(suite.runs)
+    labels = [lab for lab in suite.runs if "/" not in lab]  # the headline's write no files
     assert len(labels) == 1 + 4 + 5
+    assert len(suite.runs) - len(labels) == 5 + 3 * 3  # headline: C1-C4, N3; 3 seeds N1/N3/N4
     for lab in labels:
         csv = out / "runs" / f"{lab}.csv"
         rrd = out / "runs" / f"{lab}.rrd"
@@ -86,9 +87,10 @@ def test_files_are_written(suite: SuiteResult) -> None:
         assert header == "t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,mz"
         assert len(csv.read_text().splitlines()) == suite.runs[lab].counters.steps + 1
     report = (out / "report.md").read_text()
-    for section in ("Table I", "Free motion", "Interaction", "Set-up",
+    for section in ("Table I", "Free motion", "Interaction", "Set-up", "Headline regime",
                     "Can N3 (C4 without the bound) be used for interaction?"):
         assert section in report
+    assert (out / "headline_fig10_interaction_contact.png").stat().st_size > 100
 
 
 def test_metrics_are_finite(suite: SuiteResult) -> None:
@@ -114,6 +116,31 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
         assert row["bound_active_steps"] == row["energy_flow_clipped_steps"]
     n3 = next(row for row in data["rows"] if row["controller"] == "N3")
     assert n3["bound_active_steps"] == 0  # N3 attached: C4 without the bound
+    headline = [*data["headline"]["runs"].values(), *free["headline"]["runs"].values()]
+    assert len(headline) == 5 + 3 * 2
+    for row in headline:
+        missing = [k for k in (*declared, "lie_error_clipped_steps")
+                   if not isinstance(row.get(k), int | float)]
+        assert not missing, missing
+    assert data["headline"]["constraint"] == free["headline"]["constraint"] == "ground truth"
+    assert set(data["headline"]["verdicts"]) == {
+        f"revolute_r30: {q}" for q in ("C1 oscillates / stops", "C3 differs from C1",
+                                       "C4 peak <= C3/3 with 0 stops",
+                                       "N3 attached oscillates / stops")}
+    assert list(free["headline"]["verdicts"]) == ["door: N4 vs N3 (RMS deviation)"]
+
+
+def test_headline_runs_are_the_grid_headline_cell(suite: SuiteResult) -> None:
+    """The suite runs the sensitivity grid's headline cell with its own graph (same labels,
+    same plant), on the suite's seed and scenes."""
+    from experiments.sensitivity import HEADLINE, headline_cell, tasks
+
+    assert headline_cell(0) == HEADLINE
+    assert suite.headline is not None and suite.headline.cell == HEADLINE
+    want = {t.label for t in tasks([HEADLINE], ("revolute_r30",), base=suite.settings)}
+    assert {lab for lab in suite.runs if "/" in lab} == want
+    assert suite.headline.mismatch == HEADLINE.mismatch().description()
+    assert headline_cell(5).seeds == (5, 6, 7)
 
 
 def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteResult) -> None:

@@ -26,7 +26,7 @@ def test_stack_trajectory_reproduces_the_recorded_one(scenario: str, seed: int) 
     assert got["sha256"] == want["sha256"], first_difference(want, got)
 
 
-@pytest.mark.timeout(1200)  # ~1 min idle on 2 cores; several under load
+@pytest.mark.timeout(2700)  # ~1.5-2.5 min idle on 2 cores; 15 min at load 9-20
 def test_experiment_numbers_reproduce_the_recorded_ones(tmp_path: Path) -> None:
     want = {p.name: json.loads(p.read_text(encoding="utf-8"))
             for p in sorted(EXPERIMENT_DIR.glob("*.json"))}
