@@ -316,7 +316,17 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
                " its compliance regressed from the data (deviation from the fitted motion on"
                " the wrench), and the poses as measured; beside the corrected (stated"
                " stiffness, online) result.", "",
-               table1.markdown_without_stiffness(res.table1_rows), ""]
+               table1.markdown_without_stiffness(res.table1_rows), "",
+               "### Table I by the paper's Algorithm 1 as printed", "",
+               "The same samples identified by the paper's Algorithm 1 as an identifier mode"
+               " (services/identifier/paper.py): the type given, the poses as measured (no"
+               " grasp correction), N = 100 raw samples per fit, a fit each time the travel"
+               " from T0 passes another 10 cm (prismatic) / 10° (revolute, helical), a line"
+               " kept only when its MED (eq. 13) is smaller, S, q and h by eqs. 10-12 in raw"
+               " λ coordinates. Beside it ours (online, stated stiffness) and the paper's"
+               " printed numbers. h in mm/rad is ξᵀη/|ξ|²; eq. 12 as printed divides it by"
+               " |η| as well, which is no length (its column).", "",
+               table1.markdown_paper_algorithm(res.table1_rows), ""]
     if res.free_rows and res.free_constraint is not None:
         fm = [res.runs[free_motion.label(c)] for c in ("N1", "N2", "N3", "N4")]
         f8 = fig8_paths(fm, free_motion.truth_line(s), res.free_constraint.identified,

@@ -11,6 +11,11 @@ given: every `identifier_every`-th state while the operator's identify level was
 in one batch with no grasp stiffness, the grasp's compliance regressed from the data
 (services/identifier/compliance.py), and, for contrast, with the poses as measured.
 
+The paper's Algorithm 1 as printed (services/identifier/paper.py): the same samples, the
+type given, the poses as measured (no grasp correction), N = 100 raw samples per fit, a fit
+each 10 cm / 10 deg of travel and the MED acceptance, its screw parameters by eqs. 10-12;
+reported beside ours.
+
 Comparing h with the paper: the paper prints h in cm without a unit per angle. The scenes
 read it as the lead per revolution (services.simulator.scenes), so the paper's printed
 numbers are compared with our lead 2 pi h [cm/rev]; h itself is reported in mm/rad.
@@ -34,6 +39,7 @@ from services.identifier.compliance import grasp_config
 from services.identifier.config import IdentifierConfig
 from services.identifier.estimate import ConstraintEstimate, ConstraintKind
 from services.identifier.identify import IdentificationError, identify
+from services.identifier.paper import algorithm1
 from services.simulator.fixtures import FixtureKind
 
 PAPER_TABLE1 = PAPER_TABLE1_PATH
@@ -108,6 +114,25 @@ class UnstatedStiffness:
 
 
 @dataclass(frozen=True)
+class PaperAlgorithmRow:
+    """One constraint identified by the paper's Algorithm 1 as printed (the type given)."""
+
+    kind_given: str
+    S_identified: list[float]  # base frame, oriented along the demonstrated motion
+    axis_error_deg: float
+    r_identified_cm: float | None  # |q| (eq. 10)
+    r_error_cm: float | None
+    h_eq12: float | None  # xi^T eta / (|xi|^2 |eta|), eq. 12 as printed [1/rad]
+    h_identified_mm_per_rad: float | None  # xi^T eta / |xi|^2
+    h_error_mm_per_rad: float | None  # against the realised pitch (0 for revolute)
+    lead_identified_cm_per_rev: float | None  # 2 pi h, compared with the paper's printed h
+    med: float  # eq. 13 of the kept line
+    fits: int
+    accepted_fits: int
+    samples: int  # the demonstration's samples (each fit takes 100 of them)
+
+
+@dataclass(frozen=True)
 class Table1Row:
     """One constraint: identified vs realised (ours) and the paper's row beside."""
 
@@ -145,6 +170,7 @@ class Table1Row:
     paper_h_id_cm: float | None
     paper_h_gt_cm: float | None
     no_stiffness: UnstatedStiffness | None = None  # the same demonstration, no stiffness given
+    paper_algorithm: PaperAlgorithmRow | None = None  # the same samples, Algorithm 1 as printed
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -221,6 +247,39 @@ def analyse(traj: Trajectory, settings: Settings) -> Table1Row:
         paper_h_gt_cm=_num(paper.get("h_gt")),
         no_stiffness=without_stiffness(traj, sc.fixture.kind, IDENTIFIER_EVERY, gt.axis,
                                        gt.radius, h_true, settings.mismatch.attachment_stiffness),
+        paper_algorithm=paper_algorithm(traj, sc.fixture.kind, IDENTIFIER_EVERY, gt.axis,
+                                        gt.radius, h_true),
+    )
+
+
+def paper_algorithm(
+    traj: Trajectory, sc_kind: FixtureKind, every: int, axis_true: np.ndarray,
+    r_true: float | None, h_true: float | None,
+) -> PaperAlgorithmRow | None:
+    """The demonstration's samples identified by the paper's Algorithm 1, the type given
+    (None when the travel never passed the paper's threshold)."""
+    poses, wrenches = demonstration_samples(traj, every)
+    try:
+        est = algorithm1(poses, wrenches, str(sc_kind))
+    except ValueError:
+        return None
+    rot = sc_kind is not FixtureKind.PRISMATIC
+    r, h = est.radius, est.pitch
+    return PaperAlgorithmRow(
+        kind_given=str(sc_kind),
+        S_identified=[float(v) for v in est.axis_base],
+        axis_error_deg=_angle_deg(est.axis_base, axis_true),
+        r_identified_cm=_opt(r, 100),
+        r_error_cm=None if r is None or r_true is None else abs(r - r_true) * 100,
+        h_eq12=est.h_eq12,
+        h_identified_mm_per_rad=_opt(h, 1000),
+        h_error_mm_per_rad=(None if not rot or h is None or h_true is None
+                            else abs(h - h_true) * 1000),
+        lead_identified_cm_per_rev=_opt(h, 200 * math.pi),
+        med=est.med,
+        fits=len(est.fits),
+        accepted_fits=est.accepted,
+        samples=len(poses),
     )
 
 
@@ -359,5 +418,37 @@ def markdown_without_stiffness(rows: list[Table1Row]) -> str:
             f"| {_f(u.h_fit_mm_per_rad, '.3f')} / {_f(u.h_fit_as_measured_mm_per_rad, '.3f')} "
             f"| {_f(u.pitch_floor_mm_per_rad, '.3f')} "
             f"| {_f(u.stiffness_N_per_m, '.4g')}, {_f(u.stiffness_Nm_per_rad, '.4g')} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def markdown_paper_algorithm(rows: list[Table1Row]) -> str:
+    """Table I by the paper's Algorithm 1 as printed, beside ours and the paper's numbers."""
+    head = (
+        "| # | constraint | type given | S_id (Algorithm 1) | axis err [deg] Algorithm 1 / "
+        "ours / paper | r_id [cm] Algorithm 1 / ours / gt | r_id / r_gt [cm] paper "
+        "| h [mm/rad] Algorithm 1 / ours / gt | lead 2πh [cm/rev] Algorithm 1 / ours "
+        "| h_id / h_gt [cm] paper (printed) | h eq. 12 as printed [1/rad] | MED "
+        "| fits / accepted |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        a = r.paper_algorithm
+        if a is None:
+            lines.append(f"| {r.id} | {r.scene} | {r.kind_true} | no identification "
+                         "(the travel never passed the threshold) | – | – | – | – | – | – "
+                         "| – | – | – |")
+            continue
+        lines.append(
+            f"| {r.id} | {r.scene} | {a.kind_given} | {_vec(a.S_identified)} "
+            f"| {_f(a.axis_error_deg, '.3f')} / {_f(r.axis_error_deg, '.4f')} / "
+            f"{_f(r.paper_axis_error_deg)} | {_f(a.r_identified_cm, '.3f')} / "
+            f"{_f(r.r_identified_cm, '.3f')} / {_f(r.r_true_cm, '.3f')} "
+            f"| {_f(r.paper_r_id_cm)} / {_f(r.paper_r_gt_cm)} "
+            f"| {_f(a.h_identified_mm_per_rad, '.3f')} / {_f(r.h_identified_mm_per_rad, '.3f')}"
+            f" / {_f(r.h_true_mm_per_rad, '.3f')} | {_f(a.lead_identified_cm_per_rev)} / "
+            f"{_f(r.lead_identified_cm_per_rev)} | {_f(r.paper_h_id_cm)} / "
+            f"{_f(r.paper_h_gt_cm)} | {_f(a.h_eq12, '.4g')} | {a.med:.3g} "
+            f"| {a.fits} / {a.accepted_fits} |"
         )
     return head + "\n".join(lines) + "\n"

@@ -166,6 +166,22 @@ def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteR
     assert "Table I" in report
 
 
+def test_table1_by_the_papers_algorithm_beside_ours(table_one: SuiteResult) -> None:
+    """Algorithm 1 as printed on the same samples: the type given, a fit per 10 cm / 10 deg
+    of travel, the MED acceptance; reported beside ours (report.md, table1.json)."""
+    for r in table_one.table1_rows:
+        a = r.paper_algorithm
+        assert a is not None, r.scene
+        assert a.kind_given == r.kind_true
+        assert 1 <= a.accepted_fits <= a.fits and a.samples > 100, (r.scene, a)
+        assert math.isfinite(a.axis_error_deg) and math.isfinite(a.med) and a.med > 0
+        assert (a.r_identified_cm is None) == (r.kind_true == "prismatic"), r.scene
+    report = (table_one.out_dir / "report.md").read_text()
+    assert "Table I by the paper's Algorithm 1 as printed" in report
+    rows = json.loads((table_one.out_dir / "table1.json").read_text())["rows"]
+    assert all(row["paper_algorithm"]["fits"] >= 1 for row in rows)
+
+
 def test_projection_keeps_the_door_on_its_path_in_free_motion(suite: SuiteResult) -> None:
     by = {r.controller: r for r in suite.free_rows}
     assert by["N3"].max_mm_truth <= N3_MAX_MM, by["N3"]
