@@ -12,10 +12,16 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from experiments import free_motion, interaction, table1
+from experiments import free_motion, interaction, sensitivity, table1
 from experiments.jsonio import write_json
 from experiments.plots import fig8_paths, fig9_deviation, fig10_contact
-from experiments.settings import DOOR_IDENTIFICATION_SCENE, Settings
+from experiments.run_metrics import OSCILLATION_THRESHOLD_N
+from experiments.settings import (
+    DOOR_IDENTIFICATION_SCENE,
+    FREE_MOTION_SCENE,
+    INTERACTION_REPORTED,
+    Settings,
+)
 from services.operator_bridge.emulated_operator import OperatorProfile
 
 if TYPE_CHECKING:
@@ -171,6 +177,105 @@ def interaction_findings(rows: list[interaction.ContactRow]) -> str:
     return "\n".join(out) + "\n"
 
 
+QUESTIONS: tuple[tuple[str, str, str, bool], ...] = (
+    # (question of experiments.sensitivity, as asked, the paper's finding, reproduced when
+    #  every answer is yes (True) / when some answer is yes (False))
+    (sensitivity.Q_C1, "Does C1 oscillate and stop on each fixture?",
+     "C1 oscillates severely and hits protective stops on all three constraints", True),
+    (sensitivity.Q_C3, "Does C3 differ from C1?",
+     "C2 and C3 oscillate less than C1 but still reach large contact forces", True),
+    (sensitivity.Q_C4, "Is C4's peak force at most 1/3 of C3's, with 0 protective stops?",
+     "C4 keeps the contact force low, with no stop (the 1/3 is our aim, not the paper's "
+     "figure)", True),
+    (sensitivity.Q_N3_ATTACHED, "Can N3 (C4 without the bound) be used for interaction?",
+     "N3 cannot be used for interaction", False),
+    (sensitivity.Q_N4, "Does N4 deviate more than N3 in free motion (a mean difference "
+     "larger than the spread over the three seeds)?",
+     "in free motion N4 deviates slightly more than N3", True),
+)
+
+
+def _scene_name(scene: str) -> str:
+    return sensitivity.SHORT_SCENES.get(scene, scene)
+
+
+def questions_markdown(answers: list[sensitivity.Answer],
+                       only: tuple[str, ...] | None = None) -> list[str]:
+    """Each declared question: a plain overall answer, the paper's finding, whether it
+    reproduces, and the per-fixture answers with their numbers."""
+    lines: list[str] = []
+    for q, ask, paper, every in QUESTIONS:
+        if only is not None and q not in only:
+            continue
+        got = [a for a in answers if a.question == q]
+        if not got:
+            continue
+        yes = [_scene_name(a.scene) for a in got if a.yes]
+        unresolved = [a for a in got if a.yes is None]
+        if q == sensitivity.Q_N3_ATTACHED:
+            overall = (f"**no**: N3 attached stops or oscillates on {', '.join(yes)}"
+                       if yes else "**yes** here: N3 attached neither stops nor oscillates "
+                       "on any fixture")
+            holds = bool(yes)
+        elif unresolved:
+            overall = "**not resolved**"
+            holds = False
+        else:
+            n = len(got)
+            overall = ("**yes**" if len(yes) == n else "**no**" if not yes
+                       else f"**on {len(yes)} of {n}** ({', '.join(yes)})")
+            holds = len(yes) == n if every else bool(yes)
+        lines.append(f"- {ask} {overall}. Paper: {paper}: "
+                     + ("**reproduces**." if holds else "**does not reproduce**."))
+        lines += [f"  - {_scene_name(a.scene)}: {a.text}" for a in got]
+    return lines
+
+
+def headline_markdown(res: SuiteResult) -> list[str]:
+    """report.md's headline section: the headline regime's runs and the declared questions."""
+    h = res.headline
+    assert h is not None
+    c = h.cell
+    return [
+        "## Headline regime: the plant most like the paper's set-up", "",
+        "The regime declared before any run (docs/experiments.md, \"The headline regime\"): "
+        f"NRIC bandwidth ω = {c.omega:g} rad/s, a bolted attachment of {c.k:.0e} N/m and "
+        f"{c.rotational_stiffness:.0f} N m/rad, an RFT80-class F/T sensor (`{c.ft}`), joint "
+        f"friction ×{c.friction:g} with Stribeck and joint-to-joint spread, 1 ms actuator "
+        f"delay, joint elasticity {'on' if c.elastic else 'off'}. It is the sensitivity "
+        "grid's headline cell, run by the same code (`screwrail experiment sensitivity --cell "
+        "headline` gives the same numbers for seed 0).", "",
+        f"Plant: {h.mismatch}", "",
+        "Constraint given to C2, C4 and N3 (attached) and to N3, N4 (free door): the "
+        "fixture's ground truth, not re-identified (the Table I runs are in the default "
+        "plant). Interaction: C4 records the careless operator on each fixture (seed "
+        f"{c.seeds[0]}); C1-C3 and N3 attached replay its stream. Free motion: N1 records "
+        f"on the detached door with seeds {', '.join(map(str, c.seeds))}; N3 and N4 replay "
+        "it. These runs write no per-run files.", "",
+        *sensitivity.cell_table(h.runs), "",
+        "### The declared questions, answered for the headline regime", "",
+        f"Oscillation: RMS of |f| after a 5 Hz high-pass, above "
+        f"{OSCILLATION_THRESHOLD_N:g} N; C3 differs from C1 when its peak differs by more "
+        "than 5 % or its bound acts. Nothing was tuned to these answers.", "",
+        *questions_markdown(h.answers), "",
+    ]
+
+
+def _headline_json(h: sensitivity.CellResult, free: bool) -> dict[str, object]:
+    """The headline regime's free-motion (``free``) or interaction runs and answers."""
+    c = h.cell
+
+    def mine(key: str) -> bool:
+        return key.startswith(f"{FREE_MOTION_SCENE}/") == free
+
+    return {"cell": c.name, "omega_rad_s": c.omega, "k_N_m": c.k,
+            "k_rot_Nm_rad": c.rotational_stiffness, "ft": c.ft, "friction": c.friction,
+            "elasticity": c.elastic, "seeds": list(c.seeds), "constraint": "ground truth",
+            "mismatch": h.mismatch, "runs": {k: m for k, m in h.runs.items() if mine(k)},
+            "verdicts": {a.key: a.text for a in h.answers
+                         if (a.question == sensitivity.Q_N4) == free}}
+
+
 def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
     """JSON per experiment, PNG figures and report.md in res.out_dir."""
     out = res.out_dir
@@ -180,6 +285,17 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
           "Regenerate: `screwrail experiment all --out DIR --seed "
           f"{s.seed}` (or `python -m experiments.cli all --out DIR`).", "",
           setup_markdown(s)]
+    if res.headline is not None:
+        md += headline_markdown(res)
+        if res.headline_scenes:
+            cell = res.headline.cell
+            hf = fig10_contact(
+                {sc: [res.runs[sensitivity.run_label(cell, None, interaction.label(sc, c))]
+                      for c in ("C1", "C2", "C3", "C4", "N3")]
+                 for sc in res.headline_scenes},
+                out / "headline_fig10_interaction_contact.png")
+            files.append(hf)
+            md += [f"![Headline regime, Fig. 10]({hf.name})", ""]
     if res.table1_complete:
         files.append(write_json({
             "experiment": "table1", "settings": _settings_json(s),
@@ -200,7 +316,17 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
                " its compliance regressed from the data (deviation from the fitted motion on"
                " the wrench), and the poses as measured; beside the corrected (stated"
                " stiffness, online) result.", "",
-               table1.markdown_without_stiffness(res.table1_rows), ""]
+               table1.markdown_without_stiffness(res.table1_rows), "",
+               "### Table I by the paper's Algorithm 1 as printed", "",
+               "The same samples identified by the paper's Algorithm 1 as an identifier mode"
+               " (services/identifier/paper.py): the type given, the poses as measured (no"
+               " grasp correction), N = 100 raw samples per fit, a fit each time the travel"
+               " from T0 passes another 10 cm (prismatic) / 10° (revolute, helical), a line"
+               " kept only when its MED (eq. 13) is smaller, S, q and h by eqs. 10-12 in raw"
+               " λ coordinates. Beside it ours (online, stated stiffness) and the paper's"
+               " printed numbers. h in mm/rad is ξᵀη/|ξ|²; eq. 12 as printed divides it by"
+               " |η| as well, which is no length (its column).", "",
+               table1.markdown_paper_algorithm(res.table1_rows), ""]
     if res.free_rows and res.free_constraint is not None:
         fm = [res.runs[free_motion.label(c)] for c in ("N1", "N2", "N3", "N4")]
         f8 = fig8_paths(fm, free_motion.truth_line(s), res.free_constraint.identified,
@@ -212,8 +338,11 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
             "constraint": res.free_constraint.source,
             "window_s": res.free_rows[0].window_s, "rows": res.free_rows,
             "runs": {c: _run_json(res, free_motion.label(c)) for c in ("N1", "N2", "N3", "N4")},
+            **({"headline": _headline_json(res.headline, True)}
+               if res.headline is not None else {}),
         }, out / "free_motion.json"))
-        md += ["## Free motion: door, detached (paper IV-B, Figs. 8-9)", "",
+        md += ["## Free motion in the default plant: door, detached (paper IV-B, Figs. 8-9)",
+               "",
                f"Constraint used by N2-N4: {res.free_constraint.source}. Deviation of the TCP"
                " position from the constraint path during teleoperation (the N1 run's"
                f" operator motion window {res.free_rows[0].window_s[0]:.2f}-"
@@ -235,13 +364,18 @@ def write_outputs(res: SuiteResult, which: set[str]) -> list[Path]:
             "rows": res.interaction_rows,
             "runs": {lab: _run_json(res, lab) for lab in
                      (interaction.label(sc, c) for sc in by_scene
-                      for c in ("C1", "C2", "C3", "C4"))},
+                      for c in INTERACTION_REPORTED)},
+            **({"headline": _headline_json(res.headline, False)}
+               if res.headline is not None and res.headline_scenes else {}),
         }, out / "interaction.json"))
-        md += ["## Interaction: attached (paper IV-C, Fig. 10)", "",
+        attached = {f"{r.scene}/{r.controller}": asdict(r) for r in res.interaction_rows}
+        md += ["## Interaction in the default plant: attached (paper IV-C, Fig. 10)", "",
                "Constraints used by C4 (projection) and C2 (virtual fixture): "
                + "; ".join(f"{k}: {v.source}" for k, v in res.interaction_constraints.items())
                + ".", "", interaction.markdown(res.interaction_rows), "",
                f"Paper: {PAPER_INTERACTION}", "", interaction_findings(res.interaction_rows),
+               *questions_markdown(sensitivity.answers(attached, tuple(by_scene), {}),
+                                   only=(sensitivity.Q_N3_ATTACHED,)),
                "", f"![Fig. 10]({f10.name})", ""]
     md += ["## Runs", "", "Each run: `runs/<label>.csv` (t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,"
            "mz: TCP pose from the nominal model on the real joint state, measured wrench) and"

@@ -1,6 +1,8 @@
 """The set-up of every experiment, fixed before any result was seen (stated in report.md).
 
-- plant: `services.simulator.mismatch.DEFAULT` for every run and every controller;
+- plant: `services.simulator.mismatch.DEFAULT` for every run and every controller; free
+  motion and interaction run once more in the headline regime (experiments.sensitivity.
+  HEADLINE, docs/experiments.md), whose tables lead report.md;
 - identification (Table I): the `careful` emulated operator (services.operator_bridge.
   emulated_operator.CAREFUL), presses identify at start and end, reacts to the 30 N / 15 Nm
   haptic warning (stops after 0.25 s, waits 3 s, resumes);
@@ -27,7 +29,10 @@ FREE_MOTION_SCENE = "door_free"
 DOOR_IDENTIFICATION_SCENE = "revolute_r30"  # Table I row whose door the free-motion test uses
 IDENTIFICATION_CONTROLLER = "IDENT"  # modified admittance, eq. 24 gains
 FREE_MOTION_CONTROLLERS = ("N1", "N2", "N3", "N4")
-INTERACTION_CONTROLLERS = ("C4", "C1", "C2", "C3")  # C4 first: its commands are replayed
+INTERACTION_CONTROLLERS = ("C4", "C1", "C2", "C3", "N3")
+"""C4 first: its commands are replayed into the others; N3 attached is C4 without the bound
+(the paper's claim that N3 cannot be used for interaction is measured, not assumed)."""
+INTERACTION_REPORTED = ("C1", "C2", "C3", "C4", "N3")  # the order of every table
 
 
 HEADLINE_NRIC_BANDWIDTH = 100.0  # [rad/s] the headline regime's (docs/experiments.md)
@@ -67,6 +72,7 @@ class Settings:
     csv: bool = True
     notes: tuple[str, ...] = field(default=())
     nric_bandwidth: float | None = None  # [rad/s]; None: the configurations' 50 rad/s
+    headline: bool = True  # also run free motion and interaction in the headline regime
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.scale <= 1.0:

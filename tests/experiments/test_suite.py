@@ -76,8 +76,9 @@ def test_files_are_written(suite: SuiteResult) -> None:
                  "fig8_free_motion_paths.png", "fig9_free_motion_deviation.png",
                  "fig10_interaction_contact.png"):
         assert (out / name).stat().st_size > 100, name
-    labels = list(suite.runs)
-    assert len(labels) == 1 + 4 + 4
+    labels = [lab for lab in suite.runs if "/" not in lab]  # the headline's write no files
+    assert len(labels) == 1 + 4 + 5
+    assert len(suite.runs) - len(labels) == 5 + 3 * 3  # headline: C1-C4, N3; 3 seeds N1/N3/N4
     for lab in labels:
         csv = out / "runs" / f"{lab}.csv"
         rrd = out / "runs" / f"{lab}.rrd"
@@ -86,8 +87,10 @@ def test_files_are_written(suite: SuiteResult) -> None:
         assert header == "t,x,y,z,qx,qy,qz,qw,fx,fy,fz,mx,my,mz"
         assert len(csv.read_text().splitlines()) == suite.runs[lab].counters.steps + 1
     report = (out / "report.md").read_text()
-    for section in ("Table I", "Free motion", "Interaction", "Set-up"):
+    for section in ("Table I", "Free motion", "Interaction", "Set-up", "Headline regime",
+                    "Can N3 (C4 without the bound) be used for interaction?"):
         assert section in report
+    assert (out / "headline_fig10_interaction_contact.png").stat().st_size > 100
 
 
 def test_metrics_are_finite(suite: SuiteResult) -> None:
@@ -96,12 +99,12 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
     assert len(suite.free_rows) == 4
     for f in suite.free_rows:
         assert _finite([f.max_mm_truth, f.rms_mm_truth, f.max_mm_identified])
-    assert len(suite.interaction_rows) == 4
+    assert len(suite.interaction_rows) == 5
     for c in suite.interaction_rows:
         assert _finite([c.force_peak_N, c.force_rms_N, c.moment_peak_Nm, c.moment_rms_Nm])
         assert c.force_peak_N >= c.force_rms_N > 0
     data = json.loads((suite.out_dir / "interaction.json").read_text())
-    assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4"}
+    assert {row["controller"] for row in data["rows"]} == {"C1", "C2", "C3", "C4", "N3"}
     free = json.loads((suite.out_dir / "free_motion.json").read_text())
     declared = ("force_peak_N", "force_rms_N", "protective_stops", "bound_active_steps",
                 "max_tau_a_over_c", "oscillation")
@@ -111,6 +114,33 @@ def test_metrics_are_finite(suite: SuiteResult) -> None:
         assert row["max_tau_a_over_c"] >= 0 and row["oscillation"] >= 0
     for row in data["rows"]:
         assert row["bound_active_steps"] == row["energy_flow_clipped_steps"]
+    n3 = next(row for row in data["rows"] if row["controller"] == "N3")
+    assert n3["bound_active_steps"] == 0  # N3 attached: C4 without the bound
+    headline = [*data["headline"]["runs"].values(), *free["headline"]["runs"].values()]
+    assert len(headline) == 5 + 3 * 2
+    for row in headline:
+        missing = [k for k in (*declared, "lie_error_clipped_steps")
+                   if not isinstance(row.get(k), int | float)]
+        assert not missing, missing
+    assert data["headline"]["constraint"] == free["headline"]["constraint"] == "ground truth"
+    assert set(data["headline"]["verdicts"]) == {
+        f"revolute_r30: {q}" for q in ("C1 oscillates / stops", "C3 differs from C1",
+                                       "C4 peak <= C3/3 with 0 stops",
+                                       "N3 attached oscillates / stops")}
+    assert list(free["headline"]["verdicts"]) == ["door: N4 vs N3 (RMS deviation)"]
+
+
+def test_headline_runs_are_the_grid_headline_cell(suite: SuiteResult) -> None:
+    """The suite runs the sensitivity grid's headline cell with its own graph (same labels,
+    same plant), on the suite's seed and scenes."""
+    from experiments.sensitivity import HEADLINE, headline_cell, tasks
+
+    assert headline_cell(0) == HEADLINE
+    assert suite.headline is not None and suite.headline.cell == HEADLINE
+    want = {t.label for t in tasks([HEADLINE], ("revolute_r30",), base=suite.settings)}
+    assert {lab for lab in suite.runs if "/" in lab} == want
+    assert suite.headline.mismatch == HEADLINE.mismatch().description()
+    assert headline_cell(5).seeds == (5, 6, 7)
 
 
 def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteResult) -> None:
@@ -134,6 +164,22 @@ def test_table1_all_types_right_within_the_documented_accuracy(table_one: SuiteR
             assert r.h_identified_mm_per_rad == 0.0  # the type rule sets it
     report = (table_one.out_dir / "report.md").read_text()
     assert "Table I" in report
+
+
+def test_table1_by_the_papers_algorithm_beside_ours(table_one: SuiteResult) -> None:
+    """Algorithm 1 as printed on the same samples: the type given, a fit per 10 cm / 10 deg
+    of travel, the MED acceptance; reported beside ours (report.md, table1.json)."""
+    for r in table_one.table1_rows:
+        a = r.paper_algorithm
+        assert a is not None, r.scene
+        assert a.kind_given == r.kind_true
+        assert 1 <= a.accepted_fits <= a.fits and a.samples > 100, (r.scene, a)
+        assert math.isfinite(a.axis_error_deg) and math.isfinite(a.med) and a.med > 0
+        assert (a.r_identified_cm is None) == (r.kind_true == "prismatic"), r.scene
+    report = (table_one.out_dir / "report.md").read_text()
+    assert "Table I by the paper's Algorithm 1 as printed" in report
+    rows = json.loads((table_one.out_dir / "table1.json").read_text())["rows"]
+    assert all(row["paper_algorithm"]["fits"] >= 1 for row in rows)
 
 
 def test_projection_keeps_the_door_on_its_path_in_free_motion(suite: SuiteResult) -> None:
