@@ -275,7 +275,8 @@ def test_driver_override_runs_the_stack_on_the_stand_alone_driver(engine: None) 
                       "/etc/screwrail/zenoh/supervisor/supervisor.json5"], PROBE_TIMEOUT_S)
         logs = _run([*compose, "logs", "simulator"], 60).stdout
         assert probe.returncode == 0, probe.stdout + probe.stderr + logs[-3000:]
-        assert "MuJoCo Indy7" in logs, logs[-3000:]  # the stand-alone driver, not the simulator
+        # the stand-alone driver (its start-up line), not the simulator
+        assert "MuJoCo indy7 (6 joints)" in logs, logs[-3000:]
     finally:
         _run(["docker", "rm", "-f", name], 60)
         _run([*compose, "down", "-v", "--remove-orphans"], 120)
