@@ -16,7 +16,7 @@ import signal
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from types import FrameType
@@ -105,6 +105,14 @@ class Node:
             out = dict(self._counters)
         for k, v in self.bus.stats.counters().items():
             out[f"bus.{k}"] = v
+        return out
+
+    def counters_with(self, stage: Mapping[str, int]) -> dict[str, int]:
+        """`Node.counters` plus a stage's counters, added name by name (a thin node's
+        NodeStats: what its stage counted and what the node and its bus did)."""
+        out = Node.counters(self)
+        for k, v in stage.items():
+            out[k] = out.get(k, 0) + v
         return out
 
     def stats_message(self, stamp: float) -> NodeStats:

@@ -155,9 +155,7 @@ class ControllerNode(Node):
             stage = self.stage.all_counters()
             ages = list(self.stage.setpoint_ages)
         stage.update(age_counters(ages))
-        out = super().counters()
-        for k, v in stage.items():
-            out[k] = out.get(k, 0) + v
+        out = self.counters_with(stage)
         out["router_reconnects"] = self._outbox.reconnects
         out.setdefault("events_republished", 0)
         return out

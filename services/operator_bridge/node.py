@@ -153,9 +153,7 @@ class BridgeNode(Node):
     def counters(self) -> dict[str, int]:
         with self.server.lock:
             stage = dict(self.stage.counters)
-        out = super().counters()
-        for k, v in stage.items():
-            out[k] = out.get(k, 0) + v
+        out = self.counters_with(stage)
         c = self.server.counters()
         for name in ("connections", "refusals", "takeovers", "disconnects", "frames_accepted",
                      "seq_gaps", "haptics_sent", "haptics_dropped", "callback_errors",

@@ -72,10 +72,7 @@ class ReshaperNode(Node):
     def counters(self) -> dict[str, int]:
         with self._lock:
             stage = self.stage.all_counters()
-        out = super().counters()
-        for k, v in stage.items():
-            out[k] = out.get(k, 0) + v
-        return out
+        return self.counters_with(stage)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
